@@ -1,0 +1,85 @@
+cmake_minimum_required(VERSION 3.21)
+project(c2f VERSION 0.1.0 DESCRIPTION "Coarse-to-fine 3D object recognition and 6-DoF pose estimation" LANGUAGES CXX)
+
+option(C2F_BUILD_TESTS "Build the Catch2 tests" ${PROJECT_IS_TOP_LEVEL})
+option(C2F_BUILD_EXAMPLES "Build the examples, the c2f tool and the benchmarks" ${PROJECT_IS_TOP_LEVEL})
+option(C2F_BUILD_BENCHMARKS "Build examples/bench (needs C2F_BUILD_EXAMPLES)" ON)
+option(C2F_CONSUMER_TEST "Test an installed copy with the find_package(c2f) consumer" ON)
+option(C2F_NATIVE_ARCH "Compile the project's own programs (never the library target) with -march=native" ON)
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nanoflann REQUIRED)
+
+# ---- the core: header-only, Eigen + nanoflann -------------------------------------------------
+add_library(c2f INTERFACE)
+add_library(c2f::c2f ALIAS c2f)
+target_include_directories(c2f INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                         $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(c2f INTERFACE cxx_std_17)
+target_link_libraries(c2f INTERFACE Eigen3::Eigen nanoflann::nanoflann Threads::Threads)
+set(c2f_targets c2f)
+set(c2f_components "")
+
+# ---- optional adapters -------------------------------------------------------------------------
+find_path(C2F_HNSWLIB_INCLUDE_DIR hnswlib/hnswlib.h)
+if(C2F_HNSWLIB_INCLUDE_DIR)
+  add_library(c2f_hnswlib INTERFACE)
+  add_library(c2f::hnswlib ALIAS c2f_hnswlib)
+  set_target_properties(c2f_hnswlib PROPERTIES EXPORT_NAME hnswlib)
+  target_include_directories(c2f_hnswlib SYSTEM INTERFACE $<BUILD_INTERFACE:${C2F_HNSWLIB_INCLUDE_DIR}>)
+  target_include_directories(c2f_hnswlib INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/adapters/hnswlib/include>
+                                                   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(c2f_hnswlib INTERFACE c2f)
+  list(APPEND c2f_targets c2f_hnswlib)
+  list(APPEND c2f_components hnswlib)
+  install(DIRECTORY adapters/hnswlib/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+endif()
+
+find_package(OpenMP QUIET)  # faiss-config.cmake links OpenMP::OpenMP_CXX without finding it
+if(OpenMP_CXX_FOUND)
+  find_package(faiss CONFIG QUIET)
+endif()
+if(faiss_FOUND)
+  add_library(c2f_faiss INTERFACE)
+  add_library(c2f::faiss ALIAS c2f_faiss)
+  set_target_properties(c2f_faiss PROPERTIES EXPORT_NAME faiss)
+  target_include_directories(c2f_faiss INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/adapters/faiss/include>
+                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(c2f_faiss INTERFACE c2f faiss)
+  list(APPEND c2f_targets c2f_faiss)
+  list(APPEND c2f_components faiss)
+  install(DIRECTORY adapters/faiss/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+endif()
+message(STATUS "c2f: optional components found: ${c2f_components}")
+
+# ---- install + package config ------------------------------------------------------------------
+install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS ${c2f_targets} EXPORT c2fTargets)
+set(C2F_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/c2f)
+install(EXPORT c2fTargets NAMESPACE c2f:: DESTINATION ${C2F_CMAKE_DIR})
+configure_package_config_file(cmake/c2fConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake
+                              INSTALL_DESTINATION ${C2F_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/c2fConfigVersion.cmake COMPATIBILITY SameMinorVersion
+                                 ARCH_INDEPENDENT)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/c2fConfigVersion.cmake
+        DESTINATION ${C2F_CMAKE_DIR})
+
+# ---- the project's own programs ----------------------------------------------------------------
+if(C2F_BUILD_TESTS OR C2F_BUILD_EXAMPLES)
+  add_library(c2f_project_options INTERFACE)  # strict warnings on our own targets only, never exported
+  target_compile_options(c2f_project_options INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
+                                                 -Wno-maybe-uninitialized)  # GCC 12 false positives inside Eigen AVX-512 code
+  if(C2F_NATIVE_ARCH)
+    target_compile_options(c2f_project_options INTERFACE -march=native)
+  endif()
+endif()
+if(C2F_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(C2F_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

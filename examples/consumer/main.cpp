@@ -1,0 +1,19 @@
+// Built by the tests against an installed copy of c2f (find_package(c2f CONFIG)).
+#include <c2f/c2f.hpp>
+#include <cstdio>
+
+int main() {
+  c2f::FeatureDatabaseBuilder builder;
+  for (int o = 0; o < 3; ++o) {
+    const std::size_t id = builder.add_object("object_" + std::to_string(o));
+    Eigen::Matrix3Xf keypoints = Eigen::Matrix3Xf::Random(3, 20);
+    c2f::DescriptorMatrix descriptors = c2f::DescriptorMatrix::Constant(20, 8, float(o));
+    descriptors += 0.01f * c2f::DescriptorMatrix::Random(20, 8);
+    builder.add_surface(id, keypoints, descriptors);
+  }
+  const auto db = builder.build<c2f::BruteForceIndex>();
+  const c2f::DescriptorMatrix segment = c2f::DescriptorMatrix::Constant(5, 8, 2.f);
+  const auto best = c2f::vote(c2f::lnbnn(db, segment));
+  std::printf("consumer: best object %s\n", db.object_name(best.front().object).c_str());
+  return best.front().object == 2 ? 0 : 1;
+}

@@ -1,0 +1,129 @@
+#pragma once
+/// @file
+/// Exact brute-force k-nearest-neighbour index, fast in high dimensions: batches of queries are
+/// compared with blocks of rows through one matrix product (||q||^2 + ||x||^2 - 2 q.x), the best
+/// candidates are then re-ranked with exact squared distances. It is the test oracle of c2f and
+/// the right exact index for 128-352-D descriptors, where KD trees degrade to worse than a scan.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstddef>
+#include <vector>
+
+#include "c2f/core/detail/parallel.hpp"
+#include "c2f/core/error.hpp"
+#include "c2f/core/types.hpp"
+#include "c2f/search/index_traits.hpp"
+#include "c2f/search/detail/topk.hpp"
+
+namespace c2f {
+
+/// Parameters of BruteForceIndex.
+struct BruteForceParams {
+  std::size_t num_threads = 0;    ///< threads for batch search (0 = all cores); results never depend on it
+  std::size_t query_block = 32;   ///< queries per matrix product (one parallel task)
+  std::size_t data_block = 4096;  ///< indexed rows per matrix product
+  std::size_t rerank_extra = 8;   ///< candidates kept beyond k from the product, then re-ranked exactly
+};
+
+/// Exact k-NN by scanning every row. Holds a view of the data, which must outlive the index.
+class BruteForceIndex {
+ public:
+  using Params = BruteForceParams;
+
+  BruteForceIndex() = default;
+
+  /// @param data N x D row-major rows to index (not copied: must outlive the index)
+  /// @throws c2f::invalid_argument when a value is NaN or infinite, or D == 0 with N > 0
+  explicit BruteForceIndex(DescriptorView data, const Params& params = {})
+      : data_(data.data()), rows_(std::size_t(data.rows())), cols_(std::size_t(data.cols())), params_(params) {
+    detail::require(rows_ == 0 || cols_ > 0, "BruteForceIndex: data has zero columns");
+    detail::require(params_.query_block > 0 && params_.data_block > 0,
+                    "BruteForceIndex: query_block and data_block must be > 0");
+    sq_norms_.resize(Eigen::Index(rows_));
+    for (std::size_t i = 0; i < rows_; ++i) {
+      detail::require(detail::all_finite(row(i), cols_), "BruteForceIndex: data row ", i,
+                      " has a NaN or infinite value");
+      sq_norms_[Eigen::Index(i)] = vec(row(i)).squaredNorm();
+    }
+  }
+
+  std::size_t size() const { return rows_; }
+  std::size_t dim() const { return cols_; }
+
+  /// Exact k nearest rows of one query (dim() floats), ascending (sq_dist, index).
+  /// @return the number written, min(k, size())
+  std::size_t knn_search(const float* query, std::size_t k, std::size_t* out_indices, float* out_sq_dists) const {
+    detail::require(k > 0, "BruteForceIndex::knn_search: k must be > 0");
+    detail::TopK top(k);
+    const auto q = vec(query);
+    for (std::size_t i = 0; i < rows_; ++i) {
+      const float d = (vec(row(i)) - q).squaredNorm();
+      if (d <= top.worst()) top.push(d, i);
+    }
+    return write(top.sorted(), k, out_indices, out_sq_dists);
+  }
+
+  /// Batch search through matrix products; each block of queries is one task, so the result is the
+  /// same whatever the thread count.
+  void knn_search_batch(DescriptorView queries, std::size_t k, std::size_t* out_indices, float* out_sq_dists,
+                        std::size_t* out_found, std::size_t num_threads) const {
+    detail::require(k > 0, "BruteForceIndex::knn_search_batch: k must be > 0");
+    detail::require(std::size_t(queries.cols()) == cols_, "BruteForceIndex::knn_search_batch: queries have dimension ",
+                    queries.cols(), " but the index has ", cols_);
+    const std::size_t nq = std::size_t(queries.rows());
+    const std::size_t qb = params_.query_block, db = params_.data_block;
+    const std::size_t keep = k + params_.rerank_extra;
+    const std::size_t threads = num_threads != 0 ? num_threads : params_.num_threads;
+    detail::parallel_for((nq + qb - 1) / qb, threads, [&](std::size_t task) {
+      const std::size_t q0 = task * qb, nqb = std::min(qb, nq - q0);
+      const Eigen::Map<const DescriptorMatrix> Q(queries.data() + q0 * cols_, Eigen::Index(nqb), Eigen::Index(cols_));
+      const Eigen::VectorXf q_norms = Q.rowwise().squaredNorm();
+      std::vector<detail::TopK> tops(nqb, detail::TopK(keep));
+      Eigen::MatrixXf G;  // nqb x block, column-major: one column per indexed row
+      for (std::size_t x0 = 0; x0 < rows_; x0 += db) {
+        const std::size_t nxb = std::min(db, rows_ - x0);
+        const Eigen::Map<const DescriptorMatrix> X(row(x0), Eigen::Index(nxb), Eigen::Index(cols_));
+        G.resize(Eigen::Index(nqb), Eigen::Index(nxb));
+        G.noalias() = Q * X.transpose();
+        for (std::size_t j = 0; j < nxb; ++j) {
+          const float xn = sq_norms_[Eigen::Index(x0 + j)];
+          const float* g = G.col(Eigen::Index(j)).data();
+          for (std::size_t i = 0; i < nqb; ++i) {
+            const float d = q_norms[Eigen::Index(i)] + xn - 2.f * g[i];
+            if (d <= tops[i].worst()) tops[i].push(d, x0 + j);
+          }
+        }
+      }
+      for (std::size_t i = 0; i < nqb; ++i) {  // exact re-rank of the candidates
+        const auto q = vec(Q.row(Eigen::Index(i)).data());
+        detail::TopK exact(k);
+        for (const auto& c : tops[i].sorted()) exact.push((vec(row(c.second)) - q).squaredNorm(), c.second);
+        const std::size_t qi = q0 + i;
+        out_found[qi] = write(exact.sorted(), k, out_indices + qi * k, out_sq_dists + qi * k);
+      }
+    });
+  }
+
+ private:
+  using ConstVec = Eigen::Map<const Eigen::VectorXf>;
+  ConstVec vec(const float* p) const { return ConstVec(p, Eigen::Index(cols_)); }
+  const float* row(std::size_t i) const { return data_ + i * cols_; }
+
+  static std::size_t write(const std::vector<std::pair<float, std::size_t>>& s, std::size_t k, std::size_t* idx,
+                           float* sq) {
+    const std::size_t n = std::min(k, s.size());
+    for (std::size_t i = 0; i < n; ++i) {
+      idx[i] = s[i].second;
+      sq[i] = s[i].first;
+    }
+    return n;
+  }
+
+  const float* data_ = nullptr;
+  std::size_t rows_ = 0, cols_ = 0;
+  Params params_;
+  Eigen::VectorXf sq_norms_;
+};
+
+}  // namespace c2f

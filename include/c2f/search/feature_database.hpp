@@ -1,0 +1,216 @@
+#pragma once
+/// @file
+/// The feature database of Section 3.1: every trained surface's entries
+/// f = [object, surface, xyz, normal, descriptor] in one store, with ONE index over all descriptors.
+/// Built once by FeatureDatabaseBuilder, then queried concurrently through const member functions.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "c2f/core/descriptors.hpp"
+#include "c2f/core/error.hpp"
+#include "c2f/core/traits.hpp"
+#include "c2f/core/types.hpp"
+#include "c2f/search/index_traits.hpp"
+
+namespace c2f {
+
+/// One trained surface (a view of an object): its object and its rows in the database.
+struct SurfaceInfo {
+  std::size_t object = 0;  ///< object id
+  std::size_t view = 0;    ///< view number within the object, in the order the views were added
+  std::size_t first = 0;   ///< first database row of this surface
+  std::size_t count = 0;   ///< number of rows (descriptors) of this surface
+};
+
+/// The merged feature store. Rows are grouped by object, then by surface, so every object and every
+/// surface is a contiguous row range. Move-only: the index holds views of the stored descriptors.
+template <class Index>
+class FeatureDatabase {
+ public:
+  C2F_STATIC_ASSERT_INDEX(Index);
+  using index_type = Index;
+
+  FeatureDatabase() = default;
+  FeatureDatabase(FeatureDatabase&&) noexcept = default;
+  FeatureDatabase& operator=(FeatureDatabase&&) noexcept = default;
+  FeatureDatabase(const FeatureDatabase&) = delete;
+  FeatureDatabase& operator=(const FeatureDatabase&) = delete;
+
+  std::size_t size() const { return entry_surface_.size(); }  ///< number of entries (rows)
+  std::size_t dim() const { return std::size_t(descriptors_.cols()); }
+  std::size_t num_objects() const { return object_names_.size(); }
+  std::size_t num_surfaces() const { return surfaces_.size(); }
+  bool has_normals() const { return has_normals_; }
+
+  const std::string& object_name(std::size_t object) const { return object_names_.at(object); }
+  /// Object id of a name, or invalid_index.
+  std::size_t find_object(const std::string& name) const {
+    for (std::size_t o = 0; o < object_names_.size(); ++o)
+      if (object_names_[o] == name) return o;
+    return invalid_index;
+  }
+  const SurfaceInfo& surface(std::size_t s) const { return surfaces_.at(s); }
+  /// Global surface ids of an object: [first, first + count).
+  std::pair<std::size_t, std::size_t> object_surfaces(std::size_t object) const { return object_surfaces_.at(object); }
+  /// Row range [first, first + count) of an object.
+  std::pair<std::size_t, std::size_t> object_rows(std::size_t object) const {
+    const auto [s0, ns] = object_surfaces(object);
+    if (ns == 0) return {0, 0};
+    const SurfaceInfo& a = surfaces_[s0];
+    const SurfaceInfo& b = surfaces_[s0 + ns - 1];
+    return {a.first, b.first + b.count - a.first};
+  }
+
+  std::size_t surface_of(std::size_t row) const { return entry_surface_[row]; }
+  std::size_t object_of(std::size_t row) const { return surfaces_[entry_surface_[row]].object; }
+  Eigen::Vector3f point(std::size_t row) const { return points_.col(Eigen::Index(row)); }
+  Eigen::Vector3f normal(std::size_t row) const { return normals_.col(Eigen::Index(row)); }
+  const float* descriptor(std::size_t row) const { return descriptors_.row(Eigen::Index(row)).data(); }
+
+  const Eigen::Matrix3Xf& points() const { return points_; }
+  const Eigen::Matrix3Xf& normals() const { return normals_; }
+  const DescriptorMatrix& descriptors() const { return descriptors_; }
+  /// The one index over every descriptor; row ids are database rows.
+  const Index& index() const { return index_; }
+
+ private:
+  friend class FeatureDatabaseBuilder;
+  std::vector<std::string> object_names_;
+  std::vector<SurfaceInfo> surfaces_;
+  std::vector<std::pair<std::size_t, std::size_t>> object_surfaces_;
+  std::vector<std::uint32_t> entry_surface_;
+  Eigen::Matrix3Xf points_, normals_;
+  DescriptorMatrix descriptors_;
+  bool has_normals_ = false;
+  Index index_;
+};
+
+/// Collects objects and their surfaces, checks them, and builds a FeatureDatabase.
+class FeatureDatabaseBuilder {
+ public:
+  /// Adds an object and returns its id.
+  /// @throws c2f::invalid_argument when the name is empty or already used
+  std::size_t add_object(const std::string& name) {
+    detail::require(!name.empty(), "FeatureDatabaseBuilder::add_object: name is empty");
+    for (const auto& o : objects_)
+      detail::require(o.name != name, "FeatureDatabaseBuilder::add_object: object '", name, "' was already added");
+    objects_.push_back({name, {}});
+    return objects_.size() - 1;
+  }
+
+  /// Adds one surface (view) of an object: keypoints (with normals when the cloud type has them)
+  /// and one descriptor per keypoint. Returns the surface's view number within the object.
+  /// @param object      id from add_object
+  /// @param keypoints   N keypoints [m] in the object frame (any cloud type with cloud_traits)
+  /// @param descriptors N descriptors (any type with feature_traits), all of one dimension
+  /// @throws c2f::invalid_argument on an unknown object, N == 0, N mismatch, a dimension that differs
+  ///         from earlier surfaces, NaN/inf values, zero normals, or normals on some surfaces only
+  template <class Cloud, class Features>
+  std::size_t add_surface(std::size_t object, const Cloud& keypoints, const Features& descriptors) {
+    static_assert(traits::is_cloud_v<Cloud>, "c2f: keypoints need c2f::traits::cloud_traits");
+    static_assert(traits::is_features_v<Features>, "c2f: descriptors need c2f::traits::feature_traits");
+    const char* fn = "FeatureDatabaseBuilder::add_surface: ";
+    detail::require(object < objects_.size(), fn, "unknown object id ", object);
+    const std::size_t n = traits::size(keypoints);
+    const std::size_t nd = traits::num_features(descriptors);
+    const std::size_t d = traits::feature_dim(descriptors);
+    detail::require(n > 0, fn, "surface of '", objects_[object].name, "' has no keypoints");
+    detail::require(n == nd, fn, "keypoints has ", n, " points but descriptors has ", nd, " rows");
+    detail::require(d > 0, fn, "descriptors have dimension 0");
+    detail::require(dim_ == 0 || d == dim_, fn, "descriptors have dimension ", d, " but earlier surfaces have ", dim_);
+    constexpr bool with_normals = traits::has_normals_v<Cloud>;
+    detail::require(num_surfaces_ == 0 || with_normals == has_normals_, fn,
+                    "every surface must come with normals, or none");
+    Surface s;
+    s.points.resize(3, Eigen::Index(n));
+    s.normals.setZero(3, Eigen::Index(n));
+    s.descriptors = copy_descriptors(descriptors, "FeatureDatabaseBuilder::add_surface");
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f p = traits::point(keypoints, i);
+      detail::require(p.allFinite(), fn, "keypoint ", i, " is NaN or infinite");
+      s.points.col(Eigen::Index(i)) = p;
+      if constexpr (with_normals) {
+        const Eigen::Vector3f nrm = traits::normal(keypoints, i);
+        const float len = nrm.norm();
+        detail::require(std::isfinite(len) && len > 1e-6f, fn, "normal ", i, " is zero, NaN or infinite");
+        s.normals.col(Eigen::Index(i)) = nrm / len;
+      }
+    }
+    dim_ = d;
+    has_normals_ = with_normals;
+    ++num_surfaces_;
+    objects_[object].surfaces.push_back(std::move(s));
+    return objects_[object].surfaces.size() - 1;
+  }
+
+  std::size_t num_objects() const { return objects_.size(); }
+  std::size_t num_surfaces() const { return num_surfaces_; }
+
+  /// Builds the database; `make_index(DescriptorView all_rows)` returns the index (it may keep the
+  /// view: the database keeps the rows alive and in place). The builder is left empty.
+  /// @throws c2f::invalid_argument when there is no surface
+  template <class MakeIndex>
+  auto build(MakeIndex&& make_index) {
+    using Index = std::decay_t<decltype(make_index(std::declval<DescriptorView>()))>;
+    detail::require(num_surfaces_ > 0, "FeatureDatabaseBuilder::build: no surface was added");
+    FeatureDatabase<Index> db;
+    std::size_t rows = 0;
+    for (const auto& o : objects_)
+      for (const auto& s : o.surfaces) rows += std::size_t(s.points.cols());
+    db.points_.resize(3, Eigen::Index(rows));
+    db.normals_.resize(3, Eigen::Index(rows));
+    db.descriptors_.resize(Eigen::Index(rows), Eigen::Index(dim_));
+    db.entry_surface_.resize(rows);
+    db.has_normals_ = has_normals_;
+    std::size_t r = 0;
+    for (std::size_t o = 0; o < objects_.size(); ++o) {
+      db.object_names_.push_back(objects_[o].name);
+      db.object_surfaces_.emplace_back(db.surfaces_.size(), objects_[o].surfaces.size());
+      for (std::size_t v = 0; v < objects_[o].surfaces.size(); ++v) {
+        const Surface& s = objects_[o].surfaces[v];
+        const auto n = s.points.cols();
+        db.points_.middleCols(Eigen::Index(r), n) = s.points;
+        db.normals_.middleCols(Eigen::Index(r), n) = s.normals;
+        db.descriptors_.middleRows(Eigen::Index(r), n) = s.descriptors;
+        std::fill_n(db.entry_surface_.begin() + std::ptrdiff_t(r), n, std::uint32_t(db.surfaces_.size()));
+        db.surfaces_.push_back({o, v, r, std::size_t(n)});
+        r += std::size_t(n);
+      }
+    }
+    *this = FeatureDatabaseBuilder{};
+    db.index_ = make_index(make_view(db.descriptors_));
+    return db;
+  }
+
+  /// Builds the database with `Index(view, params)`.
+  template <class Index>
+  FeatureDatabase<Index> build(const typename Index::Params& params) {
+    return build([&](DescriptorView v) { return Index(v, params); });
+  }
+
+  /// Builds the database with `Index(view)`.
+  template <class Index>
+  FeatureDatabase<Index> build() {
+    return build([](DescriptorView v) { return Index(v); });
+  }
+
+ private:
+  struct Surface {
+    Eigen::Matrix3Xf points, normals;
+    DescriptorMatrix descriptors;
+  };
+  struct Object {
+    std::string name;
+    std::vector<Surface> surfaces;
+  };
+  std::vector<Object> objects_;
+  std::size_t dim_ = 0, num_surfaces_ = 0;
+  bool has_normals_ = false;
+};
+
+}  // namespace c2f

@@ -1,0 +1,69 @@
+#pragma once
+/// @file
+/// Exact KD-tree index (nanoflann). Right for 3-D points (ICP, neighbourhoods); poor for 128-352-D
+/// descriptors, where every query visits most leaves: use BruteForceIndex or a graph index there.
+
+#include <memory>
+#include <nanoflann.hpp>
+
+#include "c2f/core/error.hpp"
+#include "c2f/core/types.hpp"
+#include "c2f/search/index_traits.hpp"
+
+namespace c2f {
+
+/// Parameters of KdTreeIndex.
+struct KdTreeParams {
+  std::size_t leaf_max_size = 10;  ///< rows per leaf
+};
+
+/// Exact k-NN through a nanoflann KD tree over a view of N x D rows (the data must outlive it).
+class KdTreeIndex {
+ public:
+  using Params = KdTreeParams;
+
+  KdTreeIndex() = default;
+
+  /// @throws c2f::invalid_argument when a value is NaN or infinite, or D == 0 with N > 0
+  explicit KdTreeIndex(DescriptorView data, const Params& params = {}) : impl_(std::make_unique<Impl>(data)) {
+    detail::require(data.rows() == 0 || data.cols() > 0, "KdTreeIndex: data has zero columns");
+    for (Eigen::Index i = 0; i < data.rows(); ++i)
+      detail::require(detail::all_finite(data.row(i).data(), std::size_t(data.cols())), "KdTreeIndex: data row ", i,
+                      " has a NaN or infinite value");
+    if (data.rows() == 0) return;
+    impl_->tree = std::make_unique<Tree>(int(data.cols()), impl_->adaptor,
+                                         nanoflann::KDTreeSingleIndexAdaptorParams(params.leaf_max_size));
+  }
+
+  std::size_t size() const { return impl_ ? impl_->adaptor.rows : 0; }
+  std::size_t dim() const { return impl_ ? impl_->adaptor.cols : 0; }
+
+  /// Exact k nearest rows, ascending squared L2. Thread-safe.
+  std::size_t knn_search(const float* query, std::size_t k, std::size_t* out_indices, float* out_sq_dists) const {
+    detail::require(k > 0, "KdTreeIndex::knn_search: k must be > 0");
+    if (!impl_ || !impl_->tree) return 0;
+    return impl_->tree->knnSearch(query, k, out_indices, out_sq_dists);
+  }
+
+ private:
+  struct Adaptor {
+    const float* data;
+    std::size_t rows, cols;
+    std::size_t kdtree_get_point_count() const { return rows; }
+    float kdtree_get_pt(std::size_t i, std::size_t d) const { return data[i * cols + d]; }
+    template <class BBox>
+    bool kdtree_get_bbox(BBox&) const {
+      return false;
+    }
+  };
+  using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Adaptor, float, std::size_t>,
+                                                   Adaptor, -1, std::size_t>;
+  struct Impl {  // heap-held so that the tree's reference to the adaptor survives moves
+    explicit Impl(DescriptorView d) : adaptor{d.data(), std::size_t(d.rows()), std::size_t(d.cols())} {}
+    Adaptor adaptor;
+    std::unique_ptr<Tree> tree;
+  };
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace c2f

@@ -1,0 +1,25 @@
+find_package(Catch2 2.13 REQUIRED)
+include(Catch)
+
+# One test binary for the core (few binaries: link and discovery time), adapters appended when found.
+add_executable(c2f_tests main.cpp core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
+                         recognition/test_voting.cpp)
+target_include_directories(c2f_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+target_link_libraries(c2f_tests PRIVATE c2f::c2f Catch2::Catch2 c2f_project_options)
+if(TARGET c2f::hnswlib)
+  target_sources(c2f_tests PRIVATE adapters/test_hnswlib.cpp)
+  target_link_libraries(c2f_tests PRIVATE c2f::hnswlib)
+endif()
+if(TARGET c2f::faiss)
+  target_sources(c2f_tests PRIVATE adapters/test_faiss.cpp)
+  target_link_libraries(c2f_tests PRIVATE c2f::faiss)
+endif()
+catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
+
+if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES)
+  # Installs this build into a scratch prefix and builds examples/consumer against it with find_package(c2f).
+  add_test(NAME c2f/consumer_find_package
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}/examples/consumer
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.cmake)
+  set_tests_properties(c2f/consumer_find_package PROPERTIES TIMEOUT 600)
+endif()

@@ -1,0 +1,55 @@
+#pragma once
+// Helpers shared by the tests: random data and a naive reference k-NN written independently of
+// the library's indices.
+#include <Eigen/Core>
+#include <algorithm>
+#include <cstdint>
+#include <random>
+#include <utility>
+#include <vector>
+
+#include "c2f/core/types.hpp"
+
+namespace c2f::test {
+
+inline DescriptorMatrix random_rows(std::size_t n, std::size_t d, std::uint64_t seed) {
+  std::mt19937 rng{std::uint32_t(seed)};
+  std::uniform_real_distribution<float> u(0.f, 1.f);
+  DescriptorMatrix m{Eigen::Index(n), Eigen::Index(d)};
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = u(rng);
+  return m;
+}
+
+/// Rows drawn around `clusters` centres with spread `sigma`.
+inline DescriptorMatrix clustered_rows(std::size_t n, std::size_t d, std::size_t clusters, float sigma,
+                                       std::uint64_t seed) {
+  std::mt19937 rng{std::uint32_t(seed)};
+  std::normal_distribution<float> g(0.f, 1.f);
+  const DescriptorMatrix centres = random_rows(clusters, d, seed + 99);
+  std::uniform_int_distribution<std::size_t> pick(0, clusters - 1);
+  DescriptorMatrix m{Eigen::Index(n), Eigen::Index(d)};
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    const auto c = Eigen::Index(pick(rng));
+    for (Eigen::Index j = 0; j < m.cols(); ++j) m(i, j) = centres(c, j) + sigma * g(rng);
+  }
+  return m;
+}
+
+/// Naive k-NN: every distance in double, sorted by (distance, index).
+inline std::vector<std::pair<double, std::size_t>> naive_knn(const DescriptorMatrix& data, const float* q,
+                                                             std::size_t k) {
+  std::vector<std::pair<double, std::size_t>> all;
+  for (Eigen::Index i = 0; i < data.rows(); ++i) {
+    double s = 0;
+    for (Eigen::Index j = 0; j < data.cols(); ++j) {
+      const double diff = double(data(i, j)) - double(q[j]);
+      s += diff * diff;
+    }
+    all.emplace_back(s, std::size_t(i));
+  }
+  std::sort(all.begin(), all.end());
+  all.resize(std::min(k, all.size()));
+  return all;
+}
+
+}  // namespace c2f::test
