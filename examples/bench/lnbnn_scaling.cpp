@@ -36,8 +36,9 @@ struct QuerySet {
 struct Options {
   std::vector<std::size_t> ms{1, 10, 35, 100, 200};
   std::vector<std::string> indices{"hnsw", "brute_force", "kdtree"};
-  std::size_t query_sets = 10, kd_query_sets = 2, threads = 2, build_threads = 2, queries = 300;
+  std::size_t query_sets = 10, kd_query_sets = 1, threads = 2, build_threads = 2, queries = 300;
   std::size_t ef_search = 64;
+  bool huge_pages = true;
   std::uint64_t seed = 1;
 };
 
@@ -112,6 +113,7 @@ int main(int argc, char** argv) {
   app.add_option("--build-threads", opt.build_threads, "HNSW build threads");
   app.add_option("--ef-search", opt.ef_search, "HNSW ef at query time");
   app.add_option("--seed", opt.seed, "data seed");
+  app.add_option("--huge-pages", opt.huge_pages, "HNSW: transparent huge pages for the graph (Linux)");
   CLI11_PARSE(app, argc, argv);
   opt.ms.clear();
   for (const auto& s : split(ms)) opt.ms.push_back(std::stoul(s));
@@ -137,7 +139,8 @@ int main(int argc, char** argv) {
       c2f::FeatureDatabaseBuilder b;
       c2f::examples::add_to_builder(world, b, m);
       const auto db = b.build<c2f::BruteForceIndex>();
-      for (const auto& s : sets) exact.push_back(c2f::traits::knn_search_batch(db.index(), c2f::make_view(s.descriptors), 1, opt.threads));
+      for (const auto& s : sets)
+        exact.push_back(c2f::traits::knn_search_batch(db.index(), c2f::make_view(s.descriptors), 1, opt.threads));
     }
     for (const auto& name : opt.indices) {
       if (name == "brute_force") {
@@ -151,6 +154,7 @@ int main(int argc, char** argv) {
         c2f::HnswParams p;
         p.build_threads = opt.build_threads;
         p.ef_search = opt.ef_search;
+        p.huge_pages = opt.huge_pages;
         run_index<c2f::HnswIndex>(name, p, opt, world, m, sets, exact.data());
 #else
         std::printf("# hnsw: not built (libhnswlib-dev not found)\n");

@@ -26,18 +26,19 @@ struct SyntheticFeatureParams {
   std::size_t dim = 352;                    ///< descriptor length (SHOT: 352)
   std::size_t vocabulary = 256;             ///< local-shape clusters shared by all objects
   float object_spread = 0.35f;              ///< distance of a keypoint's descriptor from its cluster centre
-  float view_noise = 0.25f;                 ///< distance of a training descriptor from its keypoint's (SHOT-like: true matches at sq. distance ~0.1-0.2)
+  float view_noise = 0.25f;  ///< distance of a training descriptor from its keypoint's (SHOT-like: true matches at sq.
+                             ///< distance ~0.1-0.2)
   std::uint64_t seed = 1;
 };
 
 /// One object: keypoints on a cylinder (radius 5 cm), their descriptors, and its training views.
 struct SyntheticObject {
   std::string name;
-  Eigen::Matrix3Xf points, normals;   ///< keypoints and outward normals [m], object frame
-  std::vector<double> angle;          ///< azimuth of each keypoint [rad]
-  std::vector<std::size_t> word;      ///< vocabulary word of each keypoint
-  DescriptorMatrix prototypes;        ///< noise-free descriptor of each keypoint
-  std::vector<std::vector<std::size_t>> views;  ///< keypoints seen by each training view
+  Eigen::Matrix3Xf points, normals;                ///< keypoints and outward normals [m], object frame
+  std::vector<double> angle;                       ///< azimuth of each keypoint [rad]
+  std::vector<std::size_t> word;                   ///< vocabulary word of each keypoint
+  DescriptorMatrix prototypes;                     ///< noise-free descriptor of each keypoint
+  std::vector<std::vector<std::size_t>> views;     ///< keypoints seen by each training view
   std::vector<DescriptorMatrix> view_descriptors;  ///< noisy descriptors of each view's keypoints
 };
 

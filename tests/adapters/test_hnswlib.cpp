@@ -1,10 +1,10 @@
 #include <catch2/catch.hpp>
 
+#include "../examples/common/synthetic_features.hpp"
 #include "c2f/hnswlib/hnsw_index.hpp"
+#include "c2f/recognition/voting.hpp"
 #include "c2f/search/brute_force_index.hpp"
 #include "c2f/search/lnbnn.hpp"
-#include "c2f/recognition/voting.hpp"
-#include "../examples/common/synthetic_features.hpp"
 #include "test_helpers.hpp"
 
 TEST_CASE("HNSW reaches high recall against the exact index", "[adapters][hnswlib]") {

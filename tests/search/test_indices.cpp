@@ -69,9 +69,11 @@ TEMPLATE_TEST_CASE("exact indices equal the naive reference", "[search][conforma
     // The row at each rank is one whose true distance is the reference distance at that rank
     // (float rounding may swap near-ties, never bring in a farther row).
     for (std::size_t j = 0; j < k; ++j) {
-      const double d_idx = c2f::test::naive_knn(data.middleRows(Eigen::Index(idx[j]), 1), queries.row(q).data(), 1)[0].first;
+      const double d_idx =
+          c2f::test::naive_knn(data.middleRows(Eigen::Index(idx[j]), 1), queries.row(q).data(), 1)[0].first;
       const std::size_t bj = batch.indices_of(std::size_t(q))[j];
-      const double d_batch = c2f::test::naive_knn(data.middleRows(Eigen::Index(bj), 1), queries.row(q).data(), 1)[0].first;
+      const double d_batch =
+          c2f::test::naive_knn(data.middleRows(Eigen::Index(bj), 1), queries.row(q).data(), 1)[0].first;
       CHECK(d_idx == Approx(ref[j].first).epsilon(1e-5).margin(1e-6));
       CHECK(d_batch == Approx(ref[j].first).epsilon(1e-5).margin(1e-6));
     }

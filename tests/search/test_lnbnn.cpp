@@ -76,8 +76,8 @@ std::vector<std::pair<double, std::size_t>> reference_lnbnn(const c2f::Descripto
 
 }  // namespace
 
-TEMPLATE_TEST_CASE("LNBNN equals the reference Algorithm 1", "[search][lnbnn]", c2f::BruteForceIndex,
-                   c2f::KdTreeIndex, MemberScanIndex) {
+TEMPLATE_TEST_CASE("LNBNN equals the reference Algorithm 1", "[search][lnbnn]", c2f::BruteForceIndex, c2f::KdTreeIndex,
+                   MemberScanIndex) {
   const bool clustered = GENERATE(false, true);
   const std::size_t d = 64, objects = 6, surfaces = 5, per = 40;
   const std::size_t n = objects * surfaces * per;
@@ -117,7 +117,8 @@ TEST_CASE("LNBNN ranks the true object first on noisy copies of its training set
   std::size_t lnbnn_right = 0, nbnn_right = 0, trials = 0;
   for (std::size_t o = 0; o < 12; ++o) {
     for (int view = 0; view < 2; ++view, ++trials) {
-      const auto q = world.query(o, 0.3 + 2.1 * view + 0.5 * double(o), 150, 0.12f, 0.2f, 100 + o * 2 + std::size_t(view));
+      const auto q =
+          world.query(o, 0.3 + 2.1 * view + 0.5 * double(o), 150, 0.12f, 0.2f, 100 + o * 2 + std::size_t(view));
       const auto cand = c2f::vote(c2f::lnbnn(db, q));
       REQUIRE_FALSE(cand.empty());
       lnbnn_right += cand.front().object == o;
@@ -139,8 +140,10 @@ TEST_CASE("NBNN agrees with Eq. 5", "[search][nbnn]") {
   REQUIRE(got.size() == objects);
   std::vector<double> expect(objects, 0.0);
   for (std::size_t o = 0; o < objects; ++o) {
-    const c2f::DescriptorMatrix obj_rows = rows.middleRows(Eigen::Index(o * surfaces * per), Eigen::Index(surfaces * per));
-    for (Eigen::Index q = 0; q < queries.rows(); ++q) expect[o] += c2f::test::naive_knn(obj_rows, queries.row(q).data(), 1)[0].first;
+    const c2f::DescriptorMatrix obj_rows =
+        rows.middleRows(Eigen::Index(o * surfaces * per), Eigen::Index(surfaces * per));
+    for (Eigen::Index q = 0; q < queries.rows(); ++q)
+      expect[o] += c2f::test::naive_knn(obj_rows, queries.row(q).data(), 1)[0].first;
   }
   for (std::size_t i = 0; i < objects; ++i) {
     CHECK(got[i].sum_sq_dist == Approx(expect[got[i].object]).epsilon(1e-4));
@@ -175,8 +178,10 @@ TEST_CASE("the feature database and LNBNN refuse bad input", "[search][errors]")
   Eigen::Matrix3Xf pts = Eigen::Matrix3Xf::Random(3, 10);
   c2f::DescriptorMatrix desc = c2f::test::random_rows(10, 16, 1);
   CHECK_THROWS_WITH(b.add_surface(7, pts, desc), Catch::Contains("unknown object"));
-  CHECK_THROWS_WITH(b.add_surface(o, Eigen::Matrix3Xf(3, 0), c2f::DescriptorMatrix(0, 16)), Catch::Contains("no keypoints"));
-  CHECK_THROWS_WITH(b.add_surface(o, pts, c2f::test::random_rows(9, 16, 1)), Catch::Contains("10 points") && Catch::Contains("9 rows"));
+  CHECK_THROWS_WITH(b.add_surface(o, Eigen::Matrix3Xf(3, 0), c2f::DescriptorMatrix(0, 16)),
+                    Catch::Contains("no keypoints"));
+  CHECK_THROWS_WITH(b.add_surface(o, pts, c2f::test::random_rows(9, 16, 1)),
+                    Catch::Contains("10 points") && Catch::Contains("9 rows"));
   c2f::DescriptorMatrix bad = desc;
   bad(4, 2) = std::numeric_limits<float>::quiet_NaN();
   CHECK_THROWS_WITH(b.add_surface(o, pts, bad), Catch::Contains("descriptor 4"));

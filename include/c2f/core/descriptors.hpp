@@ -19,8 +19,8 @@ template <class Features>
 DescriptorMatrix copy_descriptors(const Features& features, const char* where, std::size_t expect_dim = 0) {
   static_assert(traits::is_features_v<Features>, "c2f: descriptors need c2f::traits::feature_traits");
   const std::size_t n = traits::num_features(features), d = traits::feature_dim(features);
-  detail::require(n == 0 || expect_dim == 0 || d == expect_dim, where, ": descriptors have dimension ", d,
-                  " but ", expect_dim, " is expected");
+  detail::require(n == 0 || expect_dim == 0 || d == expect_dim, where, ": descriptors have dimension ", d, " but ",
+                  expect_dim, " is expected");
   DescriptorMatrix m(Eigen::Index(n), Eigen::Index(n == 0 && expect_dim ? expect_dim : d));
   for (std::size_t i = 0; i < n; ++i) {
     const float* row = traits::feature_row(features, i);

@@ -40,8 +40,7 @@ template <class C, class = void>
 struct is_cloud : std::false_type {};
 template <class C>
 struct is_cloud<C, std::void_t<decltype(cloud_traits<C>::size(std::declval<const C&>())),
-                               decltype(cloud_traits<C>::point(std::declval<const C&>(), 0))>>
-    : std::true_type {};
+                               decltype(cloud_traits<C>::point(std::declval<const C&>(), 0))>> : std::true_type {};
 /// True when C has a usable cloud_traits specialisation.
 template <class C>
 inline constexpr bool is_cloud_v = is_cloud<C>::value;
@@ -49,8 +48,7 @@ inline constexpr bool is_cloud_v = is_cloud<C>::value;
 template <class C, class = void>
 struct has_normals : std::false_type {};
 template <class C>
-struct has_normals<C, std::void_t<decltype(cloud_traits<C>::normal(std::declval<const C&>(), 0))>>
-    : std::true_type {};
+struct has_normals<C, std::void_t<decltype(cloud_traits<C>::normal(std::declval<const C&>(), 0))>> : std::true_type {};
 /// True when cloud_traits<C> provides normal(c, i).
 template <class C>
 inline constexpr bool has_normals_v = has_normals<C>::value;
@@ -60,8 +58,7 @@ struct is_features : std::false_type {};
 template <class F>
 struct is_features<F, std::void_t<decltype(feature_traits<F>::size(std::declval<const F&>())),
                                   decltype(feature_traits<F>::dim(std::declval<const F&>())),
-                                  decltype(feature_traits<F>::row(std::declval<const F&>(), 0))>>
-    : std::true_type {};
+                                  decltype(feature_traits<F>::row(std::declval<const F&>(), 0))>> : std::true_type {};
 /// True when F has a usable feature_traits specialisation.
 template <class F>
 inline constexpr bool is_features_v = is_features<F>::value;

@@ -29,11 +29,11 @@ struct VotingParams {
 
 /// A candidate object of one segment.
 struct ObjectCandidate {
-  std::size_t object = 0;              ///< object id
-  std::size_t votes = 0;               ///< candidate surfaces of this object among the top t
-  double score = 0.0;                  ///< summed LNBNN score of those surfaces (<= 0, lower is better)
-  double vote_share = 0.0;             ///< votes / all votes of the segment, in [0, 1]
-  std::vector<std::size_t> surfaces;   ///< its candidate surfaces, best first
+  std::size_t object = 0;             ///< object id
+  std::size_t votes = 0;              ///< candidate surfaces of this object among the top t
+  double score = 0.0;                 ///< summed LNBNN score of those surfaces (<= 0, lower is better)
+  double vote_share = 0.0;            ///< votes / all votes of the segment, in [0, 1]
+  std::vector<std::size_t> surfaces;  ///< its candidate surfaces, best first
 };
 
 /// Ranks the objects of a segment's LNBNN candidates, best first (ties by object id).
@@ -44,7 +44,8 @@ struct ObjectCandidate {
                   "vote: min_vote_share must be in [0, 1], got ", params.min_vote_share);
   std::vector<ObjectCandidate> objects;
   for (const SurfaceCandidate& c : lnbnn.candidates) {  // candidates are best first
-    auto it = std::find_if(objects.begin(), objects.end(), [&](const ObjectCandidate& o) { return o.object == c.object; });
+    auto it =
+        std::find_if(objects.begin(), objects.end(), [&](const ObjectCandidate& o) { return o.object == c.object; });
     if (it == objects.end()) it = objects.insert(objects.end(), ObjectCandidate{c.object, 0, 0.0, 0.0, {}});
     ++it->votes;
     it->score += c.score;

@@ -13,8 +13,8 @@
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
-#include "c2f/search/index_traits.hpp"
 #include "c2f/search/detail/topk.hpp"
+#include "c2f/search/index_traits.hpp"
 
 namespace c2f {
 

@@ -32,11 +32,11 @@ namespace c2f {
 /// k nearest neighbours of many queries, row q at [q*k, q*k + found[q]); the rest of each row is
 /// padded with invalid_index and +inf.
 struct KnnResults {
-  std::size_t k = 0;                  ///< neighbours requested per query
-  std::size_t num_queries = 0;        ///< number of queries
-  std::vector<std::size_t> indices;   ///< num_queries * k row indices into the index
-  std::vector<float> sq_dists;        ///< num_queries * k squared L2 distances, ascending per query
-  std::vector<std::size_t> found;     ///< neighbours found per query (<= k)
+  std::size_t k = 0;                 ///< neighbours requested per query
+  std::size_t num_queries = 0;       ///< number of queries
+  std::vector<std::size_t> indices;  ///< num_queries * k row indices into the index
+  std::vector<float> sq_dists;       ///< num_queries * k squared L2 distances, ascending per query
+  std::vector<std::size_t> found;    ///< neighbours found per query (<= k)
 
   const std::size_t* indices_of(std::size_t q) const { return indices.data() + q * k; }
   const float* sq_dists_of(std::size_t q) const { return sq_dists.data() + q * k; }
@@ -48,19 +48,18 @@ namespace detail {
 template <class I, class = void>
 struct has_member_knn : std::false_type {};
 template <class I>
-struct has_member_knn<I, std::void_t<decltype(std::declval<const I&>().knn_search(
-                                         std::declval<const float*>(), std::size_t{},
-                                         std::declval<std::size_t*>(), std::declval<float*>())),
-                                     decltype(std::declval<const I&>().size()),
-                                     decltype(std::declval<const I&>().dim())>> : std::true_type {};
+struct has_member_knn<
+    I, std::void_t<decltype(std::declval<const I&>().knn_search(std::declval<const float*>(), std::size_t{},
+                                                                std::declval<std::size_t*>(), std::declval<float*>())),
+                   decltype(std::declval<const I&>().size()), decltype(std::declval<const I&>().dim())>>
+    : std::true_type {};
 
 template <class I, class = void>
 struct has_member_batch : std::false_type {};
 template <class I>
 struct has_member_batch<I, std::void_t<decltype(std::declval<const I&>().knn_search_batch(
-                                           std::declval<DescriptorView>(), std::size_t{},
-                                           std::declval<std::size_t*>(), std::declval<float*>(),
-                                           std::declval<std::size_t*>(), std::size_t{}))>>
+                               std::declval<DescriptorView>(), std::size_t{}, std::declval<std::size_t*>(),
+                               std::declval<float*>(), std::declval<std::size_t*>(), std::size_t{}))>>
     : std::true_type {};
 }  // namespace detail
 
@@ -83,10 +82,9 @@ struct is_index : std::false_type {};
 template <class I>
 struct is_index<I, std::void_t<decltype(index_traits<I>::size(std::declval<const I&>())),
                                decltype(index_traits<I>::dim(std::declval<const I&>())),
-                               decltype(index_traits<I>::knn_search(std::declval<const I&>(),
-                                                                    std::declval<const float*>(), std::size_t{},
-                                                                    std::declval<std::size_t*>(),
-                                                                    std::declval<float*>()))>> : std::true_type {};
+                               decltype(index_traits<I>::knn_search(
+                                   std::declval<const I&>(), std::declval<const float*>(), std::size_t{},
+                                   std::declval<std::size_t*>(), std::declval<float*>()))>> : std::true_type {};
 /// True when I satisfies the index concept.
 template <class I>
 inline constexpr bool is_index_v = is_index<I>::value;
@@ -94,15 +92,15 @@ inline constexpr bool is_index_v = is_index<I>::value;
 template <class I, class = void>
 struct traits_have_batch : std::false_type {};
 template <class I>
-struct traits_have_batch<I, std::void_t<decltype(index_traits<I>::knn_search_batch(
-                                std::declval<const I&>(), std::declval<DescriptorView>(), std::size_t{},
-                                std::declval<std::size_t*>(), std::declval<float*>(),
-                                std::declval<std::size_t*>(), std::size_t{}))>> : std::true_type {};
+struct traits_have_batch<
+    I, std::void_t<decltype(index_traits<I>::knn_search_batch(
+           std::declval<const I&>(), std::declval<DescriptorView>(), std::size_t{}, std::declval<std::size_t*>(),
+           std::declval<float*>(), std::declval<std::size_t*>(), std::size_t{}))>> : std::true_type {};
 
-#define C2F_STATIC_ASSERT_INDEX(I)                                                                         \
-  static_assert(::c2f::traits::is_index_v<I>,                                                              \
-                "c2f: this type is not an index: give it size(), dim() and "                               \
-                "knn_search(const float*, size_t k, size_t* out_indices, float* out_sq_dists) const, "     \
+#define C2F_STATIC_ASSERT_INDEX(I)                                                                     \
+  static_assert(::c2f::traits::is_index_v<I>,                                                          \
+                "c2f: this type is not an index: give it size(), dim() and "                           \
+                "knn_search(const float*, size_t k, size_t* out_indices, float* out_sq_dists) const, " \
                 "or specialise c2f::traits::index_traits")
 
 /// Number of rows in the index.

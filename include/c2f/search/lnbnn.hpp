@@ -22,9 +22,9 @@ namespace c2f {
 
 /// Parameters of lnbnn().
 struct LnbnnParams {
-  std::size_t r = 10;            ///< neighbours that score per query descriptor; r+1 are retrieved
-  std::size_t t = 10;            ///< candidate surfaces kept (the top t of the ascending scores)
-  std::size_t num_threads = 0;   ///< threads for the index search (0 = all cores); results never depend on it
+  std::size_t r = 10;           ///< neighbours that score per query descriptor; r+1 are retrieved
+  std::size_t t = 10;           ///< candidate surfaces kept (the top t of the ascending scores)
+  std::size_t num_threads = 0;  ///< threads for the index search (0 = all cores); results never depend on it
 };
 
 /// A candidate surface and its LNBNN score (sum of (sq distance - dist_0), <= 0: lower is better).
@@ -88,8 +88,9 @@ template <class Index, class Features>
   for (std::size_t s = 0; s < score.size(); ++s)
     if (hits[s] > 0) order.push_back(s);
   const std::size_t keep = std::min(params.t, order.size());
-  std::partial_sort(order.begin(), order.begin() + std::ptrdiff_t(keep), order.end(),
-                    [&](std::size_t a, std::size_t b) { return score[a] < score[b] || (score[a] == score[b] && a < b); });
+  std::partial_sort(
+      order.begin(), order.begin() + std::ptrdiff_t(keep), order.end(),
+      [&](std::size_t a, std::size_t b) { return score[a] < score[b] || (score[a] == score[b] && a < b); });
   order.resize(keep);
   for (std::size_t s : order) result.candidates.push_back({s, db.surface(s).object, score[s], hits[s]});
   return result;

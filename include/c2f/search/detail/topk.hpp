@@ -21,7 +21,9 @@ class TopK {
     heap_.reserve(capacity);
   }
   /// Largest kept distance, or +inf while fewer than capacity are kept (a cheap reject test).
-  float worst() const { return heap_.size() < capacity_ ? std::numeric_limits<float>::infinity() : heap_.front().first; }
+  float worst() const {
+    return heap_.size() < capacity_ ? std::numeric_limits<float>::infinity() : heap_.front().first;
+  }
 
   void push(float sq_dist, std::size_t index) {
     const Entry e{sq_dist, index};

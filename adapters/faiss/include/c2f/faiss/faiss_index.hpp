@@ -75,7 +75,8 @@ class FaissIndex {
                    is_ivf ? &ivf : nullptr);
     for (std::size_t q = 0; q < nq; ++q) {
       std::size_t n = 0;
-      for (std::size_t j = 0; j < k && labels[q * k + j] >= 0; ++j, ++n) out_indices[q * k + j] = std::size_t(labels[q * k + j]);
+      for (std::size_t j = 0; j < k && labels[q * k + j] >= 0; ++j, ++n)
+        out_indices[q * k + j] = std::size_t(labels[q * k + j]);
       out_found[q] = n;
     }
   }

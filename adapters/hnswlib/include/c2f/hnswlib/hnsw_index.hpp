@@ -6,7 +6,11 @@
 #include <hnswlib/hnswlib.h>
 
 #include <cstddef>
+#include <cstdint>
 #include <memory>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
@@ -17,13 +21,16 @@ namespace c2f {
 
 /// Parameters of HnswIndex.
 struct HnswParams {
-  std::size_t M = 16;                ///< graph degree (links per node above layer 0; 2M on layer 0)
-  std::size_t ef_construction = 100; ///< candidate list size while building (quality of the graph)
-  std::size_t ef_search = 64;        ///< candidate list size per query (recall vs time), raised to k when smaller
-  std::size_t seed = 100;            ///< seed of the level generator
+  std::size_t M = 16;                 ///< graph degree (links per node above layer 0; 2M on layer 0)
+  std::size_t ef_construction = 100;  ///< candidate list size while building (quality of the graph)
+  std::size_t ef_search = 64;         ///< candidate list size per query (recall vs time), raised to k when smaller
+  std::size_t seed = 100;             ///< seed of the level generator
   /// Build threads. 1 (the default) gives the same graph for the same seed and data; more threads
   /// build faster but the graph, and so the approximate neighbours, depend on thread scheduling.
   std::size_t build_threads = 1;
+  /// Ask Linux for transparent huge pages for the graph's level-0 store (fewer TLB misses on graphs
+  /// of hundreds of MB). Ignored elsewhere.
+  bool huge_pages = true;
 };
 
 /// HNSW graph over a copy of N x D rows (hnswlib stores its own copy; the view need not outlive it).
@@ -48,6 +55,7 @@ class HnswIndex {
     graph_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), rows_, params.M, params.ef_construction,
                                                                params.seed);
     graph_->setEf(params.ef_search);
+    if (params.huge_pages) advise_huge_pages(graph_->data_level0_memory_, rows_ * graph_->size_data_per_element_);
     graph_->addPoint(data.row(0).data(), 0);  // the entry point first, so parallel inserts have one
     detail::parallel_for(rows_ - 1, params.build_threads,
                          [&](std::size_t i) { graph_->addPoint(data.row(Eigen::Index(i + 1)).data(), i + 1); });
@@ -76,6 +84,15 @@ class HnswIndex {
   }
 
  private:
+  static void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t len) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    const auto begin = reinterpret_cast<std::uintptr_t>(p), page = std::uintptr_t(4096);
+    const std::uintptr_t first = (begin + page - 1) & ~(page - 1), end = begin + len;
+    if (end > first)
+      madvise(reinterpret_cast<void*>(first), end - first, MADV_HUGEPAGE);  // a hint: failure is harmless
+#endif
+  }
+
   std::size_t rows_ = 0, cols_ = 0;
   std::unique_ptr<hnswlib::L2Space> space_;
   std::unique_ptr<hnswlib::HierarchicalNSW<float>> graph_;
