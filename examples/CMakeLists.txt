@@ -20,7 +20,7 @@ install(TARGETS c2f_tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # `cmake --workflow --preset demo` builds this target: the main job, on data the tool generates itself.
 add_custom_target(demo COMMAND $<TARGET_FILE:c2f_tool> demo USES_TERMINAL DEPENDS c2f_tool
-                  COMMENT "c2f demo: coarse stage on generated feature models")
+                  COMMENT "c2f demo: the whole pipeline on generated objects and scenes")
 
 if(C2F_BUILD_BENCHMARKS)
   c2f_example(lnbnn_scaling bench/lnbnn_scaling.cpp)
@@ -31,5 +31,5 @@ endif()
 if(C2F_BUILD_TESTS)
   add_test(NAME c2f/example_01_minimal COMMAND 01_minimal)
   add_test(NAME c2f/example_03_custom_index COMMAND 03_custom_index)
-  add_test(NAME c2f/tool_demo_small COMMAND c2f_tool demo --objects 6 --segments 2)
+  add_test(NAME c2f/tool_demo_small COMMAND c2f_tool demo --objects 4 --scenes 2)
 endif()

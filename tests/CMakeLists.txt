@@ -3,7 +3,8 @@ include(Catch)
 
 # One test binary for the core (few binaries: link and discovery time), adapters appended when found.
 add_executable(c2f_tests main.cpp core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
-                         recognition/test_voting.cpp)
+                         recognition/test_voting.cpp recognition/test_fine.cpp registration/test_registration.cpp
+                         verification/test_verification.cpp pipeline/test_recognizer.cpp)
 target_include_directories(c2f_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(c2f_tests PRIVATE c2f::c2f Catch2::Catch2 c2f_project_options)
 if(TARGET c2f::hnswlib)

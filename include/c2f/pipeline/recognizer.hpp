@@ -1,0 +1,388 @@
+#pragma once
+/// @file
+/// The coarse-to-fine pipeline on one scene that is already split into segments with keypoints and
+/// descriptors: coarse (LNBNN over the merged index, voting), fine (descriptor matching, match-number
+/// check, geometric consistency grouping, Umeyama inside RANSAC, ICP), validation (normal-histogram
+/// verifier with inlier ratios, non-maximum suppression, scene consistency). Headers print nothing:
+/// progress goes through an optional callback.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "c2f/core/descriptors.hpp"
+#include "c2f/core/detail/parallel.hpp"
+#include "c2f/core/detail/random.hpp"
+#include "c2f/core/error.hpp"
+#include "c2f/core/pose.hpp"
+#include "c2f/core/traits.hpp"
+#include "c2f/core/types.hpp"
+#include "c2f/recognition/geometric_consistency.hpp"
+#include "c2f/recognition/matching.hpp"
+#include "c2f/recognition/voting.hpp"
+#include "c2f/registration/icp.hpp"
+#include "c2f/registration/ransac.hpp"
+#include "c2f/search/brute_force_index.hpp"
+#include "c2f/search/feature_database.hpp"
+#include "c2f/search/indexed_cloud.hpp"
+#include "c2f/search/kdtree_index.hpp"
+#include "c2f/search/lnbnn.hpp"
+#include "c2f/verification/normal_histogram.hpp"
+#include "c2f/verification/scene_consistency.hpp"
+
+namespace c2f {
+
+/// One scene segment: its dense surface (for ICP and verification) and its sparse model M^s.
+struct SceneSegment {
+  Eigen::Matrix3Xf points;       ///< 3 x N surface points [m], scene (camera) frame
+  Eigen::Matrix3Xf normals;      ///< 3 x N unit normals of those points
+  Eigen::Matrix3Xf keypoints;    ///< 3 x K keypoints [m], scene frame
+  DescriptorMatrix descriptors;  ///< K x D descriptors, row i describes keypoints.col(i)
+};
+
+/// Builds a SceneSegment from any cloud types (the surface cloud must have normals) and features.
+/// @throws c2f::invalid_argument when keypoints and descriptors differ in number or a value is NaN/inf
+template <class SurfaceCloud, class KeypointCloud, class Features>
+SceneSegment make_segment(const SurfaceCloud& surface, const KeypointCloud& keypoints, const Features& descriptors) {
+  static_assert(traits::has_normals_v<SurfaceCloud>, "c2f::make_segment: the surface cloud needs normals");
+  SceneSegment s;
+  const std::size_t n = traits::size(surface), k = traits::size(keypoints);
+  detail::require(k == traits::num_features(descriptors), "make_segment: ", k, " keypoints but ",
+                  traits::num_features(descriptors), " descriptors");
+  s.points.resize(3, Eigen::Index(n));
+  s.normals.resize(3, Eigen::Index(n));
+  for (std::size_t i = 0; i < n; ++i) {
+    s.points.col(Eigen::Index(i)) = traits::point(surface, i);
+    s.normals.col(Eigen::Index(i)) = traits::normal(surface, i);
+  }
+  s.keypoints.resize(3, Eigen::Index(k));
+  for (std::size_t i = 0; i < k; ++i) s.keypoints.col(Eigen::Index(i)) = traits::point(keypoints, i);
+  s.descriptors = copy_descriptors(descriptors, "make_segment");
+  return s;
+}
+
+/// What each stage saw for one detection.
+struct DetectionStats {
+  std::size_t candidate_surfaces = 0;   ///< LNBNN candidate surfaces of this object in the segment
+  double vote_share = 0.0;              ///< the object's share of the segment's votes
+  std::size_t matches = 0;              ///< descriptor correspondences after the threshold
+  std::size_t group_size = 0;           ///< correspondences of the geometric-consistency group
+  std::size_t ransac_iterations = 0;    ///< hypotheses RANSAC drew
+  std::size_t ransac_inliers = 0;       ///< RANSAC inliers among the group
+  bool icp_converged = false;           ///< ICP reported convergence
+  std::size_t icp_iterations = 0;       ///< ICP iterations
+  double icp_rmse = 0.0;                ///< ICP RMS distance [m]
+  double icp_inlier_ratio = 0.0;        ///< segment points paired by ICP
+  double histogram_intersection = 0.0;  ///< S(A, B), Eq. 8
+  double scene_inlier_ratio = 0.0;      ///< segment points explained by the posed model
+  double model_inlier_ratio = 0.0;      ///< visible model points explained by the segment
+};
+
+/// Wall time of each stage for the segment a detection came from [ms].
+struct StageTimings {
+  double coarse_ms = 0.0;        ///< LNBNN + voting
+  double matching_ms = 0.0;      ///< descriptor matching
+  double grouping_ms = 0.0;      ///< geometric consistency
+  double ransac_ms = 0.0;        ///< Umeyama inside RANSAC
+  double icp_ms = 0.0;           ///< ICP
+  double verification_ms = 0.0;  ///< verifier
+};
+
+/// One recognised object instance.
+struct Detection {
+  std::size_t object = 0;                                       ///< object id in the database
+  std::string name;                                             ///< object name
+  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< model frame -> scene (camera) frame
+  double score = 0.0;                 ///< verification score in [0, 1], comparable across objects
+  std::vector<std::size_t> segments;  ///< segments it explains (more than one after a merge)
+  DetectionStats stats;
+  StageTimings timings;
+  IcpAnchors anchors;  ///< the RANSAC inlier keypoint pairs (scene -> model) that anchored ICP
+};
+
+/// A progress event of recognize(); callbacks are called one at a time, possibly from worker threads.
+struct RecognitionEvent {
+  std::size_t segment = 0;       ///< segment index
+  std::size_t num_segments = 0;  ///< segments in the scene
+  const char* stage = "";        ///< "coarse", "fine", "done"
+  std::size_t hypotheses = 0;    ///< hypotheses of this segment so far
+};
+using RecognitionCallback = std::function<void(const RecognitionEvent&)>;
+
+/// Parameters of the whole pipeline, one struct per stage.
+struct RecognizerParams {
+  LnbnnParams lnbnn;                   ///< coarse: candidate surfaces
+  VotingParams voting;                 ///< coarse: candidate objects per segment
+  MatchParams matching;                ///< fine: descriptor threshold, ratio test, match-number check
+  GroupingParams grouping;             ///< fine: geometric consistency
+  RansacParams ransac;                 ///< fine: Umeyama inside RANSAC (its seed is the pipeline's base seed)
+  IcpParams icp;                       ///< fine: refinement of the segment onto the model
+  VerificationParams verification;     ///< validation: normal histograms and inlier ratios
+  NmsParams nms;                       ///< validation: duplicates
+  SceneConsistencyParams consistency;  ///< validation: overlapping hypotheses
+  double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
+  /// RANSAC inliers must be at least this share of the segment's keypoints, in [0, 1]: a chance group of
+  /// a few consistent matches on a look-alike shape is not a detection.
+  double min_keypoint_support = 0.1;
+  /// ICP keeps RANSAC's inlier keypoint pairs as anchors with this share of the total weight (see
+  /// IcpAnchors): they pin the rotation of symmetric shapes that the surface leaves loose; 0 = off.
+  double icp_anchor_weight = 0.1;
+  std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
+};
+
+/// Owns a trained database and the dense model of each object, and recognises objects in segmented
+/// scenes. `recognize` is const and may be called from several threads at once.
+/// @tparam DbIndex    the index of the merged descriptor database (coarse stage)
+/// @tparam PointIndex the 3-D index of model and segment points (ICP, verification)
+/// @tparam MatchIndex the index built over a candidate's descriptors (fine-stage matching)
+template <class DbIndex, class PointIndex = KdTreeIndex, class MatchIndex = BruteForceIndex>
+class Recognizer {
+ public:
+  using Params = RecognizerParams;
+
+  /// @param db     the trained database (moved in)
+  /// @param models dense model of each object, model frame with normals, by object id; empty to use
+  ///               the database keypoints (which then need normals)
+  /// @throws c2f::invalid_argument when models has the wrong size, a model is empty, has NaN or zero normals,
+  ///         or the database has no normals and no models are given
+  explicit Recognizer(FeatureDatabase<DbIndex> db, const std::vector<PointNormalCloud>& models = {},
+                      const Params& params = {})
+      : db_(std::move(db)), params_(params) {
+    const char* fn = "Recognizer: ";
+    detail::require(db_.size() > 0, fn, "the database is empty");
+    detail::require(models.empty() || models.size() == db_.num_objects(), fn, "models has ", models.size(),
+                    " entries but the database has ", db_.num_objects(), " objects");
+    detail::require(!models.empty() || db_.has_normals(), fn,
+                    "no dense models were given and the database keypoints have no normals");
+    detail::require(params.min_score >= 0.0 && params.min_score <= 1.0, fn, "min_score must be in [0, 1]");
+    detail::require(params.min_keypoint_support >= 0.0 && params.min_keypoint_support <= 1.0, fn,
+                    "min_keypoint_support must be in [0, 1]");
+    detail::require(params.icp_anchor_weight >= 0.0, fn, "icp_anchor_weight must be >= 0");
+    for (std::size_t o = 0; o < db_.num_objects(); ++o) {
+      if (!models.empty()) {
+        detail::require(models[o].points.cols() > 0, fn, "the model of '", db_.object_name(o), "' is empty");
+        detail::require(models[o].normals.cols() == models[o].points.cols(), fn, "the model of '", db_.object_name(o),
+                        "' needs one normal per point");
+        models_.emplace_back(models[o].points, models[o].normals);
+      } else {
+        const auto [first, count] = db_.object_rows(o);
+        detail::require(count > 0, fn, "object '", db_.object_name(o), "' has no keypoints");
+        models_.emplace_back(db_.points().middleCols(Eigen::Index(first), Eigen::Index(count)),
+                             db_.normals().middleCols(Eigen::Index(first), Eigen::Index(count)));
+      }
+    }
+  }
+
+  const FeatureDatabase<DbIndex>& database() const { return db_; }
+  const IndexedCloud<PointIndex>& model(std::size_t object) const { return models_.at(object); }
+  const Params& params() const { return params_; }
+
+  /// Recognises the objects of one scene.
+  /// @param segments the scene's segments (any that are empty are skipped)
+  /// @param progress optional callback, called as segments pass the stages
+  /// @return detections by descending score
+  /// @throws c2f::invalid_argument when a segment's sizes disagree, its descriptors have the wrong dimension,
+  ///         or a value is NaN/inf
+  [[nodiscard]] std::vector<Detection> recognize(const std::vector<SceneSegment>& segments,
+                                                 const RecognitionCallback& progress = {}) const {
+    for (std::size_t s = 0; s < segments.size(); ++s) check_segment(segments[s], s);
+    const std::size_t threads = resolve_threads(params_.num_threads);
+    const std::size_t inner = segments.size() > 1 ? 1 : threads;
+    std::vector<std::unique_ptr<IndexedCloud<PointIndex>>> clouds(segments.size());
+    std::vector<std::vector<Detection>> per_segment(segments.size());
+    std::mutex progress_mutex;
+    auto report = [&](std::size_t s, const char* stage, std::size_t hyps) {
+      if (!progress) return;
+      std::lock_guard<std::mutex> lock(progress_mutex);
+      progress(RecognitionEvent{s, segments.size(), stage, hyps});
+    };
+    detail::parallel_for(segments.size(), threads, [&](std::size_t s) {
+      if (segments[s].points.cols() == 0) return;
+      clouds[s] = std::make_unique<IndexedCloud<PointIndex>>(segments[s].points, segments[s].normals);
+      per_segment[s] = recognize_segment(segments[s], *clouds[s], s, inner, report);
+      report(s, "done", per_segment[s].size());
+    });
+    std::vector<Detection> all;
+    for (auto& v : per_segment)
+      for (auto& d : v) all.push_back(std::move(d));
+    all = non_maximum_suppression(std::move(all), params_.nms);
+    auto box_of = [&](std::size_t object) { return models_[object].box(); };
+    auto merge = [&](const Detection& kept, const Detection& weaker) {
+      return merge_detections(kept, weaker, segments, threads);
+    };
+    all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
+    std::vector<Detection> out;
+    for (auto& d : all)
+      if (d.score >= params_.min_score) out.push_back(std::move(d));
+    return out;
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  static double ms_since(Clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  }
+
+  void check_segment(const SceneSegment& s, std::size_t i) const {
+    const char* fn = "Recognizer::recognize: ";
+    detail::require(s.normals.cols() == s.points.cols(), fn, "segment ", i, " has ", s.points.cols(), " points but ",
+                    s.normals.cols(), " normals");
+    detail::require(std::size_t(s.descriptors.rows()) == std::size_t(s.keypoints.cols()), fn, "segment ", i, " has ",
+                    s.keypoints.cols(), " keypoints but ", s.descriptors.rows(), " descriptors");
+    detail::require(s.descriptors.rows() == 0 || std::size_t(s.descriptors.cols()) == db_.dim(), fn, "segment ", i,
+                    " has descriptors of dimension ", s.descriptors.cols(), " but the database has ", db_.dim());
+    detail::require(s.points.allFinite() && s.normals.allFinite() && s.keypoints.allFinite(), fn, "segment ", i,
+                    " has a NaN or infinite point or normal");
+    detail::require(s.descriptors.allFinite(), fn, "segment ", i, " has a NaN or infinite descriptor");
+  }
+
+  template <class Report>
+  std::vector<Detection> recognize_segment(const SceneSegment& seg, const IndexedCloud<PointIndex>& cloud,
+                                           std::size_t s, std::size_t threads, Report& report) const {
+    std::vector<Detection> out;
+    if (seg.descriptors.rows() == 0) return out;
+    StageTimings base;
+    auto t0 = Clock::now();
+    LnbnnParams lp = params_.lnbnn;
+    lp.num_threads = threads;
+    const LnbnnResult coarse = lnbnn(db_, seg.descriptors, lp);
+    const std::vector<ObjectCandidate> candidates = vote(coarse, params_.voting);
+    base.coarse_ms = ms_since(t0);
+    report(s, "coarse", 0);
+
+    MatchParams mp = params_.matching;
+    mp.num_threads = threads;
+    const DescriptorView queries = make_view(seg.descriptors);
+    for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
+      const ObjectCandidate& cand = candidates[ci];
+      StageTimings tm = base;
+      t0 = Clock::now();
+      const std::vector<Correspondence> matches = match_surfaces<MatchIndex>(db_, queries, cand.surfaces, mp);
+      tm.matching_ms = ms_since(t0);
+      if (!passes_match_number(matches, mp)) continue;
+      t0 = Clock::now();
+      const std::vector<CorrespondenceGroup> groups =
+          group_correspondences(matches, seg.keypoints, db_.points(), params_.grouping);
+      tm.grouping_ms = ms_since(t0);
+      for (std::size_t gi = 0; gi < groups.size(); ++gi) {
+        const auto& members = groups[gi].members;
+        Eigen::Matrix3Xf src(3, Eigen::Index(members.size())), dst(3, Eigen::Index(members.size()));
+        for (std::size_t k = 0; k < members.size(); ++k) {
+          src.col(Eigen::Index(k)) = db_.points().col(Eigen::Index(matches[members[k]].model));
+          dst.col(Eigen::Index(k)) = seg.keypoints.col(Eigen::Index(matches[members[k]].query));
+        }
+        t0 = Clock::now();
+        RansacParams rp = params_.ransac;
+        rp.num_threads = threads;
+        rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(s) << 32) ^ (ci << 16) ^ gi).next();
+        const RansacResult rr = ransac(src, dst, rp);
+        tm.ransac_ms = ms_since(t0);
+        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(seg.keypoints.cols()))
+          continue;
+        Detection d;
+        d.object = cand.object;
+        d.name = db_.object_name(cand.object);
+        d.segments = {s};
+        d.stats.candidate_surfaces = cand.surfaces.size();
+        d.stats.vote_share = cand.vote_share;
+        d.stats.matches = matches.size();
+        d.stats.group_size = members.size();
+        d.stats.ransac_iterations = rr.iterations;
+        d.stats.ransac_inliers = rr.num_inliers;
+        d.T_scene_model = rr.T_target_source;
+        IcpAnchors anchors;  // scene keypoint -> model keypoint, as ICP maps the segment onto the model
+        anchors.weight = params_.icp_anchor_weight;
+        anchors.source.resize(3, Eigen::Index(rr.inliers.size()));
+        anchors.target.resize(3, Eigen::Index(rr.inliers.size()));
+        for (std::size_t k = 0; k < rr.inliers.size(); ++k) {
+          anchors.source.col(Eigen::Index(k)) = dst.col(Eigen::Index(rr.inliers[k]));
+          anchors.target.col(Eigen::Index(k)) = src.col(Eigen::Index(rr.inliers[k]));
+        }
+        d.anchors = std::move(anchors);
+        refine_and_verify(d, seg.points, cloud, threads, tm);
+        d.timings = tm;
+        // Groups come largest first: a smaller group that lands on a pose already found is the same
+        // instance with less evidence (its score differs by noise only), so the larger one stands.
+        if (duplicates(d, out)) continue;
+        out.push_back(std::move(d));
+      }
+      report(s, "fine", out.size());
+    }
+    return out;
+  }
+
+  bool duplicates(const Detection& d, const std::vector<Detection>& found) const {
+    for (const Detection& f : found) {
+      if (f.object != d.object) continue;
+      const PoseError e = pose_error(d.T_scene_model, f.T_scene_model);
+      if (e.translation < params_.nms.max_translation && e.rotation < params_.nms.max_rotation) return true;
+    }
+    return false;
+  }
+
+  // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics.
+  template <class SegmentIndex>
+  void refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
+                         std::size_t threads, StageTimings& tm) const {
+    const IndexedCloud<PointIndex>& model = models_[d.object];
+    auto t0 = Clock::now();
+    IcpParams ip = params_.icp;
+    ip.num_threads = threads;
+    if (!model.has_normals()) ip.method = IcpMethod::point_to_point;
+    const bool anchored = params_.icp_anchor_weight > 0.0 && d.anchors.source.cols() > 0;
+    const IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
+    tm.icp_ms = ms_since(t0);
+    d.stats.icp_converged = ir.converged;
+    d.stats.icp_iterations = ir.iterations;
+    d.stats.icp_rmse = ir.rmse;
+    d.stats.icp_inlier_ratio = ir.inlier_ratio;
+    if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
+    t0 = Clock::now();
+    const VerificationResult v = verify_pose(model, cloud, d.T_scene_model, params_.verification);
+    tm.verification_ms = ms_since(t0);
+    d.stats.histogram_intersection = v.histogram_intersection;
+    d.stats.scene_inlier_ratio = v.scene_inlier_ratio;
+    d.stats.model_inlier_ratio = v.model_inlier_ratio;
+    d.score = v.score;
+  }
+
+  // Scene consistency: one instance seen in two segments. The pose is re-estimated on both segments'
+  // points from the stronger pose; the merged result replaces the stronger one when it scores at least as well.
+  Detection merge_detections(const Detection& kept, const Detection& weaker, const std::vector<SceneSegment>& segments,
+                             std::size_t threads) const {
+    std::vector<std::size_t> segs = kept.segments;
+    for (std::size_t s : weaker.segments)
+      if (std::find(segs.begin(), segs.end(), s) == segs.end()) segs.push_back(s);
+    if (segs.size() == kept.segments.size()) return kept;  // same segment: a duplicate, nothing to merge
+    Eigen::Index n = 0;
+    for (std::size_t s : segs) n += segments[s].points.cols();
+    Eigen::Matrix3Xf P(3, n), N(3, n);
+    n = 0;
+    for (std::size_t s : segs) {
+      P.middleCols(n, segments[s].points.cols()) = segments[s].points;
+      N.middleCols(n, segments[s].points.cols()) = segments[s].normals;
+      n += segments[s].points.cols();
+    }
+    const IndexedCloud<PointIndex> cloud(P, N);
+    Detection m = kept;
+    m.segments = segs;
+    StageTimings tm = kept.timings;
+    refine_and_verify(m, P, cloud, threads, tm);
+    m.timings = tm;
+    return m.score >= kept.score ? m : kept;
+  }
+
+  FeatureDatabase<DbIndex> db_;
+  Params params_;
+  std::vector<IndexedCloud<PointIndex>> models_;
+};
+
+}  // namespace c2f

@@ -1,0 +1,198 @@
+#pragma once
+/// @file
+/// RANSAC (Fischler & Bolles 1981) over point correspondences with Umeyama as the minimal solver,
+/// the "Umeyama inside RANSAC" step of the fine stage. Samples of 3 pairs are pre-rejected when
+/// their triangle edges disagree (a rigid motion keeps lengths), as in Buch et al.'s prerejective
+/// RANSAC. Hypotheses are drawn in fixed blocks from per-iteration random streams, so the result
+/// depends on the seed and the input only, never on the thread count.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "c2f/core/detail/parallel.hpp"
+#include "c2f/core/detail/random.hpp"
+#include "c2f/core/error.hpp"
+#include "c2f/registration/umeyama.hpp"
+
+namespace c2f {
+
+/// Parameters of ransac().
+struct RansacParams {
+  std::size_t max_iterations = 10000;  ///< hypotheses drawn at most
+  double confidence = 0.999;           ///< stop once an all-inlier sample was drawn with this probability, in (0, 1)
+  float inlier_threshold = 0.01f;      ///< a pair is an inlier when |T source - target| is below this [m]
+  float edge_similarity = 0.9f;        ///< sampled edge lengths must agree to this ratio, in [0, 1) (0 = no check)
+  std::size_t min_inliers = 3;         ///< fewer inliers than this is no consensus
+  std::size_t refine_iterations = 2;   ///< refits on all inliers (Umeyama) after the search
+  std::uint64_t seed = 42;             ///< random seed; the same seed gives the same pose for any thread count
+  std::size_t num_threads = 0;         ///< threads (0 = all cores)
+};
+
+/// Result of ransac().
+struct RansacResult {
+  Eigen::Matrix4f T_target_source = Eigen::Matrix4f::Identity();  ///< best pose (identity without consensus)
+  bool converged = false;            ///< a pose with at least min_inliers inliers was found
+  std::size_t iterations = 0;        ///< hypotheses drawn
+  std::size_t num_inliers = 0;       ///< inliers of the returned pose
+  double inlier_ratio = 0.0;         ///< num_inliers / pairs
+  double rmse = 0.0;                 ///< RMS residual of the inliers [m]
+  std::vector<std::size_t> inliers;  ///< pair indices of the inliers, ascending
+};
+
+/// Robust rigid transform from pairs (source.col(i), target.col(i)) with outliers among them.
+/// Fewer than 3 pairs, or only degenerate samples, give `converged == false`.
+/// @throws c2f::invalid_argument on different sizes, NaN/inf points, or parameters out of range
+[[nodiscard]] inline RansacResult ransac(const Eigen::Matrix3Xf& source, const Eigen::Matrix3Xf& target,
+                                         const RansacParams& params = {}) {
+  const char* fn = "ransac: ";
+  detail::require(source.cols() == target.cols(), fn, "source has ", source.cols(), " points but target has ",
+                  target.cols());
+  detail::require(source.allFinite() && target.allFinite(), fn, "a point is NaN or infinite");
+  detail::require(params.confidence > 0.0 && params.confidence < 1.0, fn, "confidence must be in (0, 1), got ",
+                  params.confidence);
+  detail::require(params.inlier_threshold > 0.0f, fn, "inlier_threshold must be > 0 [m], got ",
+                  params.inlier_threshold);
+  detail::require(params.edge_similarity >= 0.0f && params.edge_similarity < 1.0f, fn,
+                  "edge_similarity must be in [0, 1), got ", params.edge_similarity);
+  detail::require(params.max_iterations > 0, fn, "max_iterations must be > 0");
+
+  RansacResult result;
+  const std::size_t n = std::size_t(source.cols());
+  if (n < 3) return result;
+  const float thr2 = params.inlier_threshold * params.inlier_threshold;
+  const UmeyamaParams uparams;
+
+  struct Hypothesis {
+    Eigen::Matrix4f T;
+    std::size_t inliers = 0;
+    double sse = std::numeric_limits<double>::infinity();  // truncated squared residuals
+    bool valid = false;
+  };
+  auto score = [&](Hypothesis& h) {
+    const Eigen::Matrix3f R = h.T.topLeftCorner<3, 3>();
+    const Eigen::Vector3f t = h.T.topRightCorner<3, 1>();
+    std::size_t count = 0;
+    double sse = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const float e = (R * source.col(Eigen::Index(i)) + t - target.col(Eigen::Index(i))).squaredNorm();
+      if (e < thr2) {
+        ++count;
+        sse += e;
+      } else {
+        sse += thr2;
+      }
+    }
+    h.inliers = count;
+    h.sse = sse;
+  };
+  auto draw = [&](std::size_t iteration, Hypothesis& h) {
+    detail::SplitMix64 rng(params.seed, iteration);
+    std::size_t s[3];
+    s[0] = rng.below(n);
+    do s[1] = rng.below(n);
+    while (s[1] == s[0]);
+    do s[2] = rng.below(n);
+    while (s[2] == s[0] || s[2] == s[1]);
+    if (params.edge_similarity > 0.0f) {
+      for (int a = 0; a < 3; ++a) {
+        const int b = (a + 1) % 3;
+        const float ls = (source.col(Eigen::Index(s[a])) - source.col(Eigen::Index(s[b]))).norm();
+        const float lt = (target.col(Eigen::Index(s[a])) - target.col(Eigen::Index(s[b]))).norm();
+        const float lo = std::min(ls, lt), hi = std::max(ls, lt);
+        if (!(hi > 0.0f) || lo < params.edge_similarity * hi) return;
+      }
+    }
+    const UmeyamaResult u = detail::umeyama_pairs(
+        3,
+        [&](std::size_t i, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
+          x = source.col(Eigen::Index(s[i])).cast<double>();
+          y = target.col(Eigen::Index(s[i])).cast<double>();
+          w = 1.0;
+        },
+        uparams);
+    if (!u.valid) return;
+    h.T = u.T_target_source;
+    h.valid = true;
+    score(h);
+  };
+  auto better = [](const Hypothesis& a, const Hypothesis& b) {  // strict: earlier iterations win ties
+    if (!a.valid) return false;
+    if (!b.valid) return true;
+    if (a.inliers != b.inliers) return a.inliers > b.inliers;
+    return a.sse < b.sse;
+  };
+
+  constexpr std::size_t block = 256, chunk = 32;
+  std::vector<Hypothesis> hyps(block);
+  Hypothesis best;
+  std::size_t done = 0, needed = params.max_iterations;
+  const double log_fail = std::log(1.0 - params.confidence);
+  while (done < needed) {
+    const std::size_t count = std::min(block, needed - done);
+    for (auto& h : hyps) h = Hypothesis{};
+    detail::parallel_for((count + chunk - 1) / chunk, params.num_threads, [&](std::size_t c) {
+      for (std::size_t j = c * chunk; j < std::min(count, (c + 1) * chunk); ++j) draw(done + j, hyps[j]);
+    });
+    for (std::size_t j = 0; j < count; ++j)
+      if (better(hyps[j], best)) best = hyps[j];
+    done += count;
+    if (best.valid && best.inliers >= 3) {
+      const double w = double(best.inliers) / double(n);
+      const double p_good = w * w * w;
+      if (p_good >= 1.0) {
+        needed = done;
+      } else {
+        const double k = log_fail / std::log(1.0 - p_good);
+        if (std::isfinite(k)) needed = std::min(params.max_iterations, std::max(done, std::size_t(std::ceil(k))));
+      }
+    }
+  }
+  result.iterations = done;
+  if (!best.valid || best.inliers < std::max<std::size_t>(3, params.min_inliers)) return result;
+
+  auto inliers_of = [&](const Eigen::Matrix4f& T) {
+    std::vector<std::size_t> in;
+    const Eigen::Matrix3f R = T.topLeftCorner<3, 3>();
+    const Eigen::Vector3f t = T.topRightCorner<3, 1>();
+    for (std::size_t i = 0; i < n; ++i)
+      if ((R * source.col(Eigen::Index(i)) + t - target.col(Eigen::Index(i))).squaredNorm() < thr2) in.push_back(i);
+    return in;
+  };
+  Eigen::Matrix4f T = best.T;
+  std::vector<std::size_t> in = inliers_of(T);
+  for (std::size_t r = 0; r < params.refine_iterations && in.size() >= 3; ++r) {
+    const UmeyamaResult u = detail::umeyama_pairs(
+        in.size(),
+        [&](std::size_t i, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
+          x = source.col(Eigen::Index(in[i])).cast<double>();
+          y = target.col(Eigen::Index(in[i])).cast<double>();
+          w = 1.0;
+        },
+        uparams);
+    if (!u.valid) break;
+    std::vector<std::size_t> in2 = inliers_of(u.T_target_source);
+    if (in2.size() < in.size()) break;  // keep the refit only when it does not lose consensus
+    T = u.T_target_source;
+    in.swap(in2);
+  }
+  if (in.size() < std::max<std::size_t>(3, params.min_inliers)) return result;
+  double sq = 0.0;
+  for (std::size_t i : in)
+    sq +=
+        (T.topLeftCorner<3, 3>() * source.col(Eigen::Index(i)) + T.topRightCorner<3, 1>() - target.col(Eigen::Index(i)))
+            .squaredNorm();
+  result.T_target_source = T;
+  result.converged = true;
+  result.num_inliers = in.size();
+  result.inlier_ratio = double(in.size()) / double(n);
+  result.rmse = std::sqrt(sq / double(in.size()));
+  result.inliers = std::move(in);
+  return result;
+}
+
+}  // namespace c2f

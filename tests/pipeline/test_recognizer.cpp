@@ -1,0 +1,119 @@
+// The whole Recognizer on synthetic scenes with exact ground truth: 3 objects, 50% clutter, 40% occlusion.
+#include <catch2/catch.hpp>
+
+#include "../examples/common/synthetic_scene.hpp"
+#include "c2f/c2f.hpp"
+
+using namespace c2f;
+
+namespace {
+Recognizer<BruteForceIndex> make_recognizer(const examples::SyntheticSceneWorld& world, RecognizerParams p = {}) {
+  FeatureDatabaseBuilder b;
+  world.train(b);
+  return Recognizer<BruteForceIndex>(b.build<BruteForceIndex>(), world.dense_models(), p);
+}
+}  // namespace
+
+TEST_CASE("the recognizer finds 3 of 3 objects with 50% clutter and 40% occlusion", "[pipeline]") {
+  examples::SyntheticSceneParams sp;  // defaults: 3 objects, clutter 0.5, occlusion 0.4
+  REQUIRE(sp.clutter == 0.5);
+  REQUIRE(sp.occlusion == 0.4);
+  const examples::SyntheticSceneWorld world(sp);
+  const auto rec = make_recognizer(world);
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    const examples::SyntheticScene sc = world.scene({0, 1, 2}, seed);
+    REQUIRE(sc.segments.size() > 3);  // clutter segments too
+    std::size_t events = 0;
+    const std::vector<Detection> dets = rec.recognize(sc.segments, [&](const RecognitionEvent&) { ++events; });
+    INFO("scene seed " << seed);
+    CHECK(events > 0);
+    REQUIRE(dets.size() == 3);  // no false positive on the clutter
+    std::vector<int> found(3, 0);
+    for (const Detection& d : dets) {
+      REQUIRE(d.object < 3);
+      ++found[d.object];
+      const PoseError e = pose_error(d.T_scene_model, sc.T_scene_model[d.object]);
+      INFO(d.name << " error " << e.translation * 1000 << " mm " << e.rotation * 180 / M_PI << " deg");
+      CHECK(e.translation < 0.005);
+      CHECK(e.rotation * 180 / M_PI < 2.0);
+      CHECK(d.score >= rec.params().min_score);
+      CHECK(d.score <= 1.0);
+      CHECK(d.segments == std::vector<std::size_t>{d.object});  // segment i shows object i
+      CHECK(d.stats.matches >= d.stats.group_size);
+      CHECK(d.stats.group_size >= d.stats.ransac_inliers);
+      CHECK(d.stats.icp_converged);
+      CHECK(d.name == world.models()[d.object].name);
+    }
+    CHECK(found == std::vector<int>{1, 1, 1});
+  }
+}
+
+TEST_CASE("the recognizer gives bit-identical poses with 1 and 2 threads", "[pipeline][determinism]") {
+  const examples::SyntheticSceneWorld world;
+  RecognizerParams p1;
+  p1.num_threads = 1;
+  RecognizerParams p2;
+  p2.num_threads = 2;
+  const auto r1 = make_recognizer(world, p1);
+  const auto r2 = make_recognizer(world, p2);
+  const examples::SyntheticScene sc = world.scene({2, 0, 1}, 9);
+  const auto a = r1.recognize(sc.segments);
+  const auto b = r2.recognize(sc.segments);
+  REQUIRE(a.size() == b.size());
+  REQUIRE_FALSE(a.empty());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    CHECK(a[i].object == b[i].object);
+    CHECK(a[i].T_scene_model == b[i].T_scene_model);
+    CHECK(a[i].score == b[i].score);
+  }
+  // one segment alone runs the inner stages threaded: still the same poses
+  const std::vector<SceneSegment> one{sc.segments[0]};
+  const auto c = r1.recognize(one), d = r2.recognize(one);
+  REQUIRE(c.size() == 1);
+  REQUIRE(d.size() == 1);
+  CHECK(c[0].T_scene_model == d[0].T_scene_model);
+}
+
+TEST_CASE("the recognizer handles degenerate scenes and rejects bad input", "[pipeline][errors]") {
+  const examples::SyntheticSceneWorld world;
+  const auto rec = make_recognizer(world);
+  examples::SyntheticScene sc = world.scene({0}, 3);
+  // only clutter: nothing is found
+  const std::vector<SceneSegment> clutter(sc.segments.begin() + 1, sc.segments.end());
+  CHECK(rec.recognize(clutter).empty());
+  // a segment without keypoints, an empty segment, and no segments at all
+  SceneSegment no_keys = sc.segments[0];
+  no_keys.keypoints.resize(3, 0);
+  no_keys.descriptors.resize(0, 64);
+  CHECK(rec.recognize({no_keys, SceneSegment{}}).empty());
+  CHECK(rec.recognize({}).empty());
+  // collinear keypoints (every keypoint on one line): no pose, no NaN
+  SceneSegment line = sc.segments[0];
+  for (Eigen::Index i = 0; i < line.keypoints.cols(); ++i)
+    line.keypoints.col(i) = Eigen::Vector3f(0.001f * float(i), 0, 1);
+  for (const Detection& d : rec.recognize({line})) CHECK(d.T_scene_model.allFinite());
+  SceneSegment wrong_dim = sc.segments[0];
+  wrong_dim.descriptors.conservativeResize(Eigen::NoChange, 10);
+  CHECK_THROWS_WITH(rec.recognize({wrong_dim}), Catch::Contains("dimension 10"));
+  SceneSegment nan = sc.segments[0];
+  nan.descriptors(0, 0) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH(rec.recognize({nan}), Catch::Contains("NaN"));
+  SceneSegment mismatch = sc.segments[0];
+  mismatch.normals.conservativeResize(3, 5);
+  CHECK_THROWS_AS(rec.recognize({mismatch}), c2f::invalid_argument);
+
+  FeatureDatabaseBuilder b;
+  world.train(b);
+  auto models = world.dense_models();
+  models[1] = PointNormalCloud{};
+  CHECK_THROWS_WITH(Recognizer<BruteForceIndex>(b.build<BruteForceIndex>(), models), Catch::Contains("is empty"));
+  FeatureDatabaseBuilder b2;
+  world.train(b2);
+  models.pop_back();
+  CHECK_THROWS_WITH(Recognizer<BruteForceIndex>(b2.build<BruteForceIndex>(), models), Catch::Contains("objects"));
+  // without dense models the database keypoints (with normals) serve as models
+  FeatureDatabaseBuilder b3;
+  world.train(b3);
+  const Recognizer<BruteForceIndex> sparse(b3.build<BruteForceIndex>());
+  CHECK(sparse.model(0).size() == world.params().model_keypoints);
+}
