@@ -57,6 +57,24 @@ if(faiss_FOUND)
   list(APPEND c2f_components faiss)
   install(DIRECTORY adapters/faiss/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 endif()
+option(C2F_WITH_PCL "Build the PCL adapter (c2f::pcl) when PCL is found" ON)
+if(C2F_WITH_PCL)
+  enable_language(C)  # FindMPI needs it
+  find_package(MPI QUIET COMPONENTS C)  # Debian's VTK (pulled in by PCL's io) links MPI::MPI_C without finding it
+  find_package(PCL 1.13 QUIET COMPONENTS common io features search kdtree segmentation sample_consensus filters octree)
+endif()
+if(PCL_FOUND)
+  add_library(c2f_pcl INTERFACE)
+  add_library(c2f::pcl ALIAS c2f_pcl)
+  set_target_properties(c2f_pcl PROPERTIES EXPORT_NAME pcl)
+  target_include_directories(c2f_pcl INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/adapters/pcl/include>
+                                               $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_include_directories(c2f_pcl SYSTEM INTERFACE $<BUILD_INTERFACE:${PCL_INCLUDE_DIRS}>)
+  target_link_libraries(c2f_pcl INTERFACE c2f ${PCL_LIBRARIES})
+  list(APPEND c2f_targets c2f_pcl)
+  list(APPEND c2f_components pcl)
+  install(DIRECTORY adapters/pcl/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+endif()
 message(STATUS "c2f: optional components found: ${c2f_components}")
 
 # ---- install + package config ------------------------------------------------------------------
@@ -73,9 +91,14 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake ${CMAKE_CURRENT_BINARY
 
 # ---- the project's own programs ----------------------------------------------------------------
 if(C2F_BUILD_TESTS OR C2F_BUILD_EXAMPLES)
-  add_library(c2f_project_options INTERFACE)  # strict warnings on our own targets only, never exported
-  target_compile_options(c2f_project_options INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
-                                                 -Wno-maybe-uninitialized)  # GCC 12 false positives inside Eigen AVX-512 code
+  # strict warnings on our own targets only, never exported
+  add_library(c2f_warnings INTERFACE)
+  target_compile_options(c2f_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
+                                          -Wno-maybe-uninitialized)  # GCC 12 false positives inside Eigen AVX-512 code
+  # -march=native only where no PCL library is linked: PCL's binaries were built for generic x86-64,
+  # and Eigen objects laid out for AVX-512 alignment crash inside them.
+  add_library(c2f_project_options INTERFACE)
+  target_link_libraries(c2f_project_options INTERFACE c2f_warnings)
   if(C2F_NATIVE_ARCH)
     target_compile_options(c2f_project_options INTERFACE -march=native)
   endif()

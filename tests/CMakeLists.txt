@@ -4,7 +4,7 @@ include(Catch)
 # One test binary for the core (few binaries: link and discovery time), adapters appended when found.
 add_executable(c2f_tests main.cpp core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
                          recognition/test_voting.cpp recognition/test_fine.cpp registration/test_registration.cpp
-                         verification/test_verification.cpp pipeline/test_recognizer.cpp)
+                         verification/test_verification.cpp pipeline/test_recognizer.cpp io/test_database_file.cpp)
 target_include_directories(c2f_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(c2f_tests PRIVATE c2f::c2f Catch2::Catch2 c2f_project_options)
 if(TARGET c2f::hnswlib)
@@ -16,6 +16,15 @@ if(TARGET c2f::faiss)
   target_link_libraries(c2f_tests PRIVATE c2f::faiss)
 endif()
 catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
+
+# PCL tests: a second binary (PCL headers compile slowly), built without -march=native like PCL itself.
+if(TARGET c2f_pcl_workflow)
+  add_executable(c2f_pcl_tests main.cpp adapters/pcl/test_pcl.cpp)
+  target_include_directories(c2f_pcl_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(c2f_pcl_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f::pcl Catch2::Catch2 c2f_warnings)
+  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 600)
+endif()
 
 if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES)
   # Installs this build into a scratch prefix and builds examples/consumer against it with find_package(c2f).

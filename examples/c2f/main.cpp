@@ -1,11 +1,17 @@
-// The c2f command-line tool. Subcommands so far:
-//   c2f demo   the whole pipeline on data it generates itself: synthetic objects (boxes, cylinders)
-//              with descriptors and training views, a merged database, then coarse + fine +
-//              validation on cluttered, occluded scenes, scored against their ground truth.
-// (train / recognize / evaluate / synth / segment / build-model arrive with their stages.)
+// The c2f command-line tool.
+//   c2f demo       the whole pipeline on data it generates itself: synthetic objects (boxes, cylinders)
+//                  with descriptors and training views, a merged database, then coarse + fine +
+//                  validation on cluttered, occluded scenes, scored against their ground truth.
+//   c2f train      model clouds -> a versioned, checksummed database file        (with PCL)
+//   c2f recognize  database + scene cloud -> detections (JSON), overlay image     (with PCL)
+//   c2f segment    scene cloud -> the scene with a label per point; --eval: IoU against ground truth
+// (evaluate / synth / build-model arrive with their stages.)
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <random>
 
@@ -13,6 +19,9 @@
 #include "common/synthetic_scene.hpp"
 #ifdef C2F_HAVE_HNSWLIB
 #include "c2f/hnswlib/hnsw_index.hpp"
+#endif
+#ifdef C2F_HAVE_PCL
+#include "common/pcl_workflow.hpp"
 #endif
 
 namespace {
@@ -117,6 +126,43 @@ int run_demo(const DemoOptions& opt, const Params& index_params) {
   return fn == 0 && fp == 0 ? 0 : 1;
 }
 
+#ifdef C2F_HAVE_PCL
+namespace wf = c2f::workflow;
+
+void log_line(const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); }
+
+std::vector<std::string> model_files(const std::string& dir_or_file) {
+  namespace fs = std::filesystem;
+  c2f::detail::require(fs::exists(dir_or_file), "--models '", dir_or_file, "': no such file or directory");
+  std::vector<std::string> files;
+  if (fs::is_regular_file(dir_or_file)) return {dir_or_file};
+  for (const auto& e : fs::directory_iterator(dir_or_file)) {
+    const std::string ext = e.path().extension().string();
+    if (e.is_regular_file() && (ext == ".pcd" || ext == ".ply")) files.push_back(e.path().string());
+  }
+  std::sort(files.begin(), files.end());
+  c2f::detail::require(!files.empty(), "--models '", dir_or_file, "' holds no .pcd or .ply model");
+  return files;
+}
+
+nlohmann::json pose_json(const Eigen::Matrix4f& T) {
+  nlohmann::json a = nlohmann::json::array();
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) a.push_back(T(r, c));
+  return a;
+}
+
+void write_text_atomically(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::trunc);
+    f << text;
+    if (!f) throw std::runtime_error("cannot write '" + path + "'");
+  }
+  std::filesystem::rename(tmp, path);
+}
+#endif
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -134,9 +180,105 @@ int main(int argc, char** argv) {
   demo->add_option("--threads", opt.threads, "threads (0 = all cores)");
   demo->add_option("--seed", opt.seed, "seed of the generated data");
   demo->add_flag("--verbose,-v", opt.verbose, "print stage statistics and timings per detection");
+#ifdef C2F_HAVE_PCL
+  std::string models_dir, db_file, scene_file, out_file, image_file, eval_dir;
+  wf::FeatureSettings fs;
+  bool verbose = false;
+  auto* train = app.add_subcommand("train", "train a database from model clouds (NAME.pcd / NAME.ply)");
+  train->add_option("--models", models_dir, "a model file, or a folder of them")->required();
+  train->add_option("--out", db_file, "database file to write")->required();
+  train->add_option("--keypoint-radius", fs.model_keypoint_radius, "model keypoint spacing [m]")
+      ->check(CLI::PositiveNumber);
+  train->add_option("--scene-keypoint-radius", fs.scene_keypoint_radius, "scene keypoint spacing used by recognize [m]")
+      ->check(CLI::PositiveNumber);
+  train->add_option("--shot-radius", fs.shot_radius, "SHOT support radius [m]")->check(CLI::PositiveNumber);
+  train->add_flag("--color", fs.color, "SHOT-colour descriptors (1344-D) instead of SHOT (352-D)");
+  auto* recog = app.add_subcommand("recognize", "recognise trained objects in a scene cloud");
+  recog->add_option("--db", db_file, "database from c2f train")->required();
+  recog->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)")->required();
+  recog->add_option("--out", out_file, "detections JSON (default: standard output)");
+  recog->add_option("--image", image_file, "overlay PNG of the posed models (organized scenes)");
+  recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
+  auto* segm = app.add_subcommand("segment", "segment a scene: support plane, supervoxels, convexity");
+  segm->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)");
+  segm->add_option("--out", out_file, "the scene with a label per point (PCD)");
+  segm->add_option("--eval", eval_dir, "score against ground-truth labels: a folder of labelled PCDs (or one file)");
+#endif
   CLI11_PARSE(app, argc, argv);
 
   try {
+#ifdef C2F_HAVE_PCL
+    if (*train) {
+      const auto t0 = Clock::now();
+      const auto files = model_files(models_dir);
+      std::fprintf(stderr, "training %zu model(s)\n", files.size());
+      const c2f::TrainedModels m = wf::train(files, fs, log_line);
+      c2f::save_trained_models(db_file, m);
+      std::fprintf(stderr, "wrote '%s' (%zu objects) in %.1f s\n", db_file.c_str(), m.objects.size(),
+                   seconds_since(t0));
+      return 0;
+    }
+    if (*recog) {
+      const wf::SceneRecognizer rec(db_file);
+      const wf::SceneResult r = rec.recognize_file(scene_file, verbose ? wf::Log(log_line) : wf::Log());
+      nlohmann::json out{{"scene", std::filesystem::path(scene_file).filename().string()},
+                         {"detections", nlohmann::json::array()}};
+      for (const auto& d : r.detections)
+        out["detections"].push_back(
+            {{"object", d.name}, {"T_scene_model", pose_json(d.T_scene_model)}, {"score", d.score}});
+      if (verbose) {
+        const auto& t = r.timings;
+        std::fprintf(
+            stderr,
+            "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | segmentation %.0f | "
+            "recognition %.0f (of which coarse %.0f, fine %.0f in the segments with detections) | total %.0f\n",
+            t.load, t.normals, t.keypoints, t.shot, t.segmentation, t.recognition, t.coarse, t.fine, t.total);
+        std::fprintf(stderr, "%zu segments, %zu keypoints (%zu descriptors dropped), %zu detections\n", r.num_segments,
+                     r.num_keypoints, r.dropped_descriptors, r.detections.size());
+        for (const auto& d : r.detections)
+          std::fprintf(
+              stderr,
+              "  %s score %.3f | segment %zu: %zu matches, group %zu, RANSAC %zu inliers, ICP %s (rmse %.2f mm), "
+              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f\n",
+              d.name.c_str(), d.score, d.segments.front(), d.stats.matches, d.stats.group_size, d.stats.ransac_inliers,
+              d.stats.icp_converged ? "converged" : "not converged", 1000 * d.stats.icp_rmse,
+              d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio);
+      }
+      if (out_file.empty())
+        std::printf("%s\n", out.dump(2).c_str());
+      else
+        write_text_atomically(out_file, out.dump(2) + "\n");
+      if (!image_file.empty()) rec.write_overlay(scene_file, r, image_file);
+      return 0;
+    }
+    if (*segm) {
+      c2f::detail::require(!scene_file.empty() || !eval_dir.empty(), "segment: give --scene or --eval");
+      if (!eval_dir.empty()) {
+        std::vector<std::string> files = model_files(eval_dir);
+        wf::SegmentationScore total;
+        for (const auto& f : files) {
+          const wf::SceneResult r = wf::segment_file(f);
+          const wf::SegmentationScore s = wf::score_segmentation(wf::read_labels(f), r.labels);
+          std::printf(
+              "%-14s objects %2zu  matched (IoU>=0.5) %2zu (%5.1f%%)  over %zu  under %zu  segments %zu  %.0f ms\n",
+              std::filesystem::path(f).filename().string().c_str(), s.objects, s.matched,
+              s.objects ? 100.0 * double(s.matched) / double(s.objects) : 0.0, s.over, s.under, s.segments,
+              r.timings.segmentation);
+          total.objects += s.objects, total.matched += s.matched, total.over += s.over, total.under += s.under,
+              total.segments += s.segments;
+        }
+        std::printf(
+            "total: %zu scenes, objects %zu, matched %zu (%.1f%%), over-segmented %zu, under-segmenting segments %zu\n",
+            files.size(), total.objects, total.matched,
+            total.objects ? 100.0 * double(total.matched) / double(total.objects) : 0.0, total.over, total.under);
+        return 0;
+      }
+      c2f::detail::require(!out_file.empty(), "segment: --out is required with --scene");
+      const wf::SceneResult r = wf::segment_file(scene_file, log_line);
+      wf::write_labels(scene_file, r.labels, out_file);
+      return 0;
+    }
+#endif
     if (*demo) {
 #ifdef C2F_HAVE_HNSWLIB
       if (opt.index == "hnsw") return run_demo<c2f::HnswIndex>(opt, c2f::HnswParams{});
@@ -150,6 +292,9 @@ int main(int argc, char** argv) {
   } catch (const c2f::invalid_argument& e) {
     std::fprintf(stderr, "c2f: %s\n", e.what());
     return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "c2f: %s\n", e.what());
+    return 3;
   }
   return 0;
 }

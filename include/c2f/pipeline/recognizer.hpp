@@ -135,6 +135,10 @@ struct RecognizerParams {
   /// ICP keeps RANSAC's inlier keypoint pairs as anchors with this share of the total weight (see
   /// IcpAnchors): they pin the rotation of symmetric shapes that the surface leaves loose; 0 = off.
   double icp_anchor_weight = 0.1;
+  /// The segment must explain at least this share of the posed model's visible points, in [0, 1]: a small
+  /// segment fitted by a corner of a large model is not that model (occlusion lowers the share, so keep
+  /// it well below 1 - expected occlusion).
+  double min_model_inlier_ratio = 0.2;
   std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
 };
 
@@ -166,6 +170,8 @@ class Recognizer {
     detail::require(params.min_keypoint_support >= 0.0 && params.min_keypoint_support <= 1.0, fn,
                     "min_keypoint_support must be in [0, 1]");
     detail::require(params.icp_anchor_weight >= 0.0, fn, "icp_anchor_weight must be >= 0");
+    detail::require(params.min_model_inlier_ratio >= 0.0 && params.min_model_inlier_ratio <= 1.0, fn,
+                    "min_model_inlier_ratio must be in [0, 1]");
     for (std::size_t o = 0; o < db_.num_objects(); ++o) {
       if (!models.empty()) {
         detail::require(models[o].points.cols() > 0, fn, "the model of '", db_.object_name(o), "' is empty");
@@ -210,9 +216,11 @@ class Recognizer {
       per_segment[s] = recognize_segment(segments[s], *clouds[s], s, inner, report);
       report(s, "done", per_segment[s].size());
     });
+    // hypotheses that fail validation go first, so that they cannot suppress a valid one below
     std::vector<Detection> all;
     for (auto& v : per_segment)
-      for (auto& d : v) all.push_back(std::move(d));
+      for (auto& d : v)
+        if (valid(d)) all.push_back(std::move(d));
     all = non_maximum_suppression(std::move(all), params_.nms);
     auto box_of = [&](std::size_t object) { return models_[object].box(); };
     auto merge = [&](const Detection& kept, const Detection& weaker) {
@@ -221,7 +229,7 @@ class Recognizer {
     all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
     std::vector<Detection> out;
     for (auto& d : all)
-      if (d.score >= params_.min_score) out.push_back(std::move(d));
+      if (valid(d)) out.push_back(std::move(d));
     return out;
   }
 
@@ -317,6 +325,10 @@ class Recognizer {
       report(s, "fine", out.size());
     }
     return out;
+  }
+
+  bool valid(const Detection& d) const {
+    return d.score >= params_.min_score && d.stats.model_inlier_ratio >= params_.min_model_inlier_ratio;
   }
 
   bool duplicates(const Detection& d, const std::vector<Detection>& found) const {

@@ -1,0 +1,177 @@
+#pragma once
+/// @file
+/// Scene segmentation (Section 3.1): a RANSAC support plane, removal of the plane and everything below
+/// it or outside its extent, then bottom-up segmentation: supervoxels (pcl::SupervoxelClustering) merged
+/// into objects by local convexity (pcl::LCCPSegmentation), small segments merged into their largest
+/// neighbour. Output: one label per input point (0 = support plane / background, 1..n = segments),
+/// so an organized cloud stays organized.
+
+#include <pcl/ModelCoefficients.h>
+#include <pcl/filters/extract_indices.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/sample_consensus/method_types.h>
+#include <pcl/sample_consensus/model_types.h>
+#include <pcl/segmentation/lccp_segmentation.h>
+#include <pcl/segmentation/sac_segmentation.h>
+#include <pcl/segmentation/supervoxel_clustering.h>
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <map>
+#include <vector>
+
+#include "c2f/core/error.hpp"
+#include "c2f/pcl/cloud.hpp"
+
+namespace c2f::pcl_adapter {
+
+/// Parameters of segment_scene(), in metres, with defaults for Kinect table-top scenes.
+struct SegmentationParams {
+  float plane_distance = 0.01f;               ///< RANSAC inlier distance of the support plane [m]
+  int plane_iterations = 1000;                ///< RANSAC iterations of the plane fit
+  float min_height = 0.008f;                  ///< keep points at least this far above the plane [m]
+  float max_height = 0.5f;                    ///< ... and at most this far [m]
+  float extent_margin = 0.02f;                ///< ... whose projection lies within the plane's extent plus this [m]
+  float voxel_resolution = 0.008f;            ///< supervoxel voxel size [m]
+  float seed_resolution = 0.03f;              ///< supervoxel seed spacing [m]
+  float color_importance = 0.0f;              ///< supervoxel weights: colour ...
+  float spatial_importance = 1.0f;            ///< ... distance ...
+  float normal_importance = 4.0f;             ///< ... normal
+  float concavity_tolerance = 10.0f;          ///< LCCP: concave edges up to this angle still merge [deg]
+  float smoothness_threshold = 0.1f;          ///< LCCP smoothness check (share of the voxel resolution)
+  std::uint32_t k_factor = 0;                 ///< LCCP k-convexity (0 = plain convexity)
+  std::uint32_t min_segment_supervoxels = 3;  ///< LCCP: smaller segments merge into their largest neighbour
+  std::size_t min_segment_points = 150;       ///< segments with fewer points go to the background
+};
+
+/// Result of segment_scene().
+struct SceneSegmentation {
+  std::vector<std::uint32_t> labels;                ///< one per input point: 0 background, 1..num_segments
+  std::size_t num_segments = 0;                     ///< segments found
+  Eigen::Vector4f plane = Eigen::Vector4f::Zero();  ///< support plane (n, d), n towards the camera; zero without one
+  std::size_t plane_inliers = 0;                    ///< points of the support plane
+  std::size_t supervoxels = 0;                      ///< supervoxels before merging
+  double plane_ms = 0, supervoxel_ms = 0, merge_ms = 0;  ///< time per step
+};
+
+/// Segments a scene. Without a support plane (fewer than 3% of the points fit one), every finite point
+/// is segmented.
+/// @throws c2f::invalid_argument when the cloud has no finite point or a parameter is not positive
+template <class PointT>
+SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const SegmentationParams& params = {}) {
+  using Clock = std::chrono::steady_clock;
+  auto ms = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
+  detail::require(params.plane_distance > 0 && params.voxel_resolution > 0 && params.seed_resolution > 0,
+                  "segment_scene: plane_distance, voxel_resolution and seed_resolution must be > 0 [m]");
+  SceneSegmentation out;
+  out.labels.assign(cloud.size(), 0);
+  auto t0 = Clock::now();
+  const FinitePoints finite = finite_points(cloud, "the scene");
+  typename ::pcl::PointCloud<PointT>::Ptr pts(new ::pcl::PointCloud<PointT>);
+  pts->reserve(finite.index.size());
+  for (std::size_t i : finite.index) pts->push_back(cloud[i]);
+
+  // support plane
+  ::pcl::SACSegmentation<PointT> sac;
+  sac.setOptimizeCoefficients(true);
+  sac.setModelType(::pcl::SACMODEL_PLANE);
+  sac.setMethodType(::pcl::SAC_RANSAC);
+  sac.setDistanceThreshold(params.plane_distance);
+  sac.setMaxIterations(params.plane_iterations);
+  sac.setInputCloud(pts);
+  ::pcl::PointIndices inliers;
+  ::pcl::ModelCoefficients coef;
+  sac.segment(inliers, coef);
+  std::vector<std::size_t> keep;  // indices into pts
+  if (coef.values.size() == 4 && inliers.indices.size() >= std::max<std::size_t>(3, pts->size() * 3 / 100)) {
+    Eigen::Vector4f pl(coef.values[0], coef.values[1], coef.values[2], coef.values[3]);
+    pl /= pl.head<3>().norm();
+    const Eigen::Vector3f origin = cloud.sensor_origin_.template head<3>();
+    if (pl.head<3>().dot(origin) + pl(3) < 0) pl = -pl;  // normal towards the camera
+    out.plane = pl;
+    out.plane_inliers = inliers.indices.size();
+    // the plane's extent: its inliers' box in a frame on the plane
+    const Eigen::Vector3f n = pl.head<3>();
+    const Eigen::Vector3f u =
+        (std::abs(n.x()) < 0.9f ? Eigen::Vector3f::UnitX() : Eigen::Vector3f::UnitY()).cross(n).normalized();
+    const Eigen::Vector3f v = n.cross(u);
+    Eigen::Vector2f lo = Eigen::Vector2f::Constant(1e9f), hi = Eigen::Vector2f::Constant(-1e9f);
+    for (int i : inliers.indices) {
+      const Eigen::Vector3f p = (*pts)[std::size_t(i)].getVector3fMap();
+      const Eigen::Vector2f q(p.dot(u), p.dot(v));
+      lo = lo.cwiseMin(q);
+      hi = hi.cwiseMax(q);
+    }
+    lo.array() -= params.extent_margin;
+    hi.array() += params.extent_margin;
+    for (std::size_t i = 0; i < pts->size(); ++i) {
+      const Eigen::Vector3f p = (*pts)[i].getVector3fMap();
+      const float h = n.dot(p) + pl(3);
+      const Eigen::Vector2f q(p.dot(u), p.dot(v));
+      if (h >= params.min_height && h <= params.max_height && (q.array() >= lo.array()).all() &&
+          (q.array() <= hi.array()).all())
+        keep.push_back(i);
+    }
+  } else {
+    for (std::size_t i = 0; i < pts->size(); ++i) keep.push_back(i);
+  }
+  out.plane_ms = ms(t0);
+  if (keep.size() < params.min_segment_points) return out;
+
+  t0 = Clock::now();
+  typename ::pcl::PointCloud<PointT>::Ptr objects(new ::pcl::PointCloud<PointT>);
+  objects->reserve(keep.size());
+  for (std::size_t i : keep) objects->push_back((*pts)[i]);
+  ::pcl::SupervoxelClustering<PointT> super(params.voxel_resolution, params.seed_resolution);
+  super.setUseSingleCameraTransform(false);
+  super.setInputCloud(objects);
+  super.setColorImportance(params.color_importance);
+  super.setSpatialImportance(params.spatial_importance);
+  super.setNormalImportance(params.normal_importance);
+  std::map<std::uint32_t, typename ::pcl::Supervoxel<PointT>::Ptr> clusters;
+  super.extract(clusters);
+  out.supervoxel_ms = ms(t0);
+  out.supervoxels = clusters.size();
+  if (clusters.empty()) return out;
+  t0 = Clock::now();
+  std::multimap<std::uint32_t, std::uint32_t> adjacency;
+  super.getSupervoxelAdjacency(adjacency);
+  ::pcl::LCCPSegmentation<PointT> lccp;
+  lccp.setConcavityToleranceThreshold(params.concavity_tolerance);
+  lccp.setSanityCheck(true);
+  lccp.setSmoothnessCheck(true, params.voxel_resolution, params.seed_resolution, params.smoothness_threshold);
+  lccp.setKFactor(params.k_factor);
+  lccp.setMinSegmentSize(params.min_segment_supervoxels);
+  lccp.setInputSupervoxels(clusters, adjacency);
+  lccp.segment();
+  ::pcl::PointCloud<::pcl::PointXYZL>::Ptr labeled = super.getLabeledCloud();
+  lccp.relabelCloud(*labeled);
+  out.merge_ms = ms(t0);
+
+  // labels back onto the input, renumbered 1..n by size (largest first), small ones to background
+  std::map<std::uint32_t, std::size_t> sizes;
+  for (const auto& p : *labeled)
+    if (p.label != 0) ++sizes[p.label];
+  std::vector<std::pair<std::size_t, std::uint32_t>> order;
+  for (const auto& [l, s] : sizes)
+    if (s >= params.min_segment_points) order.push_back({s, l});
+  std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) {
+    return a.first > b.first || (a.first == b.first && a.second < b.second);
+  });
+  std::map<std::uint32_t, std::uint32_t> renumber;
+  for (std::size_t k = 0; k < order.size(); ++k) renumber[order[k].second] = std::uint32_t(k + 1);
+  out.num_segments = order.size();
+  const std::size_t n = std::min(labeled->size(), keep.size());
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto it = renumber.find((*labeled)[k].label);
+    if (it != renumber.end()) out.labels[finite.index[keep[k]]] = it->second;
+  }
+  return out;
+}
+
+}  // namespace c2f::pcl_adapter

@@ -1,0 +1,271 @@
+// The PCL half of the c2f tool and of the PCL tests (see pcl_workflow.hpp).
+#include "pcl_workflow.hpp"
+
+#include <pcl/console/print.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/io/png_io.h>
+#include <pcl/point_types.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "c2f/pcl/features.hpp"
+#include "c2f/pcl/io.hpp"
+#include "c2f/pcl/pipeline.hpp"
+#include "c2f/pcl/segmentation.hpp"
+
+namespace c2f::workflow {
+namespace {
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+using PointT = pcl::PointXYZRGBA;
+struct Quiet {  // PCL prints its own warnings (e.g. about NaN points); c2f reports errors itself
+  Quiet() { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); }
+} quiet;
+}  // namespace
+
+std::string FeatureSettings::to_json() const {
+  nlohmann::json j{{"descriptor", color ? "SHOT1344" : "SHOT352"},
+                   {"model_keypoint_radius", model_keypoint_radius},
+                   {"scene_keypoint_radius", scene_keypoint_radius},
+                   {"shot_radius", shot_radius}};
+  return j.dump();
+}
+
+FeatureSettings FeatureSettings::from_json(const std::string& text) {
+  FeatureSettings s;
+  try {
+    const auto j = nlohmann::json::parse(text);
+    s.color = j.at("descriptor").get<std::string>() == "SHOT1344";
+    s.model_keypoint_radius = j.at("model_keypoint_radius").get<float>();
+    s.scene_keypoint_radius = j.at("scene_keypoint_radius").get<float>();
+    s.shot_radius = j.at("shot_radius").get<float>();
+  } catch (const nlohmann::json::exception& e) {
+    detail::throw_invalid("the database's feature settings are unreadable: ", e.what());
+  }
+  return s;
+}
+
+static pcl_adapter::FeatureParams feature_params(const FeatureSettings& s, bool scene) {
+  pcl_adapter::FeatureParams p;
+  p.keypoint_radius = scene ? s.scene_keypoint_radius : s.model_keypoint_radius;
+  p.shot_radius = s.shot_radius;
+  p.color = s.color;
+  p.num_threads = s.threads;
+  return p;
+}
+
+TrainedModels train(const std::vector<std::string>& files, const FeatureSettings& settings, const Log& log) {
+  detail::require(!files.empty(), "train: no model file given");
+  TrainedModels m;
+  m.metadata = settings.to_json();
+  for (const std::string& file : files) {
+    const auto t0 = Clock::now();
+    const auto cloud = pcl_adapter::load_cloud<PointT>(file);
+    pcl_adapter::CloudFeatures f;
+    try {
+      f = pcl_adapter::extract_features(*cloud, feature_params(settings, false));
+    } catch (const c2f::invalid_argument& e) {
+      detail::throw_invalid("model '", file, "': ", e.what());
+    }
+    detail::require(f.keypoints.size() >= 3, "model '", file, "' gives only ", f.keypoints.size(),
+                    " keypoints with descriptors; at least 3 are needed");
+    TrainedObject o;
+    o.name = std::filesystem::path(file).stem().string();
+    o.surfaces.push_back({pcl_adapter::keypoint_cloud(f), f.descriptors});
+    o.dense = pcl_adapter::dense_surface(f);
+    if (log)
+      log("trained '" + o.name + "': " + std::to_string(cloud->size()) + " points, " +
+          std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) +
+          " dropped: invalid reference frame), dense model " + std::to_string(o.dense.points.cols()) + " points, " +
+          std::to_string(int(ms_since(t0))) + " ms");
+    m.objects.push_back(std::move(o));
+  }
+  return m;
+}
+
+SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params) {
+  const TrainedModels m = load_trained_models(file);
+  settings_ = FeatureSettings::from_json(m.metadata);
+  FeatureDatabaseBuilder b;
+  m.add_to(b);
+  rec_ = std::make_unique<Recognizer<BruteForceIndex>>(b.build<BruteForceIndex>(), m.dense_models(), params);
+}
+
+SceneResult SceneRecognizer::recognize_file(const std::string& scene_file, const Log& log) const {
+  SceneResult r;
+  const auto t_all = Clock::now();
+  auto t0 = Clock::now();
+  const auto scene = pcl_adapter::load_cloud<PointT>(scene_file);
+  r.width = scene->width;
+  r.height = scene->height;
+  r.timings.load = ms_since(t0);
+  t0 = Clock::now();
+  const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*scene);
+  r.timings.segmentation = ms_since(t0);
+  r.labels = seg.labels;
+  r.num_segments = seg.num_segments;
+  if (log) log("segmentation: " + std::to_string(seg.num_segments) + " segments");
+  // descriptors at keypoints of the segments only (none on the support plane), on the whole surface
+  const pcl_adapter::CloudFeatures f =
+      pcl_adapter::extract_features(*scene, feature_params(settings_, true), &seg.labels);
+  r.timings.normals = f.normals_ms;
+  r.timings.keypoints = f.keypoints_ms;
+  r.timings.shot = f.descriptors_ms;
+  r.num_keypoints = f.keypoints.size();
+  r.dropped_descriptors = f.dropped_descriptors;
+  if (log)
+    log("features: " + std::to_string(f.surface.points.cols()) + " surface points, " +
+        std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) + " dropped)");
+  t0 = Clock::now();
+  const std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene->size());
+  r.detections = rec_->recognize(segments);
+  r.timings.recognition = ms_since(t0);
+  // stage times of the segments that gave detections, each segment once
+  std::map<std::size_t, std::pair<double, double>> per_segment;
+  for (const Detection& d : r.detections)
+    per_segment[d.segments.front()] = {d.timings.coarse_ms, d.timings.matching_ms + d.timings.grouping_ms +
+                                                                d.timings.ransac_ms + d.timings.icp_ms +
+                                                                d.timings.verification_ms};
+  for (const auto& [s, t] : per_segment) {
+    r.timings.coarse += t.first;
+    r.timings.fine += t.second;
+  }
+  r.timings.total = ms_since(t_all);
+  return r;
+}
+
+void SceneRecognizer::write_overlay(const std::string& scene_file, const SceneResult& result,
+                                    const std::string& png) const {
+  const auto scene = pcl_adapter::load_cloud<PointT>(scene_file);
+  detail::require(scene->isOrganized() && scene->height > 1, "--image needs an organized scene (width x height)");
+  // the camera's intrinsics from the organized cloud: u = fx x / z + cx (least squares per axis)
+  double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};
+  for (unsigned v = 0; v < scene->height; v += 4)
+    for (unsigned u = 0; u < scene->width; u += 4) {
+      const auto& p = (*scene)(u, v);
+      if (!std::isfinite(p.z) || p.z <= 0) continue;
+      const double a = p.x / p.z, b = p.y / p.z;
+      su[0] += a * a, su[1] += a, su[2] += 1, su[3] += a * u, su[4] += u;
+      sv[0] += b * b, sv[1] += b, sv[2] += 1, sv[3] += b * v, sv[4] += v;
+    }
+  auto fit = [](const double* s, double& f, double& c) {
+    const double det = s[0] * s[2] - s[1] * s[1];
+    f = det != 0 ? (s[3] * s[2] - s[1] * s[4]) / det : 525.0;
+    c = det != 0 ? (s[0] * s[4] - s[1] * s[3]) / det : 0.0;
+  };
+  double fx, cx, fy, cy;
+  fit(su, fx, cx);
+  fit(sv, fy, cy);
+  std::vector<unsigned char> rgb(std::size_t(scene->width) * scene->height * 3);
+  for (unsigned v = 0; v < scene->height; ++v)
+    for (unsigned u = 0; u < scene->width; ++u) {
+      const auto& p = (*scene)(u, v);
+      unsigned char* o = &rgb[(std::size_t(v) * scene->width + u) * 3];
+      o[0] = p.r / 2, o[1] = p.g / 2, o[2] = p.b / 2;  // dimmed, so that the overlay stands out
+    }
+  static const unsigned char palette[6][3] = {{0, 255, 0},   {255, 64, 64}, {64, 160, 255},
+                                              {255, 220, 0}, {255, 0, 255}, {0, 255, 255}};
+  for (std::size_t k = 0; k < result.detections.size(); ++k) {
+    const Detection& d = result.detections[k];
+    const Eigen::Matrix3Xf P = transform_points(d.T_scene_model, rec_->model(d.object).points());
+    for (Eigen::Index i = 0; i < P.cols(); ++i) {
+      if (P(2, i) <= 0) continue;
+      const long u = std::lround(fx * P(0, i) / P(2, i) + cx), v = std::lround(fy * P(1, i) / P(2, i) + cy);
+      if (u < 0 || v < 0 || u >= long(scene->width) || v >= long(scene->height)) continue;
+      unsigned char* o = &rgb[(std::size_t(v) * scene->width + std::size_t(u)) * 3];
+      for (int c = 0; c < 3; ++c) o[c] = palette[k % 6][c];
+    }
+  }
+  pcl::io::saveRgbPNGFile(png, rgb.data(), int(scene->width), int(scene->height));
+}
+
+SceneResult segment_file(const std::string& scene_file, const Log& log) {
+  SceneResult r;
+  const auto t0 = Clock::now();
+  const auto scene = pcl_adapter::load_cloud<PointT>(scene_file);
+  r.width = scene->width;
+  r.height = scene->height;
+  const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*scene);
+  r.labels = seg.labels;
+  r.num_segments = seg.num_segments;
+  r.timings.segmentation = ms_since(t0);
+  if (log)
+    log("segmented '" + scene_file + "': plane of " + std::to_string(seg.plane_inliers) + " points, " +
+        std::to_string(seg.supervoxels) + " supervoxels, " + std::to_string(seg.num_segments) + " segments");
+  return r;
+}
+
+void write_labels(const std::string& scene_file, const std::vector<std::uint32_t>& labels, const std::string& out) {
+  const auto scene = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(scene_file);
+  detail::require(labels.size() == scene->size(), "write_labels: ", labels.size(), " labels for ", scene->size(),
+                  " points");
+  pcl::PointCloud<pcl::PointXYZRGBL> lab;
+  lab.width = scene->width;
+  lab.height = scene->height;
+  lab.is_dense = scene->is_dense;
+  lab.resize(scene->size());
+  for (std::size_t i = 0; i < scene->size(); ++i) {
+    const auto& p = (*scene)[i];
+    auto& q = lab[i];
+    q.x = p.x, q.y = p.y, q.z = p.z;
+    q.rgba = p.rgba;
+    q.label = labels[i];
+  }
+  const std::string tmp = out + ".tmp";
+  detail::require(pcl::io::savePCDFileBinary(tmp, lab) == 0, "cannot write '", out, "'");
+  std::filesystem::rename(tmp, out);
+}
+
+std::vector<std::uint32_t> read_labels(const std::string& pcd_file) {
+  const auto cloud = pcl_adapter::load_cloud<pcl::PointXYZRGBL>(pcd_file);
+  std::vector<std::uint32_t> l(cloud->size());
+  for (std::size_t i = 0; i < cloud->size(); ++i) l[i] = (*cloud)[i].label;
+  return l;
+}
+
+SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, const std::vector<std::uint32_t>& found,
+                                     std::uint32_t min_object_label) {
+  detail::require(truth.size() == found.size(), "score_segmentation: ", truth.size(), " true labels but ", found.size(),
+                  " found");
+  std::map<std::uint32_t, std::size_t> tsize, fsize;
+  std::map<std::pair<std::uint32_t, std::uint32_t>, std::size_t> both;
+  for (std::size_t i = 0; i < truth.size(); ++i) {
+    const bool object = truth[i] >= min_object_label && truth[i] > 0;
+    if (object) ++tsize[truth[i]];
+    if (found[i] > 0) ++fsize[found[i]];
+    if (object && found[i] > 0) ++both[{truth[i], found[i]}];
+  }
+  SegmentationScore s;
+  s.objects = tsize.size();
+  s.segments = fsize.size();
+  for (const auto& [t, n] : tsize) {
+    bool matched = false;
+    std::size_t pieces = 0;
+    for (const auto& [f, m] : fsize) {
+      const auto it = both.find({t, f});
+      if (it == both.end()) continue;
+      const double iou = double(it->second) / double(n + m - it->second);
+      if (iou >= 0.5) matched = true;
+      if (double(it->second) >= 0.1 * double(n)) ++pieces;
+    }
+    if (matched)
+      ++s.matched;
+    else if (pieces >= 2)
+      ++s.over;
+  }
+  for (const auto& [f, m] : fsize) {
+    std::size_t objects = 0;
+    for (const auto& [t, n] : tsize) {
+      const auto it = both.find({t, f});
+      if (it != both.end() && double(it->second) >= 0.1 * double(n) && double(it->second) >= 0.1 * double(m)) ++objects;
+    }
+    if (objects >= 2) ++s.under;
+  }
+  return s;
+}
+
+}  // namespace c2f::workflow

@@ -1,0 +1,83 @@
+#pragma once
+// The PCL half of the c2f tool and of the PCL tests: training from model files, recognising a scene
+// file, segmenting, drawing an overlay. Compiled once (pcl_workflow.cpp) so that PCL's slow headers
+// are parsed by one translation unit of the project's own.
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "c2f/io/database_file.hpp"
+#include "c2f/pipeline/recognizer.hpp"
+
+namespace c2f::workflow {
+
+/// Feature settings shared by training and recognition (stored in the database's metadata).
+struct FeatureSettings {
+  float model_keypoint_radius = 0.01f;  ///< [m]
+  float scene_keypoint_radius = 0.01f;  ///< [m]
+  float shot_radius = 0.02f;            ///< [m]
+  bool color = false;                   ///< SHOT-colour
+  int threads = 0;
+  std::string to_json() const;
+  static FeatureSettings from_json(const std::string& text);  ///< throws c2f::invalid_argument
+};
+
+using Log = std::function<void(const std::string&)>;
+
+/// Trains from model files (NAME.pcd / NAME.ply): one surface each.
+/// @throws c2f::invalid_argument on unreadable files, empty clouds, or models too small for a descriptor
+TrainedModels train(const std::vector<std::string>& model_files, const FeatureSettings& settings, const Log& log = {});
+
+/// Per-stage timings of recognise_scene [ms].
+struct SceneTimings {
+  double load = 0, normals = 0, keypoints = 0, shot = 0, segmentation = 0, coarse = 0, fine = 0, recognition = 0,
+         total = 0;  ///< coarse / fine: summed over the segments that gave detections; recognition: all of it
+};
+
+struct SceneResult {
+  std::vector<Detection> detections;
+  std::vector<std::uint32_t> labels;  ///< segmentation, one per scene point
+  std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0;
+  unsigned width = 0, height = 0;
+  SceneTimings timings;
+};
+
+/// A loaded database ready to recognise.
+class SceneRecognizer {
+ public:
+  /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file
+  explicit SceneRecognizer(const std::string& database_file, const RecognizerParams& params = {});
+  const FeatureSettings& settings() const { return settings_; }
+  const Recognizer<BruteForceIndex>& recognizer() const { return *rec_; }
+  /// @throws c2f::invalid_argument on an unreadable scene, no points, only NaNs
+  SceneResult recognize_file(const std::string& scene_file, const Log& log = {}) const;
+  /// Draws every detection's posed model onto the (organized) scene's colours and writes a PNG.
+  /// @throws c2f::invalid_argument when the scene is not organized
+  void write_overlay(const std::string& scene_file, const SceneResult& result, const std::string& png) const;
+
+ private:
+  FeatureSettings settings_;
+  std::unique_ptr<Recognizer<BruteForceIndex>> rec_;
+};
+
+/// Segments a scene file; labels one per point.
+SceneResult segment_file(const std::string& scene_file, const Log& log = {});
+/// Writes the scene with a `label` field per point (organized like the input).
+void write_labels(const std::string& scene_file, const std::vector<std::uint32_t>& labels, const std::string& out);
+
+/// Segmentation quality against per-point ground-truth labels. Objects are labels >= min_object_label:
+/// in the mOSD data 0 is NaN, 1-9 the supporting table, 20-29 the first object, 30-39 the second, ...
+struct SegmentationScore {
+  std::size_t objects = 0, matched = 0, over = 0, under = 0, segments = 0;
+};
+/// A ground-truth object is matched when one segment has IoU >= 0.5 with it; it is over-segmented when
+/// no segment matches it and two or more segments each hold >= 10% of it; a segment is under-segmenting
+/// when two or more objects each give >= 10% of their points and >= 10% of the segment's.
+SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, const std::vector<std::uint32_t>& found,
+                                     std::uint32_t min_object_label = 10);
+/// Reads the `label` field of a PCD file (ground truth of the segmentation data sets).
+std::vector<std::uint32_t> read_labels(const std::string& pcd_file);
+
+}  // namespace c2f::workflow

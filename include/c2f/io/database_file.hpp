@@ -1,0 +1,240 @@
+#pragma once
+/// @file
+/// The trained-database file (`c2f train` writes it, `c2f recognize` reads it): every object's surfaces
+/// (keypoints, normals, descriptors), its dense model, and the feature settings used, in a versioned,
+/// checksummed binary file. A truncated or corrupted file is refused with a message saying which; a file
+/// is written to a temporary name and renamed, so it is never left half-written. The index is not
+/// stored: it is rebuilt on load (deterministic for the exact indices and for HNSW with one build thread).
+///
+/// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 FNV-1a-64 of the
+/// payload | payload. Payload: string metadata | u32 objects | per object: string name, u32 surfaces,
+/// per surface: u32 n, u32 dim, 3n floats points, 3n floats normals, n*dim floats descriptors;
+/// then u32 n, 3n floats points, 3n floats normals of its dense model.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "c2f/core/error.hpp"
+#include "c2f/core/types.hpp"
+#include "c2f/search/feature_database.hpp"
+
+namespace c2f {
+
+/// One trained surface: keypoints with normals and their descriptors, in the object frame.
+struct TrainedSurface {
+  PointNormalCloud keypoints;    ///< 3 x n keypoints and normals [m]
+  DescriptorMatrix descriptors;  ///< n x dim
+};
+
+/// One trained object.
+struct TrainedObject {
+  std::string name;                      ///< the model's file name without extension
+  std::vector<TrainedSurface> surfaces;  ///< one per view
+  PointNormalCloud dense;                ///< dense model for ICP and verification
+};
+
+/// Everything a database file holds.
+struct TrainedModels {
+  std::string metadata;  ///< feature settings (JSON text), so recognition matches training
+  std::vector<TrainedObject> objects;
+
+  /// Adds every surface to a builder, in object order.
+  void add_to(FeatureDatabaseBuilder& builder) const {
+    for (const auto& o : objects) {
+      const std::size_t id = builder.add_object(o.name);
+      for (const auto& s : o.surfaces) builder.add_surface(id, s.keypoints, s.descriptors);
+    }
+  }
+  /// Dense models by object id.
+  std::vector<PointNormalCloud> dense_models() const {
+    std::vector<PointNormalCloud> d;
+    for (const auto& o : objects) d.push_back(o.dense);
+    return d;
+  }
+};
+
+namespace detail {
+inline constexpr char db_magic[8] = {'C', '2', 'F', 'D', 'B', '\r', '\n', '\x1a'};
+inline constexpr std::uint32_t db_version = 1;
+
+inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  for (std::size_t i = 0; i < n; ++i) {
+    h ^= std::uint8_t(p[i]);
+    h *= 0x100000001b3ull;
+  }
+  return h;
+}
+
+class Writer {
+ public:
+  template <class T>
+  void pod(const T& v) {
+    const char* p = reinterpret_cast<const char*>(&v);
+    buf.insert(buf.end(), p, p + sizeof(T));
+  }
+  void str(const std::string& s) {
+    pod(std::uint32_t(s.size()));
+    buf.insert(buf.end(), s.begin(), s.end());
+  }
+  void floats(const float* p, std::size_t n) {
+    const char* c = reinterpret_cast<const char*>(p);
+    buf.insert(buf.end(), c, c + n * sizeof(float));
+  }
+  std::vector<char> buf;
+};
+
+class Reader {
+ public:
+  Reader(const char* p, std::size_t n, const std::string& path) : p_(p), end_(p + n), path_(path) {}
+  template <class T>
+  T pod() {
+    need(sizeof(T));
+    T v;
+    std::memcpy(&v, p_, sizeof(T));
+    p_ += sizeof(T);
+    return v;
+  }
+  std::string str() {
+    const std::uint32_t n = pod<std::uint32_t>();
+    need(n);
+    std::string s(p_, n);
+    p_ += n;
+    return s;
+  }
+  void floats(float* out, std::size_t n) {
+    need(n * sizeof(float));
+    std::memcpy(out, p_, n * sizeof(float));
+    p_ += n * sizeof(float);
+  }
+  bool done() const { return p_ == end_; }
+  void need(std::size_t n) const {
+    require(std::size_t(end_ - p_) >= n, "corrupt database '", path_, "': a record runs past the end of the file");
+  }
+
+ private:
+  const char* p_;
+  const char* end_;
+  std::string path_;
+};
+
+inline void write_cloud(Writer& w, const PointNormalCloud& c) {
+  w.pod(std::uint32_t(c.points.cols()));
+  w.floats(c.points.data(), std::size_t(c.points.size()));
+  w.floats(c.normals.data(), std::size_t(c.normals.size()));
+}
+inline PointNormalCloud read_cloud(Reader& r, std::uint32_t n) {
+  PointNormalCloud c;
+  c.points.resize(3, Eigen::Index(n));
+  c.normals.resize(3, Eigen::Index(n));
+  r.floats(c.points.data(), 3 * std::size_t(n));
+  r.floats(c.normals.data(), 3 * std::size_t(n));
+  return c;
+}
+}  // namespace detail
+
+/// Writes a database file (to `path`.tmp, then renamed onto `path`).
+/// @throws c2f::invalid_argument when there is nothing to write or sizes disagree;
+///         std::runtime_error when the file cannot be written
+inline void save_trained_models(const std::string& path, const TrainedModels& models) {
+  detail::require(!models.objects.empty(), "save_trained_models: no object to save");
+  detail::Writer w;
+  w.str(models.metadata);
+  w.pod(std::uint32_t(models.objects.size()));
+  for (const auto& o : models.objects) {
+    w.str(o.name);
+    w.pod(std::uint32_t(o.surfaces.size()));
+    for (const auto& s : o.surfaces) {
+      detail::require(
+          s.keypoints.points.cols() == s.descriptors.rows() && s.keypoints.normals.cols() == s.keypoints.points.cols(),
+          "save_trained_models: a surface of '", o.name, "' has mismatched sizes");
+      w.pod(std::uint32_t(s.keypoints.points.cols()));
+      w.pod(std::uint32_t(s.descriptors.cols()));
+      w.floats(s.keypoints.points.data(), std::size_t(s.keypoints.points.size()));
+      w.floats(s.keypoints.normals.data(), std::size_t(s.keypoints.normals.size()));
+      w.floats(s.descriptors.data(), std::size_t(s.descriptors.size()));
+    }
+    detail::require(o.dense.normals.cols() == o.dense.points.cols(), "save_trained_models: the dense model of '",
+                    o.name, "' needs one normal per point");
+    detail::write_cloud(w, o.dense);
+  }
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw std::runtime_error("cannot write '" + tmp + "'");
+    f.write(detail::db_magic, sizeof(detail::db_magic));
+    const std::uint32_t version = detail::db_version;
+    const std::uint64_t size = w.buf.size(), sum = detail::fnv1a64(w.buf.data(), w.buf.size());
+    f.write(reinterpret_cast<const char*>(&version), sizeof(version));
+    f.write(reinterpret_cast<const char*>(&size), sizeof(size));
+    f.write(reinterpret_cast<const char*>(&sum), sizeof(sum));
+    f.write(w.buf.data(), std::streamsize(w.buf.size()));
+    f.flush();
+    if (!f) {
+      f.close();
+      std::filesystem::remove(tmp);
+      throw std::runtime_error("cannot write '" + tmp + "' (disk full?)");
+    }
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+/// Reads a database file.
+/// @throws c2f::invalid_argument when the file is missing, not a c2f database, of another version,
+///         truncated, or corrupted (checksum), naming which
+inline TrainedModels load_trained_models(const std::string& path) {
+  detail::require(std::filesystem::is_regular_file(path), "cannot read database '", path, "': no such file");
+  std::ifstream f(path, std::ios::binary);
+  detail::require(bool(f), "cannot read database '", path, "'");
+  std::vector<char> all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::size_t header = sizeof(detail::db_magic) + 4 + 8 + 8;
+  detail::require(all.size() >= sizeof(detail::db_magic) &&
+                      std::memcmp(all.data(), detail::db_magic, sizeof(detail::db_magic)) == 0,
+                  "'", path, "' is not a c2f database (wrong magic bytes)");
+  detail::require(all.size() >= header, "corrupt database '", path, "': truncated header");
+  std::uint32_t version;
+  std::uint64_t size, sum;
+  std::memcpy(&version, all.data() + 8, 4);
+  std::memcpy(&size, all.data() + 12, 8);
+  std::memcpy(&sum, all.data() + 20, 8);
+  detail::require(version == detail::db_version, "database '", path, "' has format version ", version,
+                  "; this c2f reads version ", detail::db_version, ": train it again");
+  detail::require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header,
+                  " of ", size, " payload bytes)");
+  detail::require(detail::fnv1a64(all.data() + header, size) == sum, "corrupt database '", path,
+                  "': checksum mismatch");
+  detail::Reader r(all.data() + header, size, path);
+  TrainedModels m;
+  m.metadata = r.str();
+  const std::uint32_t objects = r.pod<std::uint32_t>();
+  for (std::uint32_t o = 0; o < objects; ++o) {
+    TrainedObject obj;
+    obj.name = r.str();
+    const std::uint32_t surfaces = r.pod<std::uint32_t>();
+    for (std::uint32_t s = 0; s < surfaces; ++s) {
+      const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
+      r.need(std::size_t(n) * (6 + std::size_t(dim)) * sizeof(float));
+      TrainedSurface ts;
+      ts.keypoints = detail::read_cloud(r, n);
+      ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
+      r.floats(ts.descriptors.data(), std::size_t(n) * dim);
+      obj.surfaces.push_back(std::move(ts));
+    }
+    const std::uint32_t n = r.pod<std::uint32_t>();
+    r.need(std::size_t(n) * 6 * sizeof(float));
+    obj.dense = detail::read_cloud(r, n);
+    m.objects.push_back(std::move(obj));
+  }
+  detail::require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
+  return m;
+}
+
+}  // namespace c2f

@@ -1,0 +1,152 @@
+// The PCL adapter and the tool's workflow on real data: the milk carton in a cluttered Kinect scene,
+// segmentation against the mOSD ground truth, and refusal of bad input. Tests that need
+// ../shared/data skip (with a message) when it is absent.
+#include <pcl/io/pcd_io.h>
+#include <pcl/point_types.h>
+#include <catch2/catch.hpp>
+
+#include <unistd.h>
+#include <filesystem>
+#include <fstream>
+
+#include "c2f/c2f.hpp"
+#include "c2f/pcl/cloud.hpp"
+#include "c2f/pcl/features.hpp"
+#include "c2f/pcl/io.hpp"
+#include "common/pcl_workflow.hpp"
+
+namespace fs = std::filesystem;
+using namespace c2f;
+
+namespace {
+std::string data_dir() {
+  for (const char* d : {"../shared/data", "../../shared/data", "../../../shared/data"})
+    if (fs::exists(fs::path(C2F_SOURCE_DIR) / d)) return (fs::path(C2F_SOURCE_DIR) / d).lexically_normal().string();
+  return "";
+}
+#define REQUIRE_DATA(dir)                                                                       \
+  const std::string dir = data_dir();                                                           \
+  if (dir.empty()) {                                                                            \
+    WARN("skipped: ../shared/data (beside the checkout) is absent; this test needs real data"); \
+    return;                                                                                     \
+  }
+fs::path scratch(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("c2f_pcl_tests_" + std::to_string(::getpid())) / name;
+  fs::create_directories(p.parent_path());
+  return p;
+}
+Eigen::Matrix4f read_pose(const std::string& file) {
+  std::ifstream f(file);
+  Eigen::Matrix4f T;
+  for (int i = 0; i < 16; ++i) f >> T(i / 4, i % 4);
+  REQUIRE(f);
+  return T;
+}
+}  // namespace
+
+TEST_CASE("c2f finds exactly one milk carton in the real Kinect scene, within 1 cm and 5 degrees", "[pcl][milk]") {
+  REQUIRE_DATA(data);
+  const std::string milk = data + "/milk/";
+  const TrainedModels models = workflow::train({milk + "milk_model.pcd"}, workflow::FeatureSettings{});
+  REQUIRE(models.objects.size() == 1);
+  CHECK(models.objects[0].name == "milk_model");
+  const std::string db = scratch("milk.c2f").string();
+  save_trained_models(db, models);
+  const workflow::SceneRecognizer rec(db);
+  const workflow::SceneResult r = rec.recognize_file(milk + "milk_scene.pcd");
+  const Eigen::Matrix4f truth = read_pose(milk + "milk_reference_pose.txt");
+  REQUIRE(r.detections.size() == 1);
+  const Detection& d = r.detections[0];
+  const PoseError e = pose_error(d.T_scene_model, truth);
+  INFO("error " << e.translation * 1000 << " mm, " << e.rotation * 180 / M_PI << " deg, score " << d.score);
+  CHECK(d.name == "milk_model");
+  CHECK(e.translation < 0.01);
+  CHECK(e.rotation * 180 / M_PI < 5.0);
+  CHECK(d.score > 0.5);
+  CHECK(r.num_segments > 1);
+  CHECK(r.width == 640);
+  CHECK(r.height == 480);
+  const std::string png = scratch("overlay.png").string();
+  rec.write_overlay(milk + "milk_scene.pcd", r, png);
+  CHECK(fs::file_size(png) > 10000);
+}
+
+TEST_CASE("segmentation of the mOSD learn scenes matches most objects with IoU >= 0.5", "[pcl][segmentation]") {
+  REQUIRE_DATA(data);
+  workflow::SegmentationScore total;
+  std::size_t scenes = 0;
+  for (const auto& e : fs::directory_iterator(data + "/mosd_learn")) {
+    if (e.path().extension() != ".pcd") continue;
+    const workflow::SceneResult r = workflow::segment_file(e.path().string());
+    const auto s = workflow::score_segmentation(workflow::read_labels(e.path().string()), r.labels);
+    total.objects += s.objects, total.matched += s.matched, total.over += s.over, total.under += s.under;
+    ++scenes;
+  }
+  const double share = double(total.matched) / double(total.objects);
+  WARN("mOSD learn: " << scenes << " scenes, " << total.objects << " objects, matched " << total.matched << " ("
+                      << 100 * share << "%), over-segmented " << total.over << ", under-segmenting " << total.under);
+  CHECK(scenes == 20);
+  CHECK(share >= 0.75);  // measured 80.6% (54 of 67); the cylinder scenes are the hard ones
+}
+
+TEST_CASE("segmentation scoring counts matches, over- and under-segmentation", "[pcl][segmentation]") {
+  // objects 20 and 30 (6 points each) on a table (label 1)
+  const std::vector<std::uint32_t> truth{1, 1, 20, 20, 20, 20, 20, 20, 30, 30, 30, 30, 30, 30};
+  const auto perfect = workflow::score_segmentation(truth, {0, 0, 1, 1, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2});
+  CHECK(perfect.objects == 2);
+  CHECK(perfect.matched == 2);
+  CHECK(perfect.over == 0);
+  CHECK(perfect.under == 0);
+  const auto merged = workflow::score_segmentation(truth, {0, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1});
+  CHECK(merged.matched == 0);  // IoU 6/13 each
+  CHECK(merged.under == 1);
+  const auto split = workflow::score_segmentation(truth, {0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 4, 4, 4, 4});
+  CHECK(split.matched == 1);  // object 30 only; object 20 is in three pieces of IoU 1/3
+  CHECK(split.over == 1);
+}
+
+TEST_CASE("PCL clouds: NaN points are skipped, traits read points and normals", "[pcl]") {
+  pcl::PointCloud<pcl::PointNormal> c;
+  c.resize(3);
+  c[0].x = 1, c[0].y = 2, c[0].z = 3, c[0].normal_z = 1;
+  c[1].x = std::numeric_limits<float>::quiet_NaN();
+  c[2].x = 4, c[2].y = 5, c[2].z = 6;
+  static_assert(traits::has_normals_v<pcl::PointCloud<pcl::PointNormal>>);
+  static_assert(!traits::has_normals_v<pcl::PointCloud<pcl::PointXYZ>>);
+  CHECK(traits::size(c) == 3);
+  CHECK(traits::normal(c, 0).z() == 1.0f);
+  const auto f = pcl_adapter::finite_points(c);
+  CHECK(f.points.cols() == 2);
+  CHECK(f.index == std::vector<std::size_t>{0, 2});
+  pcl::PointCloud<pcl::PointXYZ> nan(5, 1);
+  for (auto& p : nan) p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH(pcl_adapter::finite_points(nan), Catch::Contains("no finite point"));
+}
+
+TEST_CASE("bad input is refused with a clear message", "[pcl][errors]") {
+  CHECK_THROWS_WITH(pcl_adapter::load_cloud<pcl::PointXYZ>("/nonexistent/x.pcd"), Catch::Contains("no such file"));
+  const std::string txt = scratch("notes.txt").string();
+  std::ofstream(txt) << "hello";
+  CHECK_THROWS_WITH(pcl_adapter::load_cloud<pcl::PointXYZ>(txt), Catch::Contains(".pcd or .ply"));
+  // a PCD with only NaNs, and a model with fewer points than a descriptor needs
+  pcl::PointCloud<pcl::PointXYZRGBA> nan(10, 1);
+  for (auto& p : nan) p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+  const std::string nan_file = scratch("nan.pcd").string();
+  pcl::io::savePCDFileASCII(nan_file, nan);
+  CHECK_THROWS_WITH(workflow::train({nan_file}, {}), Catch::Contains("no finite point"));
+  pcl::PointCloud<pcl::PointXYZRGBA> tiny;
+  for (int i = 0; i < 5; ++i) {
+    pcl::PointXYZRGBA p;
+    p.x = 0.001f * float(i), p.y = 0.f, p.z = 1.f;
+    tiny.push_back(p);
+  }
+  const std::string tiny_file = scratch("tiny.pcd").string();
+  pcl::io::savePCDFileASCII(tiny_file, tiny);
+  CHECK_THROWS_AS(workflow::train({tiny_file}, {}), c2f::invalid_argument);
+  // a PCD header with no points
+  const std::string empty = scratch("empty.pcd").string();
+  std::ofstream(empty)
+      << "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+         "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n";
+  CHECK_THROWS_AS(pcl_adapter::load_cloud<pcl::PointXYZ>(empty), c2f::invalid_argument);
+}

@@ -1,0 +1,79 @@
+// The database file: round trip, and refusal of truncated, corrupted and foreign files.
+#include <catch2/catch.hpp>
+
+#include <unistd.h>
+#include <filesystem>
+#include <fstream>
+
+#include "../examples/common/synthetic_scene.hpp"
+#include "c2f/c2f.hpp"
+#include "c2f/io/database_file.hpp"
+
+using namespace c2f;
+namespace fs = std::filesystem;
+
+namespace {
+TrainedModels sample_models() {
+  TrainedModels m;
+  m.metadata = R"({"descriptor":"test"})";
+  for (int o = 0; o < 2; ++o) {
+    TrainedObject obj;
+    obj.name = "object_" + std::to_string(o);
+    for (int s = 0; s < 2; ++s) {
+      TrainedSurface ts;
+      ts.keypoints.points = Eigen::Matrix3Xf::Random(3, 20 + s);
+      ts.keypoints.normals = Eigen::Matrix3Xf::Random(3, 20 + s);
+      ts.descriptors = DescriptorMatrix::Random(20 + s, 8);
+      obj.surfaces.push_back(ts);
+    }
+    obj.dense.points = Eigen::Matrix3Xf::Random(3, 50);
+    obj.dense.normals = Eigen::Matrix3Xf::Random(3, 50);
+    m.objects.push_back(obj);
+  }
+  return m;
+}
+std::vector<char> bytes(const std::string& f) {
+  std::ifstream in(f, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+void write(const std::string& f, const std::vector<char>& b) {
+  std::ofstream(f, std::ios::binary | std::ios::trunc).write(b.data(), std::streamsize(b.size()));
+}
+}  // namespace
+
+TEST_CASE("database files round-trip and refuse truncation, corruption and foreign files", "[io]") {
+  const fs::path dir = fs::temp_directory_path() / ("c2f_db_test_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string file = (dir / "db.c2f").string();
+  const TrainedModels m = sample_models();
+  save_trained_models(file, m);
+  CHECK_FALSE(fs::exists(file + ".tmp"));
+  const TrainedModels r = load_trained_models(file);
+  CHECK(r.metadata == m.metadata);
+  REQUIRE(r.objects.size() == 2);
+  CHECK(r.objects[1].name == "object_1");
+  CHECK(r.objects[1].surfaces[1].descriptors == m.objects[1].surfaces[1].descriptors);
+  CHECK(r.objects[0].surfaces[0].keypoints.points == m.objects[0].surfaces[0].keypoints.points);
+  CHECK(r.objects[0].dense.normals == m.objects[0].dense.normals);
+  FeatureDatabaseBuilder b;
+  r.add_to(b);
+  CHECK(b.num_surfaces() == 4);
+
+  const std::vector<char> good = bytes(file);
+  std::vector<char> bad = good;
+  bad[bad.size() / 2] ^= 0x5a;
+  write(file, bad);
+  CHECK_THROWS_WITH(load_trained_models(file), Catch::Contains("checksum mismatch"));
+  write(file, std::vector<char>(good.begin(), good.end() - 17));
+  CHECK_THROWS_WITH(load_trained_models(file), Catch::Contains("truncated"));
+  write(file, std::vector<char>(good.begin(), good.begin() + 12));
+  CHECK_THROWS_WITH(load_trained_models(file), Catch::Contains("truncated header"));
+  write(file, {'P', 'K', 3, 4, 0, 0, 0, 0, 0, 0});
+  CHECK_THROWS_WITH(load_trained_models(file), Catch::Contains("not a c2f database"));
+  bad = good;
+  bad[8] = 9;  // version
+  write(file, bad);
+  CHECK_THROWS_WITH(load_trained_models(file), Catch::Contains("format version 9"));
+  CHECK_THROWS_WITH(load_trained_models((dir / "missing.c2f").string()), Catch::Contains("no such file"));
+  fs::remove_all(dir);
+}
