@@ -1,5 +1,6 @@
 // The whole Recognizer on synthetic scenes with exact ground truth: 3 objects, 50% clutter, 40% occlusion.
 #include <catch2/catch.hpp>
+#include <thread>
 
 #include "../examples/common/synthetic_scene.hpp"
 #include "c2f/c2f.hpp"
@@ -116,4 +117,23 @@ TEST_CASE("the recognizer handles degenerate scenes and rejects bad input", "[pi
   world.train(b3);
   const Recognizer<BruteForceIndex> sparse(b3.build<BruteForceIndex>());
   CHECK(sparse.model(0).size() == world.params().model_keypoints);
+}
+
+TEST_CASE("recognize is const and gives the same detections when called from two threads at once",
+          "[pipeline][threads]") {
+  const examples::SyntheticSceneWorld world;
+  RecognizerParams p;
+  p.num_threads = 1;
+  const auto rec = make_recognizer(world, p);
+  const examples::SyntheticScene s1 = world.scene({0, 1, 2}, 21), s2 = world.scene({2, 1}, 22);
+  const auto ref1 = rec.recognize(s1.segments), ref2 = rec.recognize(s2.segments);
+  std::vector<Detection> a, b;
+  std::thread t1([&] { a = rec.recognize(s1.segments); });
+  std::thread t2([&] { b = rec.recognize(s2.segments); });
+  t1.join();
+  t2.join();
+  REQUIRE(a.size() == ref1.size());
+  REQUIRE(b.size() == ref2.size());
+  for (std::size_t i = 0; i < a.size(); ++i) CHECK(a[i].T_scene_model == ref1[i].T_scene_model);
+  for (std::size_t i = 0; i < b.size(); ++i) CHECK(b[i].T_scene_model == ref2[i].T_scene_model);
 }

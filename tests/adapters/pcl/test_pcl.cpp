@@ -150,3 +150,27 @@ TEST_CASE("bad input is refused with a clear message", "[pcl][errors]") {
          "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n";
   CHECK_THROWS_AS(pcl_adapter::load_cloud<pcl::PointXYZ>(empty), c2f::invalid_argument);
 }
+
+TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors dropped", "[pcl][features]") {
+  REQUIRE_DATA(data);
+  const auto model = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(data + "/milk/milk_model.pcd");
+  pcl_adapter::FeatureParams p;
+  const pcl_adapter::CloudFeatures shot = pcl_adapter::extract_features(*model, p);
+  CHECK(shot.descriptors.cols() == 352);
+  CHECK(shot.descriptors.allFinite());
+  CHECK(shot.keypoints.size() == std::size_t(shot.descriptors.rows()));
+  CHECK(shot.keypoints.size() > 300);
+  CHECK(shot.resolution > 0.0005f);
+  CHECK(shot.resolution < 0.005f);
+  p.color = true;
+  p.keypoint_radius = 0.02f;
+  const pcl_adapter::CloudFeatures color = pcl_adapter::extract_features(*model, p);
+  CHECK(color.descriptors.cols() == 1344);
+  CHECK(color.descriptors.allFinite());
+  // a radius in multiples of the measured resolution: -k means k * resolution
+  pcl_adapter::FeatureParams rel;
+  rel.keypoint_radius = -10.0f;
+  const pcl_adapter::CloudFeatures r = pcl_adapter::extract_features(*model, rel);
+  CHECK(r.keypoints.size() > shot.keypoints.size() / 4);
+  CHECK(r.keypoints.size() < shot.keypoints.size() * 4);
+}
