@@ -174,3 +174,21 @@ TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors d
   CHECK(r.keypoints.size() > shot.keypoints.size() / 4);
   CHECK(r.keypoints.size() < shot.keypoints.size() * 4);
 }
+
+TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl][segmentation]") {
+  REQUIRE_DATA(data);
+  const std::string scene = data + "/mosd_learn/learn0.pcd";
+  const workflow::SceneResult r = workflow::segment_file(scene);
+  REQUIRE(r.num_segments >= 2);
+  const std::string out = scratch("labels.pcd").string();
+  workflow::write_labels(scene, r.labels, out);
+  CHECK_FALSE(fs::exists(out + ".tmp"));
+  const auto labelled = pcl_adapter::load_cloud<pcl::PointXYZRGBL>(out);
+  CHECK(labelled->width == r.width);
+  CHECK(labelled->height == r.height);
+  CHECK(workflow::read_labels(out) == r.labels);
+  std::uint32_t max_label = 0;
+  for (std::uint32_t l : r.labels) max_label = std::max(max_label, l);
+  CHECK(max_label == r.num_segments);  // labels 0 (background) .. n
+  CHECK_THROWS_AS(workflow::write_labels(scene, {1, 2, 3}, out), c2f::invalid_argument);
+}
