@@ -23,7 +23,11 @@ if(TARGET c2f_pcl_workflow)
   target_include_directories(c2f_pcl_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
   target_compile_definitions(c2f_pcl_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f::pcl Catch2::Catch2 c2f_warnings)
-  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 600)
+  # Debian's PCL is built as C++14, where PCL_MAKE_ALIGNED_OPERATOR_NEW gives point clouds Eigen's
+  # operator new (malloc); in C++17 code the same class has none, so a cloud PCL allocates and our
+  # shared_ptr deletes goes malloc -> operator delete: benign with glibc, but ASan aborts on it.
+  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 600
+                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
 endif()
 
 if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES)
