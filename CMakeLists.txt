@@ -61,6 +61,9 @@ option(C2F_WITH_PCL "Build the PCL adapter (c2f::pcl) when PCL is found" ON)
 if(C2F_WITH_PCL)
   enable_language(C)  # FindMPI needs it
   find_package(MPI QUIET COMPONENTS C)  # Debian's VTK (pulled in by PCL's io) links MPI::MPI_C without finding it
+  if(NOT TARGET MPI::MPI_C)  # no MPI found: an empty target satisfies VTK's link interface (c2f uses no MPI)
+    add_library(MPI::MPI_C INTERFACE IMPORTED)
+  endif()
   find_package(PCL 1.13 QUIET COMPONENTS common io features search kdtree segmentation sample_consensus filters octree)
 endif()
 if(PCL_FOUND)
