@@ -131,9 +131,10 @@ namespace wf = c2f::workflow;
 
 void log_line(const std::string& s) { std::fprintf(stderr, "%s\n", s.c_str()); }
 
-std::vector<std::string> model_files(const std::string& dir_or_file) {
+/// The .pcd / .ply files of a folder (sorted), or the one file given; `option` names it in errors.
+std::vector<std::string> cloud_files(const std::string& dir_or_file, const char* option) {
   namespace fs = std::filesystem;
-  c2f::detail::require(fs::exists(dir_or_file), "--models '", dir_or_file, "': no such file or directory");
+  c2f::detail::require(fs::exists(dir_or_file), option, " '", dir_or_file, "': no such file or directory");
   std::vector<std::string> files;
   if (fs::is_regular_file(dir_or_file)) return {dir_or_file};
   for (const auto& e : fs::directory_iterator(dir_or_file)) {
@@ -141,7 +142,7 @@ std::vector<std::string> model_files(const std::string& dir_or_file) {
     if (e.is_regular_file() && (ext == ".pcd" || ext == ".ply")) files.push_back(e.path().string());
   }
   std::sort(files.begin(), files.end());
-  c2f::detail::require(!files.empty(), "--models '", dir_or_file, "' holds no .pcd or .ply model");
+  c2f::detail::require(!files.empty(), option, " '", dir_or_file, "' holds no .pcd or .ply file");
   return files;
 }
 
@@ -210,7 +211,7 @@ int main(int argc, char** argv) {
 #ifdef C2F_HAVE_PCL
     if (*train) {
       const auto t0 = Clock::now();
-      const auto files = model_files(models_dir);
+      const auto files = cloud_files(models_dir, "--models");
       std::fprintf(stderr, "training %zu model(s)\n", files.size());
       const c2f::TrainedModels m = wf::train(files, fs, log_line);
       c2f::save_trained_models(db_file, m);
@@ -220,7 +221,8 @@ int main(int argc, char** argv) {
     }
     if (*recog) {
       const wf::SceneRecognizer rec(db_file);
-      const wf::SceneResult r = rec.recognize_file(scene_file, verbose ? wf::Log(log_line) : wf::Log());
+      const wf::Scene scene = wf::Scene::load(scene_file);
+      const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log());
       nlohmann::json out{{"scene", std::filesystem::path(scene_file).filename().string()},
                          {"detections", nlohmann::json::array()}};
       for (const auto& d : r.detections)
@@ -248,17 +250,19 @@ int main(int argc, char** argv) {
         std::printf("%s\n", out.dump(2).c_str());
       else
         write_text_atomically(out_file, out.dump(2) + "\n");
-      if (!image_file.empty()) rec.write_overlay(scene_file, r, image_file);
+      if (!image_file.empty()) rec.write_overlay(scene, r, image_file);
       return 0;
     }
     if (*segm) {
       c2f::detail::require(!scene_file.empty() || !eval_dir.empty(), "segment: give --scene or --eval");
       if (!eval_dir.empty()) {
-        std::vector<std::string> files = model_files(eval_dir);
+        const std::vector<std::string> files = cloud_files(eval_dir, "--eval");
         wf::SegmentationScore total;
         for (const auto& f : files) {
-          const wf::SceneResult r = wf::segment_file(f);
-          const wf::SegmentationScore s = wf::score_segmentation(wf::read_labels(f), r.labels);
+          const wf::Scene scene = wf::Scene::load(f);
+          c2f::detail::require(!scene.labels().empty(), "--eval: '", f, "' has no label field");
+          const wf::SceneResult r = wf::segment(scene);
+          const wf::SegmentationScore s = wf::score_segmentation(scene.labels(), r.labels);
           std::printf(
               "%-14s objects %2zu  matched (IoU>=0.5) %2zu (%5.1f%%)  over %zu  under %zu  segments %zu  %.0f ms\n",
               std::filesystem::path(f).filename().string().c_str(), s.objects, s.matched,
@@ -274,8 +278,8 @@ int main(int argc, char** argv) {
         return 0;
       }
       c2f::detail::require(!out_file.empty(), "segment: --out is required with --scene");
-      const wf::SceneResult r = wf::segment_file(scene_file, log_line);
-      wf::write_labels(scene_file, r.labels, out_file);
+      const wf::Scene scene = wf::Scene::load(scene_file);
+      wf::write_labels(scene, wf::segment(scene, log_line).labels, out_file);
       return 0;
     }
 #endif

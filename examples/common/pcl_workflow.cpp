@@ -6,12 +6,12 @@
 #include <pcl/io/png_io.h>
 #include <pcl/point_types.h>
 
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
 
+#include "c2f/core/detail/timer.hpp"
 #include "c2f/pcl/features.hpp"
 #include "c2f/pcl/io.hpp"
 #include "c2f/pcl/pipeline.hpp"
@@ -19,8 +19,8 @@
 
 namespace c2f::workflow {
 namespace {
-using Clock = std::chrono::steady_clock;
-double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+using detail::Clock;
+using detail::ms_since;
 using PointT = pcl::PointXYZRGBA;
 struct Quiet {  // PCL prints its own warnings (e.g. about NaN points); c2f reports errors itself
   Quiet() { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); }
@@ -87,6 +87,28 @@ TrainedModels train(const std::vector<std::string>& files, const FeatureSettings
   return m;
 }
 
+struct Scene::Cloud {
+  pcl::PointCloud<PointT>::Ptr points;
+};
+
+Scene Scene::load(const std::string& file) {
+  const auto t0 = Clock::now();
+  const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(file);
+  Scene s;
+  s.file_ = file;
+  s.cloud_ = std::make_shared<const Cloud>(Cloud{blob.to_cloud<PointT>()});
+  if (blob.has_field("label")) {
+    const auto labelled = blob.to_cloud<pcl::Label>();
+    s.labels_.reserve(labelled->size());
+    for (const auto& p : *labelled) s.labels_.push_back(p.label);
+  }
+  s.load_ms_ = ms_since(t0);
+  return s;
+}
+unsigned Scene::width() const { return cloud_->points->width; }
+unsigned Scene::height() const { return cloud_->points->height; }
+std::size_t Scene::size() const { return cloud_->points->size(); }
+
 SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params) {
   const TrainedModels m = load_trained_models(file);
   settings_ = FeatureSettings::from_json(m.metadata);
@@ -95,23 +117,20 @@ SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams
   rec_ = std::make_unique<Recognizer<BruteForceIndex>>(b.build<BruteForceIndex>(), m.dense_models(), params);
 }
 
-SceneResult SceneRecognizer::recognize_file(const std::string& scene_file, const Log& log) const {
+SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
   SceneResult r;
   const auto t_all = Clock::now();
+  const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
+  r.timings.load = sc.load_ms();
   auto t0 = Clock::now();
-  const auto scene = pcl_adapter::load_cloud<PointT>(scene_file);
-  r.width = scene->width;
-  r.height = scene->height;
-  r.timings.load = ms_since(t0);
-  t0 = Clock::now();
-  const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*scene);
+  const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(scene);
   r.timings.segmentation = ms_since(t0);
   r.labels = seg.labels;
   r.num_segments = seg.num_segments;
   if (log) log("segmentation: " + std::to_string(seg.num_segments) + " segments");
   // descriptors at keypoints of the segments only (none on the support plane), on the whole surface
   const pcl_adapter::CloudFeatures f =
-      pcl_adapter::extract_features(*scene, feature_params(settings_, true), &seg.labels);
+      pcl_adapter::extract_features(scene, feature_params(settings_, true), &seg.labels);
   r.timings.normals = f.normals_ms;
   r.timings.keypoints = f.keypoints_ms;
   r.timings.shot = f.descriptors_ms;
@@ -121,7 +140,7 @@ SceneResult SceneRecognizer::recognize_file(const std::string& scene_file, const
     log("features: " + std::to_string(f.surface.points.cols()) + " surface points, " +
         std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) + " dropped)");
   t0 = Clock::now();
-  const std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene->size());
+  const std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
   r.detections = rec_->recognize(segments);
   r.timings.recognition = ms_since(t0);
   // stage times of the segments that gave detections, each segment once
@@ -134,13 +153,12 @@ SceneResult SceneRecognizer::recognize_file(const std::string& scene_file, const
     r.timings.coarse += t.first;
     r.timings.fine += t.second;
   }
-  r.timings.total = ms_since(t_all);
+  r.timings.total = ms_since(t_all) + sc.load_ms();
   return r;
 }
 
-void SceneRecognizer::write_overlay(const std::string& scene_file, const SceneResult& result,
-                                    const std::string& png) const {
-  const auto scene = pcl_adapter::load_cloud<PointT>(scene_file);
+void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result, const std::string& png) const {
+  const pcl::PointCloud<PointT>::Ptr& scene = sc.cloud().points;
   detail::require(scene->isOrganized() && scene->height > 1, "--image needs an organized scene (width x height)");
   // the camera's intrinsics from the organized cloud: u = fx x / z + cx (least squares per axis)
   double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};
@@ -183,33 +201,31 @@ void SceneRecognizer::write_overlay(const std::string& scene_file, const SceneRe
   pcl::io::saveRgbPNGFile(png, rgb.data(), int(scene->width), int(scene->height));
 }
 
-SceneResult segment_file(const std::string& scene_file, const Log& log) {
+SceneResult segment(const Scene& sc, const Log& log) {
   SceneResult r;
   const auto t0 = Clock::now();
-  const auto scene = pcl_adapter::load_cloud<PointT>(scene_file);
-  r.width = scene->width;
-  r.height = scene->height;
-  const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*scene);
+  const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*sc.cloud().points);
   r.labels = seg.labels;
   r.num_segments = seg.num_segments;
+  r.timings.load = sc.load_ms();
   r.timings.segmentation = ms_since(t0);
   if (log)
-    log("segmented '" + scene_file + "': plane of " + std::to_string(seg.plane_inliers) + " points, " +
+    log("segmented '" + sc.file() + "': plane of " + std::to_string(seg.plane_inliers) + " points, " +
         std::to_string(seg.supervoxels) + " supervoxels, " + std::to_string(seg.num_segments) + " segments");
   return r;
 }
 
-void write_labels(const std::string& scene_file, const std::vector<std::uint32_t>& labels, const std::string& out) {
-  const auto scene = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(scene_file);
-  detail::require(labels.size() == scene->size(), "write_labels: ", labels.size(), " labels for ", scene->size(),
+void write_labels(const Scene& sc, const std::vector<std::uint32_t>& labels, const std::string& out) {
+  const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
+  detail::require(labels.size() == scene.size(), "write_labels: ", labels.size(), " labels for ", scene.size(),
                   " points");
   pcl::PointCloud<pcl::PointXYZRGBL> lab;
-  lab.width = scene->width;
-  lab.height = scene->height;
-  lab.is_dense = scene->is_dense;
-  lab.resize(scene->size());
-  for (std::size_t i = 0; i < scene->size(); ++i) {
-    const auto& p = (*scene)[i];
+  lab.width = scene.width;
+  lab.height = scene.height;
+  lab.is_dense = scene.is_dense;
+  lab.resize(scene.size());
+  for (std::size_t i = 0; i < scene.size(); ++i) {
+    const auto& p = scene[i];
     auto& q = lab[i];
     q.x = p.x, q.y = p.y, q.z = p.z;
     q.rgba = p.rgba;
@@ -218,13 +234,6 @@ void write_labels(const std::string& scene_file, const std::vector<std::uint32_t
   const std::string tmp = out + ".tmp";
   detail::require(pcl::io::savePCDFileBinary(tmp, lab) == 0, "cannot write '", out, "'");
   std::filesystem::rename(tmp, out);
-}
-
-std::vector<std::uint32_t> read_labels(const std::string& pcd_file) {
-  const auto cloud = pcl_adapter::load_cloud<pcl::PointXYZRGBL>(pcd_file);
-  std::vector<std::uint32_t> l(cloud->size());
-  for (std::size_t i = 0; i < cloud->size(); ++i) l[i] = (*cloud)[i].label;
-  return l;
 }
 
 SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, const std::vector<std::uint32_t>& found,

@@ -30,7 +30,30 @@ using Log = std::function<void(const std::string&)>;
 /// @throws c2f::invalid_argument on unreadable files, empty clouds, or models too small for a descriptor
 TrainedModels train(const std::vector<std::string>& model_files, const FeatureSettings& settings, const Log& log = {});
 
-/// Per-stage timings of recognise_scene [ms].
+/// A scene cloud read once, shared by recognition, segmentation and the files drawn from it.
+class Scene {
+ public:
+  /// @throws c2f::invalid_argument on a missing or unreadable file, no points, no x, y, z
+  static Scene load(const std::string& file);
+  const std::string& file() const { return file_; }
+  unsigned width() const;
+  unsigned height() const;
+  std::size_t size() const;
+  double load_ms() const { return load_ms_; }
+  /// The file's `label` field, one per point (ground truth of the segmentation data sets); empty without one.
+  const std::vector<std::uint32_t>& labels() const { return labels_; }
+
+  struct Cloud;  // the PCL cloud, defined in pcl_workflow.cpp
+  const Cloud& cloud() const { return *cloud_; }
+
+ private:
+  std::string file_;
+  std::shared_ptr<const Cloud> cloud_;
+  std::vector<std::uint32_t> labels_;
+  double load_ms_ = 0;
+};
+
+/// Per-stage timings of SceneRecognizer::recognize [ms].
 struct SceneTimings {
   double load = 0, normals = 0, keypoints = 0, shot = 0, segmentation = 0, coarse = 0, fine = 0, recognition = 0,
          total = 0;  ///< coarse / fine: summed over the segments that gave detections; recognition: all of it
@@ -40,7 +63,6 @@ struct SceneResult {
   std::vector<Detection> detections;
   std::vector<std::uint32_t> labels;  ///< segmentation, one per scene point
   std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0;
-  unsigned width = 0, height = 0;
   SceneTimings timings;
 };
 
@@ -51,21 +73,21 @@ class SceneRecognizer {
   explicit SceneRecognizer(const std::string& database_file, const RecognizerParams& params = {});
   const FeatureSettings& settings() const { return settings_; }
   const Recognizer<BruteForceIndex>& recognizer() const { return *rec_; }
-  /// @throws c2f::invalid_argument on an unreadable scene, no points, only NaNs
-  SceneResult recognize_file(const std::string& scene_file, const Log& log = {}) const;
+  /// @throws c2f::invalid_argument on a scene with only NaNs
+  SceneResult recognize(const Scene& scene, const Log& log = {}) const;
   /// Draws every detection's posed model onto the (organized) scene's colours and writes a PNG.
   /// @throws c2f::invalid_argument when the scene is not organized
-  void write_overlay(const std::string& scene_file, const SceneResult& result, const std::string& png) const;
+  void write_overlay(const Scene& scene, const SceneResult& result, const std::string& png) const;
 
  private:
   FeatureSettings settings_;
   std::unique_ptr<Recognizer<BruteForceIndex>> rec_;
 };
 
-/// Segments a scene file; labels one per point.
-SceneResult segment_file(const std::string& scene_file, const Log& log = {});
+/// Segments a scene; labels one per point.
+SceneResult segment(const Scene& scene, const Log& log = {});
 /// Writes the scene with a `label` field per point (organized like the input).
-void write_labels(const std::string& scene_file, const std::vector<std::uint32_t>& labels, const std::string& out);
+void write_labels(const Scene& scene, const std::vector<std::uint32_t>& labels, const std::string& out);
 
 /// Segmentation quality against per-point ground-truth labels. Objects are labels >= min_object_label:
 /// in the mOSD data 0 is NaN, 1-9 the supporting table, 20-29 the first object, 30-39 the second, ...
@@ -77,7 +99,5 @@ struct SegmentationScore {
 /// when two or more objects each give >= 10% of their points and >= 10% of the segment's.
 SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, const std::vector<std::uint32_t>& found,
                                      std::uint32_t min_object_label = 10);
-/// Reads the `label` field of a PCD file (ground truth of the segmentation data sets).
-std::vector<std::uint32_t> read_labels(const std::string& pcd_file);
 
 }  // namespace c2f::workflow

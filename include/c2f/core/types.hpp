@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <limits>
 #include <thread>
+#include <vector>
 
 namespace c2f {
 
@@ -24,6 +25,18 @@ struct PointNormalCloud {
   Eigen::Matrix3Xf points;   ///< 3 x N positions [m]
   Eigen::Matrix3Xf normals;  ///< 3 x N unit normals (same frame as points)
 };
+
+/// The points (and their normals) at `indices`, in that order.
+inline PointNormalCloud select_points(const PointNormalCloud& cloud, const std::vector<std::size_t>& indices) {
+  PointNormalCloud out;
+  out.points.resize(3, Eigen::Index(indices.size()));
+  out.normals.resize(3, Eigen::Index(indices.size()));
+  for (std::size_t k = 0; k < indices.size(); ++k) {
+    out.points.col(Eigen::Index(k)) = cloud.points.col(Eigen::Index(indices[k]));
+    out.normals.col(Eigen::Index(k)) = cloud.normals.col(Eigen::Index(indices[k]));
+  }
+  return out;
+}
 
 /// Makes a DescriptorView of a contiguous row-major matrix or of a 3 x N column-major point matrix
 /// (whose memory is the same as N x 3 row-major).

@@ -8,7 +8,6 @@
 
 #include <Eigen/Core>
 #include <algorithm>
-#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -21,6 +20,7 @@
 #include "c2f/core/descriptors.hpp"
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/detail/random.hpp"
+#include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/pose.hpp"
 #include "c2f/core/traits.hpp"
@@ -234,11 +234,7 @@ class Recognizer {
   }
 
  private:
-  using Clock = std::chrono::steady_clock;
-  static double ms_since(Clock::time_point t0) {
-    return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  }
-
+  using Clock = detail::Clock;
   void check_segment(const SceneSegment& s, std::size_t i) const {
     const char* fn = "Recognizer::recognize: ";
     detail::require(s.normals.cols() == s.points.cols(), fn, "segment ", i, " has ", s.points.cols(), " points but ",
@@ -263,7 +259,7 @@ class Recognizer {
     lp.num_threads = threads;
     const LnbnnResult coarse = lnbnn(db_, seg.descriptors, lp);
     const std::vector<ObjectCandidate> candidates = vote(coarse, params_.voting);
-    base.coarse_ms = ms_since(t0);
+    base.coarse_ms = detail::ms_since(t0);
     report(s, "coarse", 0);
 
     MatchParams mp = params_.matching;
@@ -274,12 +270,12 @@ class Recognizer {
       StageTimings tm = base;
       t0 = Clock::now();
       const std::vector<Correspondence> matches = match_surfaces<MatchIndex>(db_, queries, cand.surfaces, mp);
-      tm.matching_ms = ms_since(t0);
+      tm.matching_ms = detail::ms_since(t0);
       if (!passes_match_number(matches, mp)) continue;
       t0 = Clock::now();
       const std::vector<CorrespondenceGroup> groups =
           group_correspondences(matches, seg.keypoints, db_.points(), params_.grouping);
-      tm.grouping_ms = ms_since(t0);
+      tm.grouping_ms = detail::ms_since(t0);
       for (std::size_t gi = 0; gi < groups.size(); ++gi) {
         const auto& members = groups[gi].members;
         Eigen::Matrix3Xf src(3, Eigen::Index(members.size())), dst(3, Eigen::Index(members.size()));
@@ -292,7 +288,7 @@ class Recognizer {
         rp.num_threads = threads;
         rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(s) << 32) ^ (ci << 16) ^ gi).next();
         const RansacResult rr = ransac(src, dst, rp);
-        tm.ransac_ms = ms_since(t0);
+        tm.ransac_ms = detail::ms_since(t0);
         if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(seg.keypoints.cols()))
           continue;
         Detection d;
@@ -319,7 +315,8 @@ class Recognizer {
         d.timings = tm;
         // Groups come largest first: a smaller group that lands on a pose already found is the same
         // instance with less evidence (its score differs by noise only), so the larger one stands.
-        if (duplicates(d, out)) continue;
+        if (std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(d, f, params_.nms); }))
+          continue;
         out.push_back(std::move(d));
       }
       report(s, "fine", out.size());
@@ -329,15 +326,6 @@ class Recognizer {
 
   bool valid(const Detection& d) const {
     return d.score >= params_.min_score && d.stats.model_inlier_ratio >= params_.min_model_inlier_ratio;
-  }
-
-  bool duplicates(const Detection& d, const std::vector<Detection>& found) const {
-    for (const Detection& f : found) {
-      if (f.object != d.object) continue;
-      const PoseError e = pose_error(d.T_scene_model, f.T_scene_model);
-      if (e.translation < params_.nms.max_translation && e.rotation < params_.nms.max_rotation) return true;
-    }
-    return false;
   }
 
   // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics.
@@ -351,7 +339,7 @@ class Recognizer {
     if (!model.has_normals()) ip.method = IcpMethod::point_to_point;
     const bool anchored = params_.icp_anchor_weight > 0.0 && d.anchors.source.cols() > 0;
     const IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
-    tm.icp_ms = ms_since(t0);
+    tm.icp_ms = detail::ms_since(t0);
     d.stats.icp_converged = ir.converged;
     d.stats.icp_iterations = ir.iterations;
     d.stats.icp_rmse = ir.rmse;
@@ -359,7 +347,7 @@ class Recognizer {
     if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
     t0 = Clock::now();
     const VerificationResult v = verify_pose(model, cloud, d.T_scene_model, params_.verification);
-    tm.verification_ms = ms_since(t0);
+    tm.verification_ms = detail::ms_since(t0);
     d.stats.histogram_intersection = v.histogram_intersection;
     d.stats.scene_inlier_ratio = v.scene_inlier_ratio;
     d.stats.model_inlier_ratio = v.model_inlier_ratio;

@@ -73,13 +73,26 @@ struct RansacResult {
     double sse = std::numeric_limits<double>::infinity();  // truncated squared residuals
     bool valid = false;
   };
+  auto residual_sq = [&](const Eigen::Matrix4f& T, std::size_t i) {  // |T source_i - target_i|^2
+    return (T.topLeftCorner<3, 3>() * source.col(Eigen::Index(i)) + T.topRightCorner<3, 1>() -
+            target.col(Eigen::Index(i)))
+        .squaredNorm();
+  };
+  auto fit = [&](const std::size_t* pairs, std::size_t m) {  // Umeyama on the pairs listed
+    return detail::umeyama_pairs(
+        m,
+        [&](std::size_t i, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
+          x = source.col(Eigen::Index(pairs[i])).cast<double>();
+          y = target.col(Eigen::Index(pairs[i])).cast<double>();
+          w = 1.0;
+        },
+        uparams);
+  };
   auto score = [&](Hypothesis& h) {
-    const Eigen::Matrix3f R = h.T.topLeftCorner<3, 3>();
-    const Eigen::Vector3f t = h.T.topRightCorner<3, 1>();
     std::size_t count = 0;
     double sse = 0.0;
     for (std::size_t i = 0; i < n; ++i) {
-      const float e = (R * source.col(Eigen::Index(i)) + t - target.col(Eigen::Index(i))).squaredNorm();
+      const float e = residual_sq(h.T, i);
       if (e < thr2) {
         ++count;
         sse += e;
@@ -107,14 +120,7 @@ struct RansacResult {
         if (!(hi > 0.0f) || lo < params.edge_similarity * hi) return;
       }
     }
-    const UmeyamaResult u = detail::umeyama_pairs(
-        3,
-        [&](std::size_t i, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
-          x = source.col(Eigen::Index(s[i])).cast<double>();
-          y = target.col(Eigen::Index(s[i])).cast<double>();
-          w = 1.0;
-        },
-        uparams);
+    const UmeyamaResult u = fit(s, 3);
     if (!u.valid) return;
     h.T = u.T_target_source;
     h.valid = true;
@@ -157,23 +163,14 @@ struct RansacResult {
 
   auto inliers_of = [&](const Eigen::Matrix4f& T) {
     std::vector<std::size_t> in;
-    const Eigen::Matrix3f R = T.topLeftCorner<3, 3>();
-    const Eigen::Vector3f t = T.topRightCorner<3, 1>();
     for (std::size_t i = 0; i < n; ++i)
-      if ((R * source.col(Eigen::Index(i)) + t - target.col(Eigen::Index(i))).squaredNorm() < thr2) in.push_back(i);
+      if (residual_sq(T, i) < thr2) in.push_back(i);
     return in;
   };
   Eigen::Matrix4f T = best.T;
   std::vector<std::size_t> in = inliers_of(T);
   for (std::size_t r = 0; r < params.refine_iterations && in.size() >= 3; ++r) {
-    const UmeyamaResult u = detail::umeyama_pairs(
-        in.size(),
-        [&](std::size_t i, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
-          x = source.col(Eigen::Index(in[i])).cast<double>();
-          y = target.col(Eigen::Index(in[i])).cast<double>();
-          w = 1.0;
-        },
-        uparams);
+    const UmeyamaResult u = fit(in.data(), in.size());
     if (!u.valid) break;
     std::vector<std::size_t> in2 = inliers_of(u.T_target_source);
     if (in2.size() < in.size()) break;  // keep the refit only when it does not lose consensus
@@ -182,10 +179,7 @@ struct RansacResult {
   }
   if (in.size() < std::max<std::size_t>(3, params.min_inliers)) return result;
   double sq = 0.0;
-  for (std::size_t i : in)
-    sq +=
-        (T.topLeftCorner<3, 3>() * source.col(Eigen::Index(i)) + T.topRightCorner<3, 1>() - target.col(Eigen::Index(i)))
-            .squaredNorm();
+  for (std::size_t i : in) sq += residual_sq(T, i);
   result.T_target_source = T;
   result.converged = true;
   result.num_inliers = in.size();

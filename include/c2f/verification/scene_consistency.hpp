@@ -61,6 +61,14 @@ struct NmsParams {
   double max_rotation = 0.26;     ///< ... and rotated less than this [rad] (15 degrees) are duplicates
 };
 
+/// True when two hypotheses are duplicates: the same object in nearly the same pose.
+template <class H>
+bool is_duplicate(const H& a, const H& b, const NmsParams& params = {}) {
+  if (a.object != b.object) return false;
+  const PoseError e = pose_error(a.T_scene_model, b.T_scene_model);
+  return e.translation < params.max_translation && e.rotation < params.max_rotation;
+}
+
 /// Keeps the best-scoring hypothesis of every group of duplicates (same object, nearly the same pose).
 /// Output is sorted by descending score (ties keep input order).
 template <class H>
@@ -68,15 +76,8 @@ template <class H>
   detail::sort_by_score(hyps);
   std::vector<H> kept;
   for (H& h : hyps) {
-    bool duplicate = false;
-    for (const H& k : kept) {
-      if (k.object != h.object) continue;
-      const PoseError e = pose_error(h.T_scene_model, k.T_scene_model);
-      if (e.translation < params.max_translation && e.rotation < params.max_rotation) {
-        duplicate = true;
-        break;
-      }
-    }
+    const bool duplicate =
+        std::any_of(kept.begin(), kept.end(), [&](const H& k) { return is_duplicate(h, k, params); });
     if (!duplicate) kept.push_back(std::move(h));
   }
   return kept;

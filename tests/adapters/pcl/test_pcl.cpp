@@ -53,7 +53,8 @@ TEST_CASE("c2f finds exactly one milk carton in the real Kinect scene, within 1 
   const std::string db = scratch("milk.c2f").string();
   save_trained_models(db, models);
   const workflow::SceneRecognizer rec(db);
-  const workflow::SceneResult r = rec.recognize_file(milk + "milk_scene.pcd");
+  const workflow::Scene scene = workflow::Scene::load(milk + "milk_scene.pcd");
+  const workflow::SceneResult r = rec.recognize(scene);
   const Eigen::Matrix4f truth = read_pose(milk + "milk_reference_pose.txt");
   REQUIRE(r.detections.size() == 1);
   const Detection& d = r.detections[0];
@@ -64,10 +65,12 @@ TEST_CASE("c2f finds exactly one milk carton in the real Kinect scene, within 1 
   CHECK(e.rotation * 180 / M_PI < 5.0);
   CHECK(d.score > 0.5);
   CHECK(r.num_segments > 1);
-  CHECK(r.width == 640);
-  CHECK(r.height == 480);
+  CHECK(scene.width() == 640);
+  CHECK(scene.height() == 480);
+  CHECK(r.labels.size() == scene.size());
+  CHECK(scene.labels().empty());  // the milk scene has no label field
   const std::string png = scratch("overlay.png").string();
-  rec.write_overlay(milk + "milk_scene.pcd", r, png);
+  rec.write_overlay(scene, r, png);
   CHECK(fs::file_size(png) > 10000);
 }
 
@@ -77,8 +80,10 @@ TEST_CASE("segmentation of the mOSD learn scenes matches most objects with IoU >
   std::size_t scenes = 0;
   for (const auto& e : fs::directory_iterator(data + "/mosd_learn")) {
     if (e.path().extension() != ".pcd") continue;
-    const workflow::SceneResult r = workflow::segment_file(e.path().string());
-    const auto s = workflow::score_segmentation(workflow::read_labels(e.path().string()), r.labels);
+    const workflow::Scene scene = workflow::Scene::load(e.path().string());
+    REQUIRE(scene.labels().size() == scene.size());
+    const workflow::SceneResult r = workflow::segment(scene);
+    const auto s = workflow::score_segmentation(scene.labels(), r.labels);
     total.objects += s.objects, total.matched += s.matched, total.over += s.over, total.under += s.under;
     ++scenes;
   }
@@ -177,16 +182,16 @@ TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors d
 
 TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl][segmentation]") {
   REQUIRE_DATA(data);
-  const std::string scene = data + "/mosd_learn/learn0.pcd";
-  const workflow::SceneResult r = workflow::segment_file(scene);
+  const workflow::Scene scene = workflow::Scene::load(data + "/mosd_learn/learn0.pcd");
+  const workflow::SceneResult r = workflow::segment(scene);
   REQUIRE(r.num_segments >= 2);
   const std::string out = scratch("labels.pcd").string();
   workflow::write_labels(scene, r.labels, out);
   CHECK_FALSE(fs::exists(out + ".tmp"));
-  const auto labelled = pcl_adapter::load_cloud<pcl::PointXYZRGBL>(out);
-  CHECK(labelled->width == r.width);
-  CHECK(labelled->height == r.height);
-  CHECK(workflow::read_labels(out) == r.labels);
+  const workflow::Scene labelled = workflow::Scene::load(out);
+  CHECK(labelled.width() == scene.width());
+  CHECK(labelled.height() == scene.height());
+  CHECK(labelled.labels() == r.labels);
   std::uint32_t max_label = 0;
   for (std::uint32_t l : r.labels) max_label = std::max(max_label, l);
   CHECK(max_label == r.num_segments);  // labels 0 (background) .. n

@@ -18,7 +18,6 @@
 
 #include <Eigen/Core>
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -26,6 +25,7 @@
 #include <memory>
 #include <vector>
 
+#include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/sampling.hpp"
 #include "c2f/core/types.hpp"
@@ -86,10 +86,6 @@ inline float resolve_radius(float r, float resolution, const char* what) {
                          ", resolution ", resolution, " m)");
   return out;
 }
-using Clock = std::chrono::steady_clock;
-inline double ms_since(Clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
 }  // namespace pcl_detail
 
 /// Normals, keypoints and SHOT descriptors of a cloud of PointT (x, y, z, and RGB for `color`).
@@ -105,7 +101,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
                          keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
   using Cloud = ::pcl::PointCloud<PointT>;
   CloudFeatures out;
-  auto t0 = pcl_detail::Clock::now();
+  auto t0 = ::c2f::detail::Clock::now();
   const FinitePoints finite = finite_points(cloud, "the cloud");
   out.resolution = cloud_resolution(finite.points);
 
@@ -153,9 +149,9 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     normals[i].normal_y = n.y();
     normals[i].normal_z = n.z();
   }
-  out.normals_ms = pcl_detail::ms_since(t0);
+  out.normals_ms = ::c2f::detail::ms_since(t0);
 
-  t0 = pcl_detail::Clock::now();
+  t0 = ::c2f::detail::Clock::now();
   const float kr = pcl_detail::resolve_radius(params.keypoint_radius, out.resolution, "keypoint_radius");
   const float sr = pcl_detail::resolve_radius(params.shot_radius, out.resolution, "shot_radius");
   const float dr = pcl_detail::resolve_radius(params.dense_radius, out.resolution, "dense_radius");
@@ -167,9 +163,9 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
       if ((*keypoint_mask)[out.surface_index[k]] != 0) masked.push_back(k);
     candidates.swap(masked);
   }
-  out.keypoints_ms = pcl_detail::ms_since(t0);
+  out.keypoints_ms = ::c2f::detail::ms_since(t0);
 
-  t0 = pcl_detail::Clock::now();
+  t0 = ::c2f::detail::Clock::now();
   typename Cloud::Ptr surface(new Cloud);
   ::pcl::PointCloud<::pcl::Normal>::Ptr surface_normals(new ::pcl::PointCloud<::pcl::Normal>);
   surface->reserve(out.surface_index.size());
@@ -225,7 +221,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     std::copy(rows[kept[r]], rows[kept[r]] + dim, out.descriptors.row(Eigen::Index(r)).data());
     out.keypoints.push_back(candidates[kept[r]]);
   }
-  out.descriptors_ms = pcl_detail::ms_since(t0);
+  out.descriptors_ms = ::c2f::detail::ms_since(t0);
   ::c2f::detail::require(!out.keypoints.empty() || keypoint_mask,
                          "extract_features: no keypoint got a valid descriptor (", candidates.size(),
                          " keypoints, SHOT radius ", sr, " m): the cloud has too few points");
@@ -233,27 +229,9 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
 }
 
 /// The dense model (ICP, verification) of extracted features: the dense points with their normals.
-inline PointNormalCloud dense_surface(const CloudFeatures& f) {
-  PointNormalCloud c;
-  c.points.resize(3, Eigen::Index(f.dense.size()));
-  c.normals.resize(3, Eigen::Index(f.dense.size()));
-  for (std::size_t k = 0; k < f.dense.size(); ++k) {
-    c.points.col(Eigen::Index(k)) = f.surface.points.col(Eigen::Index(f.dense[k]));
-    c.normals.col(Eigen::Index(k)) = f.surface.normals.col(Eigen::Index(f.dense[k]));
-  }
-  return c;
-}
+inline PointNormalCloud dense_surface(const CloudFeatures& f) { return select_points(f.surface, f.dense); }
 
 /// Keypoints (positions and normals) of extracted features, for FeatureDatabaseBuilder::add_surface.
-inline PointNormalCloud keypoint_cloud(const CloudFeatures& f) {
-  PointNormalCloud c;
-  c.points.resize(3, Eigen::Index(f.keypoints.size()));
-  c.normals.resize(3, Eigen::Index(f.keypoints.size()));
-  for (std::size_t k = 0; k < f.keypoints.size(); ++k) {
-    c.points.col(Eigen::Index(k)) = f.surface.points.col(Eigen::Index(f.keypoints[k]));
-    c.normals.col(Eigen::Index(k)) = f.surface.normals.col(Eigen::Index(f.keypoints[k]));
-  }
-  return c;
-}
+inline PointNormalCloud keypoint_cloud(const CloudFeatures& f) { return select_points(f.surface, f.keypoints); }
 
 }  // namespace c2f::pcl_adapter

@@ -37,12 +37,9 @@ inline std::vector<SceneSegment> make_segments(const CloudFeatures& f, const std
     if (const std::uint32_t l = label_of(f.keypoints[r])) keys[l - 1].push_back(r);
   for (std::size_t s = 0; s < max_label; ++s) {
     SceneSegment& seg = segs[s];
-    seg.points.resize(3, Eigen::Index(dense[s].size()));
-    seg.normals.resize(3, Eigen::Index(dense[s].size()));
-    for (std::size_t j = 0; j < dense[s].size(); ++j) {
-      seg.points.col(Eigen::Index(j)) = f.surface.points.col(Eigen::Index(dense[s][j]));
-      seg.normals.col(Eigen::Index(j)) = f.surface.normals.col(Eigen::Index(dense[s][j]));
-    }
+    PointNormalCloud surface = select_points(f.surface, dense[s]);
+    seg.points = std::move(surface.points);
+    seg.normals = std::move(surface.normals);
     seg.keypoints.resize(3, Eigen::Index(keys[s].size()));
     seg.descriptors.resize(Eigen::Index(keys[s].size()), f.descriptors.cols());
     for (std::size_t j = 0; j < keys[s].size(); ++j) {

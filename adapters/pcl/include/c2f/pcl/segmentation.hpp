@@ -18,13 +18,13 @@
 
 #include <Eigen/Core>
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <map>
 #include <vector>
 
+#include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/pcl/cloud.hpp"
 
@@ -64,8 +64,8 @@ struct SceneSegmentation {
 /// @throws c2f::invalid_argument when the cloud has no finite point or a parameter is not positive
 template <class PointT>
 SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const SegmentationParams& params = {}) {
-  using Clock = std::chrono::steady_clock;
-  auto ms = [](Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
+  using detail::Clock;
+  using detail::ms_since;
   detail::require(params.plane_distance > 0 && params.voxel_resolution > 0 && params.seed_resolution > 0,
                   "segment_scene: plane_distance, voxel_resolution and seed_resolution must be > 0 [m]");
   SceneSegmentation out;
@@ -120,7 +120,7 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   } else {
     for (std::size_t i = 0; i < pts->size(); ++i) keep.push_back(i);
   }
-  out.plane_ms = ms(t0);
+  out.plane_ms = ms_since(t0);
   if (keep.size() < params.min_segment_points) return out;
 
   t0 = Clock::now();
@@ -135,7 +135,7 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   super.setNormalImportance(params.normal_importance);
   std::map<std::uint32_t, typename ::pcl::Supervoxel<PointT>::Ptr> clusters;
   super.extract(clusters);
-  out.supervoxel_ms = ms(t0);
+  out.supervoxel_ms = ms_since(t0);
   out.supervoxels = clusters.size();
   if (clusters.empty()) return out;
   t0 = Clock::now();
@@ -151,7 +151,7 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   lccp.segment();
   ::pcl::PointCloud<::pcl::PointXYZL>::Ptr labeled = super.getLabeledCloud();
   lccp.relabelCloud(*labeled);
-  out.merge_ms = ms(t0);
+  out.merge_ms = ms_since(t0);
 
   // labels back onto the input, renumbered 1..n by size (largest first), small ones to background
   std::map<std::uint32_t, std::size_t> sizes;
