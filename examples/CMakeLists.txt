@@ -22,6 +22,11 @@ c2f_example(c2f_tool c2f/main.cpp)
 target_link_libraries(c2f_tool PRIVATE CLI11::CLI11)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(c2f_tool PRIVATE nlohmann_json::nlohmann_json)
+# `c2f synth` and `c2f evaluate`: Eigen only (no PCL), shared by the tool and the tests.
+add_library(c2f_synth STATIC common/synth.cpp common/evaluate.cpp)
+target_include_directories(c2f_synth PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(c2f_synth PUBLIC c2f::c2f PRIVATE nlohmann_json::nlohmann_json c2f_warnings)
+target_link_libraries(c2f_tool PRIVATE c2f_synth)
 if(TARGET c2f::pcl)
   # PCL's heavy headers are parsed by this one library, shared by the tool and the PCL tests.
   add_library(c2f_pcl_workflow STATIC common/pcl_workflow.cpp)
@@ -39,8 +44,13 @@ set_target_properties(c2f_tool PROPERTIES OUTPUT_NAME c2f RUNTIME_OUTPUT_DIRECTO
 install(TARGETS c2f_tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # `cmake --workflow --preset demo` builds this target: the main job, on data the tool generates itself.
-add_custom_target(demo COMMAND $<TARGET_FILE:c2f_tool> demo USES_TERMINAL DEPENDS c2f_tool
-                  COMMENT "c2f demo: the whole pipeline on generated objects and scenes")
+if(TARGET c2f::pcl)
+  add_custom_target(demo COMMAND $<TARGET_FILE:c2f_tool> demo --out ${PROJECT_BINARY_DIR}/c2f_demo USES_TERMINAL
+                    DEPENDS c2f_tool COMMENT "c2f demo: synth -> train -> recognize -> evaluate on a rendered data set")
+else()
+  add_custom_target(demo COMMAND $<TARGET_FILE:c2f_tool> features-demo USES_TERMINAL DEPENDS c2f_tool
+                    COMMENT "c2f features-demo (PCL not found: the pipeline on synthetic descriptors)")
+endif()
 
 if(C2F_BUILD_BENCHMARKS)
   c2f_example(lnbnn_scaling bench/lnbnn_scaling.cpp)
@@ -51,7 +61,7 @@ endif()
 if(C2F_BUILD_TESTS)
   add_test(NAME c2f/example_01_minimal COMMAND 01_minimal)
   add_test(NAME c2f/example_03_custom_index COMMAND 03_custom_index)
-  add_test(NAME c2f/tool_demo_small COMMAND c2f_tool demo --objects 4 --scenes 2)
+  add_test(NAME c2f/tool_features_demo_small COMMAND c2f_tool features-demo --objects 4 --scenes 2)
   if(TARGET c2f_pcl_workflow)
     # the tool refuses bad input with a message and a non-zero exit
     add_test(NAME c2f/tool_refuses_missing_database COMMAND c2f_tool recognize --db /nonexistent.c2f --scene x.pcd)

@@ -17,6 +17,17 @@ if(TARGET c2f::faiss)
 endif()
 catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
 
+# The tool's own parts without PCL (synth, evaluate, plots): built without -march=native like the
+# library c2f_synth they test (Eigen's fixed-size types must have one layout across translation units).
+if(TARGET c2f_synth)
+  find_package(nlohmann_json 3 REQUIRED)
+  add_executable(c2f_tool_tests main.cpp tools/test_synth.cpp tools/test_evaluate.cpp tools/test_plot.cpp)
+  target_include_directories(c2f_tool_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(c2f_tool_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(c2f_tool_tests PRIVATE c2f_synth nlohmann_json::nlohmann_json Catch2::Catch2 c2f_warnings)
+  catch_discover_tests(c2f_tool_tests TEST_PREFIX "c2f/tool/" PROPERTIES TIMEOUT 600)
+endif()
+
 # PCL tests: a second binary (PCL headers compile slowly), built without -march=native like PCL itself.
 if(TARGET c2f_pcl_workflow)
   add_executable(c2f_pcl_tests main.cpp adapters/pcl/test_pcl.cpp)

@@ -1,11 +1,12 @@
 // The c2f command-line tool.
-//   c2f demo       the whole pipeline on data it generates itself: synthetic objects (boxes, cylinders)
-//                  with descriptors and training views, a merged database, then coarse + fine +
-//                  validation on cluttered, occluded scenes, scored against their ground truth.
-//   c2f train      model clouds -> a versioned, checksummed database file        (with PCL)
-//   c2f recognize  database + scene cloud -> detections (JSON), overlay image     (with PCL)
+//   c2f demo       synth -> train -> recognize -> evaluate on a data set it renders itself   (with PCL)
+//   c2f synth      a Willow-like data set rendered from meshes, with exact ground truth
+//   c2f train      model clouds or folders of views -> a versioned, checksummed database     (with PCL)
+//   c2f recognize  database + scene cloud(s) -> detections (JSON), overlay images              (with PCL)
+//   c2f evaluate   detections against ground truth: Table 1, per-axis errors, a PNG plot
 //   c2f segment    scene cloud -> the scene with a label per point; --eval: IoU against ground truth
-// (evaluate / synth / build-model arrive with their stages.)
+//   c2f features-demo  coarse + fine + validation on synthetic descriptors (no PCL needed)
+// (build-model arrives with its stage.)
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
@@ -16,6 +17,9 @@
 #include <random>
 
 #include "c2f/c2f.hpp"
+#include "common/evaluate.hpp"
+#include "common/plot.hpp"
+#include "common/synth.hpp"
 #include "common/synthetic_scene.hpp"
 #ifdef C2F_HAVE_HNSWLIB
 #include "c2f/hnswlib/hnsw_index.hpp"
@@ -162,6 +166,120 @@ void write_text_atomically(const std::string& path, const std::string& text) {
   }
   std::filesystem::rename(tmp, path);
 }
+
+nlohmann::json detections_json(const std::string& scene_file, const wf::SceneResult& r) {
+  nlohmann::json out{{"scene", std::filesystem::path(scene_file).filename().string()},
+                     {"detections", nlohmann::json::array()}};
+  for (const auto& d : r.detections)
+    out["detections"].push_back(
+        {{"object", d.name}, {"T_scene_model", pose_json(d.T_scene_model)}, {"score", d.score}});
+  return out;
+}
+#endif
+
+struct EvaluateOptions {
+  std::string gt, detections, json_out, plot;
+  c2f::eval::EvalParams params;
+  bool no_symmetry = false;
+};
+
+/// `c2f evaluate`: prints Table 1; writes the JSON and the plot when asked. Returns the result.
+c2f::eval::EvalResult run_evaluate(const EvaluateOptions& o) {
+  c2f::eval::EvalParams p = o.params;
+  p.symmetry = !o.no_symmetry;
+  std::vector<c2f::eval::GtScene> truth;
+  for (const auto& f : c2f::eval::json_files(o.gt, "--gt")) truth.push_back(c2f::eval::load_ground_truth(f));
+  std::vector<c2f::eval::DetScene> dets;
+  for (const auto& f : c2f::eval::json_files(o.detections, "--detections"))
+    dets.push_back(c2f::eval::load_detections(f));
+  const c2f::eval::EvalResult r = c2f::eval::evaluate(truth, dets, p);
+  std::printf("%s", c2f::eval::report_text(r, p).c_str());
+  if (!o.json_out.empty()) {
+    std::ofstream f(o.json_out);
+    f << c2f::eval::report_json(r, p);
+    c2f::detail::require(bool(f), "cannot write '", o.json_out, "'");
+    std::printf("evaluation JSON: %s\n", o.json_out.c_str());
+  }
+  if (!o.plot.empty()) {
+    const c2f::plot::Image img = c2f::plot::per_axis_error_figure(
+        r.translation_axes_mm(), r.rotation_axes_deg(), "pose errors per axis (camera frame), true positives");
+#ifdef C2F_HAVE_PCL
+    wf::write_png(o.plot, img.rgb, img.width, img.height);
+#else
+    c2f::detail::throw_invalid("--plot: PNG output needs the tool built with PCL");
+#endif
+    std::printf("per-axis error plot: %s\n", o.plot.c_str());
+  }
+  return r;
+}
+
+#ifdef C2F_HAVE_PCL
+struct SynthDemoOptions {
+  std::string out = "c2f_demo", meshes;
+  std::size_t objects = 8, scenes = 6, views = 4;
+  std::uint64_t seed = 1;
+};
+
+/// `c2f demo`: synth -> train -> recognize -> evaluate.
+int run_synth_demo(const SynthDemoOptions& o) {
+  namespace fs = std::filesystem;
+  const fs::path out(o.out);
+  auto t0 = Clock::now();
+  c2f::synth::SynthParams sp;
+  sp.meshes_dir = o.meshes;
+  sp.objects = o.objects;
+  sp.scenes = o.scenes;
+  sp.views_per_scene = o.views;
+  sp.seed = o.seed;
+  std::printf("[1/4] synth: %zu objects x %zu training views, %zu scenes x %zu views -> %s\n", o.objects,
+              sp.training_views, o.scenes, o.views, out.string().c_str());
+  std::fflush(stdout);
+  c2f::synth::write_dataset(out.string(), sp, [](const std::string& s) {
+    std::printf("      %s\n", s.c_str());
+    std::fflush(stdout);
+  });
+  std::printf("      done in %.1f s\n", seconds_since(t0));
+  t0 = Clock::now();
+  std::printf("[2/4] train: %s\n", (out / "db.c2f").string().c_str());
+  std::fflush(stdout);
+  const auto sources = wf::model_sources((out / "models").string());
+  const c2f::TrainedModels m = wf::train(sources, wf::FeatureSettings{}, [](const std::string& s) {
+    std::printf("      %s\n", s.c_str());
+    std::fflush(stdout);
+  });
+  c2f::save_trained_models((out / "db.c2f").string(), m);
+  std::printf("      done in %.1f s\n", seconds_since(t0));
+  t0 = Clock::now();
+  const wf::SceneRecognizer rec((out / "db.c2f").string());
+  fs::create_directories(out / "detections");
+  fs::create_directories(out / "overlays");
+  const auto scenes = cloud_files((out / "scenes").string(), "--scenes");
+  std::printf("[3/4] recognize %zu scene views\n", scenes.size());
+  double total_ms = 0;
+  for (const auto& f : scenes) {
+    const wf::Scene scene = wf::Scene::load(f);
+    const wf::SceneResult r = rec.recognize(scene);
+    const std::string stem = fs::path(f).stem().string();
+    write_text_atomically((out / "detections" / (stem + ".json")).string(), detections_json(f, r).dump(2) + "\n");
+    rec.write_overlay(scene, r, (out / "overlays" / (stem + ".png")).string());
+    total_ms += r.timings.total;
+    std::string names;
+    for (const auto& d : r.detections) names += " " + d.name;
+    std::printf("      %s: %zu detections in %.0f ms:%s\n", stem.c_str(), r.detections.size(), r.timings.total,
+                names.c_str());
+    std::fflush(stdout);
+  }
+  std::printf("      done in %.1f s (%.0f ms per scene view)\n", seconds_since(t0), total_ms / double(scenes.size()));
+  std::printf("[4/4] evaluate\n");
+  EvaluateOptions eo;
+  eo.gt = (out / "scenes").string();
+  eo.detections = (out / "detections").string();
+  eo.json_out = (out / "evaluation.json").string();
+  eo.plot = (out / "per_axis_errors.png").string();
+  run_evaluate(eo);
+  std::printf("overlays: %s/\n", (out / "overlays").string().c_str());
+  return 0;
+}
 #endif
 
 }  // namespace
@@ -170,7 +288,8 @@ int main(int argc, char** argv) {
   CLI::App app{"c2f: coarse-to-fine recognition of known objects in RGB-D scenes"};
   app.require_subcommand(1);
   DemoOptions opt;
-  auto* demo = app.add_subcommand("demo", "run the whole pipeline on synthetic objects and scenes it generates");
+  auto* demo =
+      app.add_subcommand("features-demo", "coarse + fine + validation on synthetic descriptors (no PCL needed)");
   demo->add_option("--objects", opt.objects, "objects in the database")->check(CLI::Range(1, 500));
   demo->add_option("--scenes", opt.scenes, "scenes to recognise")->check(CLI::Range(1, 1000));
   demo->add_option("--per-scene", opt.per_scene, "objects per scene")->check(CLI::Range(1, 8));
@@ -181,12 +300,51 @@ int main(int argc, char** argv) {
   demo->add_option("--threads", opt.threads, "threads (0 = all cores)");
   demo->add_option("--seed", opt.seed, "seed of the generated data");
   demo->add_flag("--verbose,-v", opt.verbose, "print stage statistics and timings per detection");
+  c2f::synth::SynthParams sp;
+  std::string synth_out;
+  bool no_noise = false;
+  auto* synth = app.add_subcommand("synth", "render a Willow-like data set with exact ground truth");
+  synth->add_option("--out", synth_out, "output folder")->required();
+  synth->add_option("--meshes", sp.meshes_dir,
+                    "folder of NAME.obj / NAME.ply meshes or NAME/ folders (default: generated objects)");
+  synth->add_option("--objects", sp.objects, "objects (0 = all)");
+  synth->add_option("--scenes", sp.scenes, "scene layouts")->check(CLI::Range(0, 10000));
+  synth->add_option("--views", sp.views_per_scene, "viewpoints per scene")->check(CLI::Range(1, 64));
+  synth->add_option("--training-views", sp.training_views, "training views per object")->check(CLI::Range(1, 360));
+  synth->add_option("--seed", sp.seed, "seed");
+  synth->add_flag("--no-noise", no_noise, "exact depth, no sensor model");
+  EvaluateOptions eo;
+  auto* evalc = app.add_subcommand("evaluate", "score detections against ground truth (Table 1, per-axis errors)");
+  evalc->add_option("--gt", eo.gt, "ground-truth JSON, or a folder of them")->required();
+  evalc->add_option("--detections", eo.detections, "detections JSON (c2f recognize --out), or a folder of them")
+      ->required();
+  evalc->add_option("--max-translation", eo.params.max_translation, "true-positive threshold [m]")
+      ->check(CLI::PositiveNumber);
+  evalc->add_option("--max-rotation", eo.params.max_rotation_deg, "true-positive threshold [deg]")
+      ->check(CLI::PositiveNumber);
+  evalc->add_option("--min-visible", eo.params.min_visible, "instances seen less are not counted")
+      ->check(CLI::Range(0.0, 1.0));
+  evalc->add_flag("--no-symmetry", eo.no_symmetry, "ignore the ground truth's symmetries");
+  evalc->add_option("--json", eo.json_out, "write the evaluation as JSON");
+  evalc->add_option("--plot", eo.plot, "write a PNG of the per-axis errors");
 #ifdef C2F_HAVE_PCL
+  SynthDemoOptions so;
+  auto* sdemo = app.add_subcommand("demo", "synth -> train -> recognize -> evaluate on a data set it renders itself");
+  sdemo->add_option("--out", so.out, "working folder");
+  sdemo->add_option("--meshes", so.meshes, "meshes to render (default: generated objects)");
+  sdemo->add_option("--objects", so.objects, "objects")->check(CLI::Range(1, 100));
+  sdemo->add_option("--scenes", so.scenes, "scene layouts")->check(CLI::Range(1, 1000));
+  sdemo->add_option("--views", so.views, "viewpoints per scene")->check(CLI::Range(1, 64));
+  sdemo->add_option("--seed", so.seed, "seed");
   std::string models_dir, db_file, scene_file, out_file, image_file, eval_dir;
   wf::FeatureSettings fs;
   bool verbose = false;
-  auto* train = app.add_subcommand("train", "train a database from model clouds (NAME.pcd / NAME.ply)");
-  train->add_option("--models", models_dir, "a model file, or a folder of them")->required();
+  auto* train =
+      app.add_subcommand("train", "train a database from model clouds (NAME.pcd / NAME.ply) or folders of views");
+  train
+      ->add_option("--models", models_dir,
+                   "a model file, or a folder of model files and NAME/ folders of views with poses")
+      ->required();
   train->add_option("--out", db_file, "database file to write")->required();
   train->add_option("--keypoint-radius", fs.model_keypoint_radius, "model keypoint spacing [m]")
       ->check(CLI::PositiveNumber);
@@ -196,9 +354,16 @@ int main(int argc, char** argv) {
   train->add_flag("--color", fs.color, "SHOT-colour descriptors (1344-D) instead of SHOT (352-D)");
   auto* recog = app.add_subcommand("recognize", "recognise trained objects in a scene cloud");
   recog->add_option("--db", db_file, "database from c2f train")->required();
-  recog->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)")->required();
-  recog->add_option("--out", out_file, "detections JSON (default: standard output)");
-  recog->add_option("--image", image_file, "overlay PNG of the posed models (organized scenes)");
+  recog->add_option("--scene", scene_file, "scene cloud (.pcd / .ply), or a folder of them")->required();
+  recog->add_option("--out", out_file, "detections JSON (default: standard output); a folder for a folder of scenes");
+  recog->add_option("--image", image_file, "overlay PNG of the posed models (organized scenes); a folder for a folder");
+  c2f::RecognizerParams rparams;
+  recog->add_option("--min-score", rparams.min_score, "verifier score a detection needs, in [0, 1]")
+      ->check(CLI::Range(0.0, 1.0));
+  recog
+      ->add_option("--min-keypoint-support", rparams.min_keypoint_support,
+                   "share of a segment's keypoints RANSAC must keep")
+      ->check(CLI::Range(0.0, 1.0));
   recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
   auto* segm = app.add_subcommand("segment", "segment a scene: support plane, supervoxels, convexity");
   segm->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)");
@@ -209,25 +374,41 @@ int main(int argc, char** argv) {
 
   try {
 #ifdef C2F_HAVE_PCL
+    if (*sdemo) return run_synth_demo(so);
     if (*train) {
       const auto t0 = Clock::now();
-      const auto files = cloud_files(models_dir, "--models");
-      std::fprintf(stderr, "training %zu model(s)\n", files.size());
-      const c2f::TrainedModels m = wf::train(files, fs, log_line);
+      const auto sources = wf::model_sources(models_dir, "--models");
+      std::fprintf(stderr, "training %zu model(s)\n", sources.size());
+      const c2f::TrainedModels m = wf::train(sources, fs, log_line);
       c2f::save_trained_models(db_file, m);
       std::fprintf(stderr, "wrote '%s' (%zu objects) in %.1f s\n", db_file.c_str(), m.objects.size(),
                    seconds_since(t0));
       return 0;
     }
+    if (*recog && std::filesystem::is_directory(scene_file)) {
+      const wf::SceneRecognizer rec(db_file, rparams);
+      c2f::detail::require(!out_file.empty(), "recognize: --out FOLDER is required with a folder of scenes");
+      std::filesystem::create_directories(out_file);
+      if (!image_file.empty()) std::filesystem::create_directories(image_file);
+      const auto files = cloud_files(scene_file, "--scene");
+      for (std::size_t i = 0; i < files.size(); ++i) {
+        const wf::Scene scene = wf::Scene::load(files[i]);
+        const wf::SceneResult r = rec.recognize(scene);
+        const std::string stem = std::filesystem::path(files[i]).stem().string();
+        write_text_atomically((std::filesystem::path(out_file) / (stem + ".json")).string(),
+                              detections_json(files[i], r).dump(2) + "\n");
+        if (!image_file.empty())
+          rec.write_overlay(scene, r, (std::filesystem::path(image_file) / (stem + ".png")).string());
+        std::fprintf(stderr, "[%zu/%zu] %s: %zu detections, %.0f ms\n", i + 1, files.size(), stem.c_str(),
+                     r.detections.size(), r.timings.total);
+      }
+      return 0;
+    }
     if (*recog) {
-      const wf::SceneRecognizer rec(db_file);
+      const wf::SceneRecognizer rec(db_file, rparams);
       const wf::Scene scene = wf::Scene::load(scene_file);
       const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log());
-      nlohmann::json out{{"scene", std::filesystem::path(scene_file).filename().string()},
-                         {"detections", nlohmann::json::array()}};
-      for (const auto& d : r.detections)
-        out["detections"].push_back(
-            {{"object", d.name}, {"T_scene_model", pose_json(d.T_scene_model)}, {"score", d.score}});
+      const nlohmann::json out = detections_json(scene_file, r);
       if (verbose) {
         const auto& t = r.timings;
         std::fprintf(
@@ -283,6 +464,17 @@ int main(int argc, char** argv) {
       return 0;
     }
 #endif
+    if (*synth) {
+      const auto t0 = Clock::now();
+      sp.sensor.noise = !no_noise;
+      c2f::synth::write_dataset(synth_out, sp, log_line);
+      std::fprintf(stderr, "wrote '%s' in %.1f s\n", synth_out.c_str(), seconds_since(t0));
+      return 0;
+    }
+    if (*evalc) {
+      run_evaluate(eo);
+      return 0;
+    }
     if (*demo) {
 #ifdef C2F_HAVE_HNSWLIB
       if (opt.index == "hnsw") return run_demo<c2f::HnswIndex>(opt, c2f::HnswParams{});

@@ -8,10 +8,12 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
 
 #include "c2f/core/detail/timer.hpp"
+#include "c2f/core/sampling.hpp"
 #include "c2f/pcl/features.hpp"
 #include "c2f/pcl/io.hpp"
 #include "c2f/pcl/pipeline.hpp"
@@ -58,30 +60,127 @@ static pcl_adapter::FeatureParams feature_params(const FeatureSettings& s, bool 
   return p;
 }
 
+Eigen::Matrix4f read_pose(const std::string& file) {
+  std::ifstream in(file);
+  detail::require(bool(in), "cannot read pose '", file, "': no such file or unreadable");
+  Eigen::Matrix4f T;
+  for (int i = 0; i < 16; ++i) {
+    in >> T(i / 4, i % 4);
+    detail::require(bool(in), "pose '", file, "': expected 16 numbers (4 rows of 4), read ", i);
+  }
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>();
+  detail::require(T.allFinite() && (R.transpose() * R - Eigen::Matrix3f::Identity()).norm() < 1e-3f &&
+                      R.determinant() > 0 && T.row(3).isApprox(Eigen::RowVector4f(0, 0, 0, 1)),
+                  "pose '", file, "' is not a rigid transform");
+  return T;
+}
+
+std::vector<ModelSource> model_sources(const std::string& path, const char* option) {
+  namespace fs = std::filesystem;
+  detail::require(fs::exists(path), option, " '", path, "': no such file or directory");
+  auto is_cloud = [](const fs::path& p) { return p.extension() == ".pcd" || p.extension() == ".ply"; };
+  std::vector<ModelSource> out;
+  if (fs::is_regular_file(path)) {
+    detail::require(is_cloud(path), option, " '", path, "' is not a .pcd or .ply file");
+    return {{fs::path(path).stem().string(), {{path, Eigen::Matrix4f::Identity()}}}};
+  }
+  std::vector<fs::path> entries;
+  for (const auto& e : fs::directory_iterator(path)) entries.push_back(e.path());
+  std::sort(entries.begin(), entries.end());
+  for (const fs::path& e : entries) {
+    if (fs::is_regular_file(e) && is_cloud(e))
+      out.push_back({e.stem().string(), {{e.string(), Eigen::Matrix4f::Identity()}}});
+    if (!fs::is_directory(e)) continue;
+    std::vector<fs::path> views;
+    for (const auto& v : fs::directory_iterator(e))
+      if (v.is_regular_file() && is_cloud(v.path())) views.push_back(v.path());
+    std::sort(views.begin(), views.end());
+    if (views.empty()) continue;
+    ModelSource m{e.filename().string(), {}};
+    for (const fs::path& v : views) {
+      fs::path pose = v;
+      pose.replace_extension(".txt");
+      detail::require(fs::exists(pose), option, ": view '", v.string(), "' has no pose file '", pose.string(), "'");
+      m.views.push_back({v.string(), read_pose(pose.string())});
+    }
+    out.push_back(std::move(m));
+  }
+  detail::require(!out.empty(), option, " '", path, "' holds no .pcd / .ply model and no folder of views");
+  return out;
+}
+
 TrainedModels train(const std::vector<std::string>& files, const FeatureSettings& settings, const Log& log) {
-  detail::require(!files.empty(), "train: no model file given");
+  std::vector<ModelSource> sources;
+  for (const std::string& f : files)
+    sources.push_back({std::filesystem::path(f).stem().string(), {{f, Eigen::Matrix4f::Identity()}}});
+  return train(sources, settings, log);
+}
+
+TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& settings, const Log& log) {
+  detail::require(!models.empty(), "train: no model file given");
   TrainedModels m;
   m.metadata = settings.to_json();
-  for (const std::string& file : files) {
+  const pcl_adapter::FeatureParams params = feature_params(settings, false);
+  for (const ModelSource& src : models) {
     const auto t0 = Clock::now();
-    const auto cloud = pcl_adapter::load_cloud<PointT>(file);
-    pcl_adapter::CloudFeatures f;
-    try {
-      f = pcl_adapter::extract_features(*cloud, feature_params(settings, false));
-    } catch (const c2f::invalid_argument& e) {
-      detail::throw_invalid("model '", file, "': ", e.what());
-    }
-    detail::require(f.keypoints.size() >= 3, "model '", file, "' gives only ", f.keypoints.size(),
-                    " keypoints with descriptors; at least 3 are needed");
     TrainedObject o;
-    o.name = std::filesystem::path(file).stem().string();
-    o.surfaces.push_back({pcl_adapter::keypoint_cloud(f), f.descriptors});
-    o.dense = pcl_adapter::dense_surface(f);
+    o.name = src.name;
+    std::vector<PointNormalCloud> dense;
+    std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0;
+    for (const ModelView& view : src.views) {
+      const auto cloud = pcl_adapter::load_cloud<PointT>(view.file);
+      points += cloud->size();
+      pcl_adapter::CloudFeatures f;
+      try {
+        f = pcl_adapter::extract_features(*cloud, params);
+      } catch (const c2f::invalid_argument& e) {
+        if (src.views.size() == 1) detail::throw_invalid("model '", view.file, "': ", e.what());
+        ++skipped;
+        if (log) log("  skipped view '" + view.file + "': " + e.what());
+        continue;
+      }
+      if (f.keypoints.size() < 3) {
+        detail::require(src.views.size() > 1, "model '", view.file, "' gives only ", f.keypoints.size(),
+                        " keypoints with descriptors; at least 3 are needed");
+        ++skipped;
+        if (log) log("  skipped view '" + view.file + "': " + std::to_string(f.keypoints.size()) + " keypoints");
+        continue;
+      }
+      // into the model frame: p_model = T_view_model^-1 p_view
+      const Eigen::Isometry3f T_model_view(Eigen::Isometry3f(view.T_view_model).inverse());
+      auto to_model = [&](PointNormalCloud c) {
+        c.points = T_model_view * c.points;
+        c.normals = T_model_view.linear() * c.normals;
+        return c;
+      };
+      o.surfaces.push_back({to_model(pcl_adapter::keypoint_cloud(f)), f.descriptors});
+      dense.push_back(to_model(pcl_adapter::dense_surface(f)));
+      keypoints += f.keypoints.size();
+      dropped += f.dropped_descriptors;
+    }
+    detail::require(!o.surfaces.empty(), "model '", src.name, "': no view gives descriptors");
+    if (dense.size() == 1) {
+      o.dense = std::move(dense.front());
+    } else {  // the union of the views, thinned to the dense spacing
+      Eigen::Index n = 0;
+      for (const auto& d : dense) n += d.points.cols();
+      PointNormalCloud all;
+      all.points.resize(3, n);
+      all.normals.resize(3, n);
+      n = 0;
+      for (const auto& d : dense) {
+        all.points.middleCols(n, d.points.cols()) = d.points;
+        all.normals.middleCols(n, d.points.cols()) = d.normals;
+        n += d.points.cols();
+      }
+      o.dense = select_points(all, uniform_sample(all.points, pcl_adapter::FeatureParams{}.dense_radius));
+    }
     if (log)
-      log("trained '" + o.name + "': " + std::to_string(cloud->size()) + " points, " +
-          std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) +
-          " dropped: invalid reference frame), dense model " + std::to_string(o.dense.points.cols()) + " points, " +
-          std::to_string(int(ms_since(t0))) + " ms");
+      log("trained '" + o.name + "': " + std::to_string(o.surfaces.size()) + " surface(s) from " +
+          std::to_string(points) + " points, " + std::to_string(keypoints) + " keypoints (" + std::to_string(dropped) +
+          " dropped: invalid reference frame" + (skipped ? ", " + std::to_string(skipped) + " views skipped" : "") +
+          "), dense model " + std::to_string(o.dense.points.cols()) + " points, " + std::to_string(int(ms_since(t0))) +
+          " ms");
     m.objects.push_back(std::move(o));
   }
   return m;
@@ -199,6 +298,13 @@ void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result, 
     }
   }
   pcl::io::saveRgbPNGFile(png, rgb.data(), int(scene->width), int(scene->height));
+}
+
+void write_png(const std::string& file, const std::vector<std::uint8_t>& rgb, int width, int height) {
+  detail::require(width > 0 && height > 0 && rgb.size() == std::size_t(width) * std::size_t(height) * 3,
+                  "write_png: the buffer does not hold ", width, " x ", height, " RGB pixels");
+  pcl::io::saveRgbPNGFile(file, rgb.data(), width, height);
+  detail::require(std::filesystem::exists(file), "cannot write '", file, "'");
 }
 
 SceneResult segment(const Scene& sc, const Log& log) {

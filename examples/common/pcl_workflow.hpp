@@ -26,8 +26,30 @@ struct FeatureSettings {
 
 using Log = std::function<void(const std::string&)>;
 
-/// Trains from model files (NAME.pcd / NAME.ply): one surface each.
+/// One view of a model: a cloud and its pose T_view_model (model -> view camera; identity for a model
+/// cloud already in its own frame).
+struct ModelView {
+  std::string file;
+  Eigen::Matrix4f T_view_model = Eigen::Matrix4f::Identity();
+};
+/// A model to train: a name and its views (one trained surface each).
+struct ModelSource {
+  std::string name;
+  std::vector<ModelView> views;
+};
+/// The models of a path: a model file (NAME.pcd / NAME.ply), or a folder of them and of `NAME/`
+/// folders of views `*.pcd` each with its pose `*.txt` (as `c2f synth` writes them), sorted by name.
+/// @throws c2f::invalid_argument on a missing path, no model, a view without its pose or a bad pose
+std::vector<ModelSource> model_sources(const std::string& path, const char* option = "--models");
+/// Reads a pose file: 4 lines of 4 numbers, a rigid transform. @throws c2f::invalid_argument otherwise
+Eigen::Matrix4f read_pose(const std::string& file);
+
+/// Trains one object per source, one surface per view (keypoints and normals brought into the model
+/// frame); the dense model is the union of the views, thinned to the dense spacing. A view too small
+/// for a descriptor is skipped with a log line; a model left without surfaces is an error.
 /// @throws c2f::invalid_argument on unreadable files, empty clouds, or models too small for a descriptor
+TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& settings, const Log& log = {});
+/// Trains from model files (NAME.pcd / NAME.ply): one surface each.
 TrainedModels train(const std::vector<std::string>& model_files, const FeatureSettings& settings, const Log& log = {});
 
 /// A scene cloud read once, shared by recognition, segmentation and the files drawn from it.
@@ -83,6 +105,9 @@ class SceneRecognizer {
   FeatureSettings settings_;
   std::unique_ptr<Recognizer<BruteForceIndex>> rec_;
 };
+
+/// Writes an RGB8 image (row-major, top row first) as PNG.
+void write_png(const std::string& file, const std::vector<std::uint8_t>& rgb, int width, int height);
 
 /// Segments a scene; labels one per point.
 SceneResult segment(const Scene& scene, const Log& log = {});

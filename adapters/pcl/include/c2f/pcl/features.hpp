@@ -11,6 +11,7 @@
 
 #include <pcl/features/integral_image_normal.h>
 #include <pcl/features/normal_3d_omp.h>
+#include <pcl/features/shot_lrf_omp.h>
 #include <pcl/features/shot_omp.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -45,8 +46,14 @@ struct FeatureParams {
   float keypoint_radius = 0.01f;   ///< uniform sampling cube edge [m] (PCL's tutorial: 0.01 model, 0.03 scene)
   float shot_radius = 0.02f;       ///< SHOT support radius [m]
   bool color = false;              ///< SHOT-colour (1344-D, needs RGB) instead of SHOT (352-D)
-  float dense_radius = 0.003f;     ///< the dense surface kept for ICP and verification is sampled at this edge [m]
-  int num_threads = 0;             ///< OpenMP threads of PCL's estimators (0 = all cores)
+  /// Turn each SHOT local frame so that its z axis agrees with the oriented surface normal. PCL
+  /// disambiguates the sign of z by a majority of the neighbours, which on flat or nearly symmetric
+  /// patches is a coin toss that differs from view to view: the descriptor then flips. Measured on
+  /// rendered boxes and cans: without it a scene keypoint's SHOT is farther from the model's SHOT at the
+  /// same place than from a random one (mean squared distance 1.2).
+  bool orient_lrf_by_normal = true;
+  float dense_radius = 0.003f;  ///< the dense surface kept for ICP and verification is sampled at this edge [m]
+  int num_threads = 0;          ///< OpenMP threads of PCL's estimators (0 = all cores)
 };
 
 /// What extract_features() made.
@@ -176,6 +183,29 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   typename Cloud::Ptr keys(new Cloud);
   for (std::size_t k : candidates) keys->push_back((*surface)[k]);
   auto tree = std::make_shared<::pcl::search::KdTree<PointT>>();
+  ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames;
+  if (params.orient_lrf_by_normal) {
+    frames.reset(new ::pcl::PointCloud<::pcl::ReferenceFrame>);
+    ::pcl::SHOTLocalReferenceFrameEstimationOMP<PointT, ::pcl::ReferenceFrame> lrf;
+    lrf.setNumberOfThreads(unsigned(std::max(0, params.num_threads)));
+    lrf.setRadiusSearch(sr);
+    lrf.setSearchMethod(tree);
+    lrf.setInputCloud(keys);
+    lrf.setSearchSurface(surface);
+    lrf.compute(*frames);
+    for (std::size_t k = 0; k < frames->size() && k < candidates.size(); ++k) {
+      float* x = (*frames)[k].x_axis;
+      float* y = (*frames)[k].y_axis;
+      float* z = (*frames)[k].z_axis;
+      const auto& n = (*surface_normals)[candidates[k]];
+      if (z[0] * n.normal_x + z[1] * n.normal_y + z[2] * n.normal_z < 0.0f)
+        for (int c = 0; c < 3; ++c) {  // a half turn about x: z and y flip, the frame stays right-handed
+          z[c] = -z[c];
+          y[c] = -y[c];
+        }
+      (void)x;
+    }
+  }
   std::vector<const float*> rows;
   std::size_t dim = 0;
   ::pcl::PointCloud<::pcl::SHOT352> shot;
@@ -188,6 +218,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
       est.setInputCloud(keys);
       est.setInputNormals(surface_normals);
       est.setSearchSurface(surface);
+      if (frames) est.setInputReferenceFrames(frames);
       est.compute(shot_color);
       dim = 1344;
       for (const auto& d : shot_color) rows.push_back(d.descriptor);
@@ -201,6 +232,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     est.setInputCloud(keys);
     est.setInputNormals(surface_normals);
     est.setSearchSurface(surface);
+    if (frames) est.setInputReferenceFrames(frames);
     est.compute(shot);
     dim = 352;
     for (const auto& d : shot) rows.push_back(d.descriptor);

@@ -1,0 +1,402 @@
+// `c2f synth` (see synth.hpp): rendering a Willow-like data set with exact ground truth.
+#include "synth.hpp"
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "c2f/core/detail/random.hpp"
+#include "c2f/core/error.hpp"
+#include "c2f/search/indexed_cloud.hpp"
+
+namespace c2f::synth {
+namespace fs = std::filesystem;
+
+std::vector<Mesh> load_mesh_folder(const std::string& dir) {
+  detail::require(fs::is_directory(dir), "--meshes '", dir, "': no such folder");
+  std::vector<std::pair<std::string, fs::path>> found;
+  auto is_mesh = [](const fs::path& p) { return p.extension() == ".obj" || p.extension() == ".ply"; };
+  for (const auto& e : fs::directory_iterator(dir)) {
+    if (e.is_regular_file() && is_mesh(e.path())) found.emplace_back(e.path().stem().string(), e.path());
+    if (e.is_directory()) {
+      std::vector<fs::path> inside;
+      for (const auto& f : fs::directory_iterator(e.path()))
+        if (f.is_regular_file() && is_mesh(f.path())) inside.push_back(f.path());
+      std::sort(inside.begin(), inside.end());
+      if (!inside.empty()) found.emplace_back(e.path().filename().string(), inside.front());
+    }
+  }
+  std::sort(found.begin(), found.end());
+  detail::require(!found.empty(), "--meshes '", dir, "' holds no NAME.obj / NAME.ply or NAME/ folder with one");
+  std::vector<Mesh> meshes;
+  for (const auto& [name, path] : found)
+    meshes.push_back(path.extension() == ".obj" ? load_obj(path.string(), name) : load_ply(path.string(), name));
+  return meshes;
+}
+
+Symmetry detect_symmetry(const Mesh& mesh, float tolerance) {
+  // a dense reference sampling (its own spacing must be well below the tolerance) and sparse queries
+  const double spacing = std::sqrt(mesh.area() / 200000.0);
+  const std::size_t n_ref =
+      spacing < tolerance / 4 ? 200000 : std::size_t(16.0 * mesh.area() / double(tolerance * tolerance)) + 1;
+  const std::vector<Eigen::Vector3f> ref = sample_surface(mesh, std::min<std::size_t>(n_ref, 2000000), 17);
+  const std::vector<Eigen::Vector3f> s = sample_surface(mesh, 2000, 18);
+  Eigen::Matrix3Xf pts(3, Eigen::Index(s.size())), rpts(3, Eigen::Index(ref.size()));
+  for (std::size_t i = 0; i < s.size(); ++i) pts.col(Eigen::Index(i)) = s[i];
+  for (std::size_t i = 0; i < ref.size(); ++i) rpts.col(Eigen::Index(i)) = ref[i];
+  const IndexedCloud<> cloud(rpts);
+  Symmetry sym;
+  // the axis: vertical, through the middle of the bounds (the centroid is biased by uneven caps)
+  sym.centre = mesh.bounds().center();
+  sym.centre.z() = 0;
+  auto residual = [&](float angle) {
+    const Eigen::Matrix3f R = Eigen::AngleAxisf(angle, Eigen::Vector3f::UnitZ()).toRotationMatrix();
+    double sum = 0;
+    const std::size_t stride = 1;
+    std::size_t n = 0;
+    for (Eigen::Index i = 0; i < pts.cols(); i += Eigen::Index(stride)) {
+      const Eigen::Vector3f q = R * (pts.col(i) - sym.centre) + sym.centre;
+      std::size_t idx = 0;
+      float sq = 0;
+      cloud.index().knn_search(q.data(), 1, &idx, &sq);
+      sum += std::sqrt(double(sq));
+      ++n;
+    }
+    return sum / double(n);
+  };
+  const float pi = float(M_PI);
+  if (residual(pi) > tolerance) return sym;  // order 0
+  sym.order = 2;
+  if (residual(pi / 2) > tolerance) return sym;
+  sym.order = 4;
+  for (float a : {0.37f, 0.91f, 1.3f, 2.2f})
+    if (residual(a) > tolerance) return sym;
+  sym.order = -1;
+  return sym;
+}
+
+std::vector<Mesh> dataset_objects(const SynthParams& p) {
+  std::vector<Mesh> objects;
+  if (p.meshes_dir.empty()) {
+    objects = generated_objects(p.objects == 0 ? 12 : p.objects, p.seed);
+  } else {
+    objects = load_mesh_folder(p.meshes_dir);
+    detail::require(p.objects <= objects.size(), "--objects ", p.objects, ": '", p.meshes_dir, "' holds only ",
+                    objects.size(), " meshes");
+    if (p.objects > 0) objects.resize(p.objects);
+  }
+  return objects;
+}
+
+void write_pose(const std::string& file, const Eigen::Matrix4f& T) {
+  std::ofstream out(file);
+  detail::require(bool(out), "cannot write '", file, "'");
+  out << std::setprecision(9);
+  for (int r = 0; r < 4; ++r) out << T(r, 0) << ' ' << T(r, 1) << ' ' << T(r, 2) << ' ' << T(r, 3) << '\n';
+  detail::require(bool(out), "writing '", file, "' failed");
+}
+
+void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& cam,
+               const std::vector<std::uint32_t>& labels, const std::vector<int>& crop) {
+  const int u0 = crop.empty() ? 0 : crop[0], v0 = crop.empty() ? 0 : crop[1];
+  const int u1 = crop.empty() ? b.width - 1 : crop[2], v1 = crop.empty() ? b.height - 1 : crop[3];
+  const int w = u1 - u0 + 1, h = v1 - v0 + 1;
+  const bool with_label = !labels.empty();
+  std::ostringstream head;
+  head << "# .PCD v0.7 - Point Cloud Data file format (c2f synth)\nVERSION 0.7\n"
+       << "FIELDS x y z rgba" << (with_label ? " label" : "") << "\nSIZE 4 4 4 4" << (with_label ? " 4" : "")
+       << "\nTYPE F F F U" << (with_label ? " U" : "") << "\nCOUNT 1 1 1 1" << (with_label ? " 1" : "") << "\nWIDTH "
+       << w << "\nHEIGHT " << h << "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << std::size_t(w) * std::size_t(h)
+       << "\nDATA binary\n";
+  const std::size_t stride = with_label ? 20 : 16;
+  std::string data(std::size_t(w) * std::size_t(h) * stride, '\0');
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::size_t o = 0;
+  for (int v = v0; v <= v1; ++v)
+    for (int u = u0; u <= u1; ++u) {
+      const std::size_t k = std::size_t(v) * std::size_t(b.width) + std::size_t(u);
+      const bool valid = std::isfinite(b.depth[k]);
+      const Eigen::Vector3f p = valid ? b.point(cam, u, v) : Eigen::Vector3f(nan, nan, nan);
+      const Eigen::Vector3f c = b.colour[k];
+      const std::uint32_t rgba = 0xFF000000u | (std::uint32_t(std::lround(c.x() * 255)) << 16) |
+                                 (std::uint32_t(std::lround(c.y() * 255)) << 8) |
+                                 std::uint32_t(std::lround(c.z() * 255));
+      std::memcpy(&data[o], p.data(), 12);
+      std::memcpy(&data[o + 12], &rgba, 4);
+      if (with_label) std::memcpy(&data[o + 16], &labels[k], 4);
+      o += stride;
+    }
+  const std::string tmp = file + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    detail::require(bool(out), "cannot write '", tmp, "'");
+    const std::string hs = head.str();
+    out.write(hs.data(), std::streamsize(hs.size()));
+    out.write(data.data(), std::streamsize(data.size()));
+    detail::require(bool(out), "writing '", tmp, "' failed");
+  }
+  fs::rename(tmp, file);
+}
+
+namespace {
+
+/// T_camera_world of a camera at `eye` looking at `target`, world z up (camera x right, y down).
+Eigen::Isometry3f look_at(const Eigen::Vector3f& eye, const Eigen::Vector3f& target) {
+  const Eigen::Vector3f z = (target - eye).normalized();
+  Eigen::Vector3f x = z.cross(Eigen::Vector3f::UnitZ());
+  if (x.norm() < 1e-6f) x = Eigen::Vector3f::UnitX();
+  x.normalize();
+  const Eigen::Vector3f y = z.cross(x);
+  Eigen::Matrix3f R_world_cam;
+  R_world_cam << x, y, z;
+  Eigen::Isometry3f T_world_cam = Eigen::Isometry3f::Identity();
+  T_world_cam.linear() = R_world_cam;
+  T_world_cam.translation() = eye;
+  return T_world_cam.inverse();
+}
+
+Eigen::Vector3f spherical(float distance, float azimuth, float elevation) {
+  return distance * Eigen::Vector3f(std::cos(elevation) * std::cos(azimuth), std::cos(elevation) * std::sin(azimuth),
+                                    std::sin(elevation));
+}
+
+std::vector<double> row_major(const Eigen::Matrix4f& T) {
+  std::vector<double> v;
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) v.push_back(double(T(r, c)));
+  return v;
+}
+
+std::size_t count_id(const RenderBuffers& b, std::int32_t id) {
+  return std::size_t(std::count(b.id.begin(), b.id.end(), id));
+}
+
+std::string two(std::size_t i) {
+  const std::string s = std::to_string(i);
+  return s.size() < 2 ? "0" + s : s;
+}
+
+Mesh make_table(std::uint64_t seed) {
+  Mesh t = make_box("table", 1.4f, 1.0f, 0.03f, seed);
+  for (auto& v : t.vertices) v.z() -= 0.03f;                                             // top at z = 0
+  for (auto& c : t.texture.texels) c = 0.45f * c + Eigen::Vector3f(0.35f, 0.28f, 0.2f);  // a muted, wood-like print
+  return t;
+}
+
+}  // namespace
+
+void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& log) {
+  detail::require(p.views_per_scene >= 1, "synth: views per scene must be >= 1");
+  detail::require(p.min_per_scene >= 1 && p.min_per_scene <= p.max_per_scene, "synth: objects per scene: min ",
+                  p.min_per_scene, " > max ", p.max_per_scene);
+  detail::require(p.training_views >= 1, "synth: training views must be >= 1");
+  const std::vector<Mesh> objects = dataset_objects(p);
+  const fs::path out(out_dir);
+  fs::create_directories(out / "models");
+  fs::create_directories(out / "meshes");
+  fs::create_directories(out / "scenes");
+  const Camera& cam = p.camera;
+  std::vector<Symmetry> symmetry;
+  for (const Mesh& m : objects) {
+    symmetry.push_back(detect_symmetry(m));
+    save_ply(m, (out / "meshes" / (m.name + ".ply")).string());
+  }
+  // training: the object alone on a turntable, the camera at three elevations in turn
+  for (std::size_t o = 0; o < objects.size(); ++o) {
+    const Mesh& m = objects[o];
+    const fs::path dir = out / "models" / m.name;
+    fs::create_directories(dir);
+    const Eigen::Vector3f target = m.bounds().center();
+    for (std::size_t v = 0; v < p.training_views; ++v) {
+      const float azimuth = 2.0f * float(M_PI) * float(v) / float(p.training_views);
+      const float elevation = float(M_PI) / 180.0f * (25.0f + 20.0f * float(v % 3));
+      const Eigen::Isometry3f T_cam_model =
+          look_at(target + spherical(p.training_distance, azimuth, elevation), target);
+      RenderBuffers b(cam.width, cam.height);
+      render({{&m, T_cam_model, 0}}, cam, b);
+      apply_sensor(b, cam, p.sensor, p.seed * 0x9E37u + o * 1000 + v);
+      int u0 = cam.width, v0 = cam.height, u1 = -1, v1 = -1;
+      for (int y = 0; y < cam.height; ++y)
+        for (int x = 0; x < cam.width; ++x)
+          if (std::isfinite(b.depth[std::size_t(y) * std::size_t(cam.width) + std::size_t(x)])) {
+            u0 = std::min(u0, x), v0 = std::min(v0, y), u1 = std::max(u1, x), v1 = std::max(v1, y);
+          }
+      detail::require(u1 >= 0, "synth: object '", m.name, "' is not visible in training view ", v);
+      const int margin = 4;
+      const std::vector<int> crop{std::max(0, u0 - margin), std::max(0, v0 - margin),
+                                  std::min(cam.width - 1, u1 + margin), std::min(cam.height - 1, v1 + margin)};
+      write_pcd((dir / ("view_" + two(v) + ".pcd")).string(), b, cam, {}, crop);
+      write_pose((dir / ("view_" + two(v) + ".txt")).string(), T_cam_model.matrix());
+    }
+    if (log)
+      log("synth: training views of '" + m.name + "' (" + std::to_string(o + 1) + "/" + std::to_string(objects.size()) +
+          ")");
+  }
+  // scenes
+  const Mesh table = make_table(p.seed ^ 0x7ab1e);
+  std::vector<Mesh> blobs;
+  for (std::size_t j = 0; j < 6; ++j)
+    blobs.push_back(make_blob("distractor_" + std::to_string(j), 0.03f + 0.008f * float(j), p.seed * 31 + j));
+  for (std::size_t s = 0; s < p.scenes; ++s) {
+    detail::SplitMix64 rng(p.seed, 1000 + s);
+    struct Placed {
+      const Mesh* mesh;
+      Eigen::Isometry3f T_world_model;
+      std::int32_t id;
+      float radius;
+    };
+    std::vector<Placed> best;
+    std::vector<Eigen::Isometry3f> best_cams;
+    std::vector<std::vector<double>> best_visible;
+    double best_min = -1;
+    for (int attempt = 0; attempt < 60 && best_min < p.min_visible; ++attempt) {
+      std::vector<Placed> placed;
+      const std::size_t n_obj =
+          std::min(objects.size(), p.min_per_scene + rng.below(p.max_per_scene - p.min_per_scene + 1));
+      std::vector<std::size_t> order(objects.size());
+      for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
+      for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng.below(i)]);
+      const std::size_t n_dis = p.max_distractors == 0 ? 0 : 1 + rng.below(p.max_distractors);
+      std::vector<const Mesh*> todo;
+      for (std::size_t i = 0; i < n_obj; ++i) todo.push_back(&objects[order[i]]);
+      for (std::size_t j = 0; j < n_dis; ++j) todo.push_back(&blobs[rng.below(blobs.size())]);
+      bool ok = true;
+      for (std::size_t i = 0; i < todo.size() && ok; ++i) {
+        const Mesh& m = *todo[i];
+        const Eigen::AlignedBox3f b = m.bounds();
+        float radius = 0;
+        const Eigen::Vector3f c = b.center();
+        for (const auto& v : m.vertices)
+          radius = std::max(radius, Eigen::Vector2f(v.x() - c.x(), v.y() - c.y()).norm());
+        ok = false;
+        for (int t = 0; t < 200 && !ok; ++t) {
+          const Eigen::Vector2f xy(float(rng.uniform() * 0.56 - 0.28), float(rng.uniform() * 0.40 - 0.20));
+          bool free = true;
+          for (const Placed& q : placed)
+            if ((q.T_world_model * q.mesh->bounds().center()).head<2>().operator-(xy).norm() <
+                q.radius + radius + 0.02f)
+              free = false;
+          if (!free) continue;
+          const float yaw = float(rng.uniform() * 2 * M_PI);
+          Eigen::Isometry3f T = Eigen::Isometry3f::Identity();
+          T.linear() = Eigen::AngleAxisf(yaw, Eigen::Vector3f::UnitZ()).toRotationMatrix();
+          // the bounds' centre goes to xy, the lowest point onto the table
+          T.translation() =
+              Eigen::Vector3f(xy.x(), xy.y(), 0) - T.linear() * Eigen::Vector3f(c.x(), c.y(), b.min().z());
+          const auto id = std::int32_t(i < n_obj ? 10 + i : 100 + (i - n_obj));
+          placed.push_back({&m, T, id, radius});
+          ok = true;
+        }
+      }
+      if (!ok) continue;
+      // viewpoints around the table
+      const float az0 = float(rng.uniform() * 2 * M_PI);
+      std::vector<Eigen::Isometry3f> cams;
+      for (std::size_t v = 0; v < p.views_per_scene; ++v) {
+        const float az =
+            az0 + 2.0f * float(M_PI) * float(v) / float(p.views_per_scene) + float((rng.uniform() - 0.5) * 0.5);
+        const float el = float(M_PI) / 180.0f * float(35 + 20 * rng.uniform());
+        const float dist = float(0.85 + 0.25 * rng.uniform());
+        const Eigen::Vector3f target(float((rng.uniform() - 0.5) * 0.1), float((rng.uniform() - 0.5) * 0.1), 0.05f);
+        cams.push_back(look_at(target + spherical(dist, az, el), target));
+      }
+      // visible fraction of each database object in each view
+      std::vector<std::vector<double>> visible(p.views_per_scene);
+      double min_vis = 1;
+      for (std::size_t v = 0; v < cams.size(); ++v) {
+        std::vector<Instance> inst{{&table, cams[v], 0}};
+        for (const Placed& q : placed) inst.push_back({q.mesh, cams[v] * q.T_world_model, q.id});
+        RenderBuffers all(cam.width, cam.height);
+        render(inst, cam, all);
+        for (std::size_t i = 0; i < n_obj; ++i) {
+          RenderBuffers alone(cam.width, cam.height);
+          render({{placed[i].mesh, cams[v] * placed[i].T_world_model, placed[i].id}}, cam, alone);
+          const std::size_t n_alone = count_id(alone, placed[i].id);
+          const double f = n_alone == 0 ? 0.0 : double(count_id(all, placed[i].id)) / double(n_alone);
+          visible[v].push_back(f);
+          min_vis = std::min(min_vis, f);
+        }
+      }
+      if (min_vis > best_min) {
+        best_min = min_vis;
+        best = placed;
+        best_cams = cams;
+        best_visible = visible;
+      }
+    }
+    detail::require(!best.empty(), "synth: could not place the objects of scene ", s, " on the table");
+    std::size_t n_obj = 0;
+    for (const Placed& q : best) n_obj += q.id < 100 ? 1 : 0;
+    for (std::size_t v = 0; v < best_cams.size(); ++v) {
+      std::vector<Instance> inst{{&table, best_cams[v], 0}};
+      for (const Placed& q : best) inst.push_back({q.mesh, best_cams[v] * q.T_world_model, q.id});
+      RenderBuffers b(cam.width, cam.height);
+      render(inst, cam, b);
+      std::vector<std::uint32_t> labels(b.id.size());
+      for (std::size_t k = 0; k < labels.size(); ++k) labels[k] = b.id[k] < 0 ? 0u : std::uint32_t(b.id[k]);
+      apply_sensor(b, cam, p.sensor, p.seed * 0x51u + s * 100 + v + 1000003);
+      for (std::size_t k = 0; k < labels.size(); ++k)
+        if (!std::isfinite(b.depth[k])) labels[k] = 0;
+      char stem[64];
+      std::snprintf(stem, sizeof stem, "scene_%03zu_%zu", s, v);
+      write_pcd((out / "scenes" / (std::string(stem) + ".pcd")).string(), b, cam, labels);
+      nlohmann::ordered_json gt;
+      gt["scene"] = std::string(stem) + ".pcd";
+      gt["units"] = "m";
+      gt["objects"] = nlohmann::ordered_json::array();
+      gt["distractors"] = nlohmann::ordered_json::array();
+      for (std::size_t i = 0; i < best.size(); ++i) {
+        const Placed& q = best[i];
+        const Eigen::Matrix4f T = (best_cams[v] * q.T_world_model).matrix();
+        if (i < n_obj) {
+          const std::size_t o =
+              std::size_t(std::find_if(objects.begin(), objects.end(), [&](const Mesh& m) { return &m == q.mesh; }) -
+                          objects.begin());
+          nlohmann::ordered_json e;
+          e["object"] = q.mesh->name;
+          e["T_scene_model"] = row_major(T);
+          e["label"] = q.id;
+          e["visible_fraction"] = best_visible[v][i];
+          e["symmetry"] = {{"order", symmetry[o].order},
+                           {"axis", {0, 0, 1}},
+                           {"centre", {symmetry[o].centre.x(), symmetry[o].centre.y(), symmetry[o].centre.z()}}};
+          e["mesh"] = "../meshes/" + q.mesh->name + ".ply";
+          gt["objects"].push_back(e);
+        } else {
+          gt["distractors"].push_back({{"shape", q.mesh->name}, {"label", q.id}, {"T_scene_model", row_major(T)}});
+        }
+      }
+      gt["camera"] = {{"width", cam.width}, {"height", cam.height}, {"fx", cam.fx},
+                      {"fy", cam.fy},       {"cx", cam.cx},         {"cy", cam.cy}};
+      std::ofstream js(out / "scenes" / (std::string(stem) + ".json"));
+      js << gt.dump(2) << '\n';
+      detail::require(bool(js), "writing the ground truth of '", stem, "' failed");
+    }
+    if (log) {
+      char line[160];
+      std::snprintf(line, sizeof line, "synth: scene %zu/%zu: %zu objects, %zu distractors, least visible %.2f", s + 1,
+                    p.scenes, n_obj, best.size() - n_obj, best_min);
+      log(line);
+    }
+  }
+  nlohmann::ordered_json d;
+  d["generator"] = "c2f synth";
+  d["seed"] = p.seed;
+  d["meshes"] = p.meshes_dir.empty() ? "generated" : p.meshes_dir;
+  d["objects"] = nlohmann::ordered_json::array();
+  for (std::size_t o = 0; o < objects.size(); ++o)
+    d["objects"].push_back({{"name", objects[o].name}, {"symmetry_order", symmetry[o].order}});
+  d["scenes"] = p.scenes;
+  d["views_per_scene"] = p.views_per_scene;
+  d["training_views"] = p.training_views;
+  d["min_visible"] = p.min_visible;
+  d["sensor_noise"] = p.sensor.noise;
+  std::ofstream js(out / "dataset.json");
+  js << d.dump(2) << '\n';
+}
+
+}  // namespace c2f::synth

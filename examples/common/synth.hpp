@@ -1,0 +1,69 @@
+#pragma once
+/// @file
+/// `c2f synth`: a Willow-like data set rendered from meshes with exact ground truth. Per object 37
+/// training views on a turntable; test scenes of several objects on a table with distractors and
+/// occlusion, each seen from several viewpoints, with a ground-truth JSON per scene view
+/// (../shared/data/README.md format, plus the visible fraction and the symmetry of each object).
+///
+/// Output layout:
+///   OUT/models/NAME/view_XX.pcd   organized XYZRGBA cloud of the object alone (cropped to its pixels)
+///   OUT/models/NAME/view_XX.txt   T_view_model (4 rows of 4 numbers, model -> view camera)
+///   OUT/meshes/NAME.ply           the true shape, in the model frame of the ground truth
+///   OUT/scenes/scene_SSS_V.pcd    organized 640x480 XYZRGBA + label (0 table/none, 10 + i the i-th
+///                                 ground-truth object, 100 + j the j-th distractor)
+///   OUT/scenes/scene_SSS_V.json   ground truth
+///   OUT/dataset.json              the parameters it was made with
+/// Everything is a function of the parameters and the seed: the same seed writes the same bytes.
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "mesh.hpp"
+#include "render.hpp"
+
+namespace c2f::synth {
+
+struct SynthParams {
+  std::string meshes_dir;           ///< empty: the project's generated objects
+  std::size_t objects = 0;          ///< 0: all
+  std::size_t scenes = 14;          ///< scene layouts
+  std::size_t views_per_scene = 4;  ///< viewpoints per layout
+  std::size_t training_views = 37;
+  std::size_t min_per_scene = 3, max_per_scene = 6;  ///< database objects per scene
+  std::size_t max_distractors = 2;                   ///< 1..max distractors (shapes in no database)
+  double min_visible = 0.35;        ///< layouts are redrawn until every object shows this share in every view
+  float training_distance = 0.75f;  ///< turntable camera distance [m]
+  std::uint64_t seed = 1;
+  Camera camera;
+  SensorModel sensor;
+};
+
+using Log = std::function<void(const std::string&)>;
+
+/// Symmetry of a shape about the vertical axis through `centre` (model frame), found by rotating samples
+/// of its surface: order 0 = none, -1 = continuous, n = n-fold (2 or 4).
+struct Symmetry {
+  int order = 0;
+  Eigen::Vector3f centre = Eigen::Vector3f::Zero();
+};
+/// Tests rotations by 180, 90 and a few odd angles: symmetric when the mean distance of the rotated
+/// samples to the surface is below `tolerance` [m].
+Symmetry detect_symmetry(const Mesh& mesh, float tolerance = 0.0015f);
+
+/// The objects of a data set: the generated ones, or the meshes of params.meshes_dir.
+std::vector<Mesh> dataset_objects(const SynthParams& params);
+
+/// Renders and writes the whole data set. @throws c2f::invalid_argument on bad parameters or I/O errors
+void write_dataset(const std::string& out_dir, const SynthParams& params, const Log& log = {});
+
+/// Writes an organized binary PCD (x y z rgba, and label when `labels` is not empty) of the buffers;
+/// `crop` = {u0, v0, u1, v1} inclusive (all of it when empty).
+void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& cam,
+               const std::vector<std::uint32_t>& labels = {}, const std::vector<int>& crop = {});
+
+/// A pose file: 4 lines of 4 numbers, row-major.
+void write_pose(const std::string& file, const Eigen::Matrix4f& T);
+
+}  // namespace c2f::synth
