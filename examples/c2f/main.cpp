@@ -240,10 +240,15 @@ int run_synth_demo(const SynthDemoOptions& o) {
   });
   std::printf("      done in %.1f s\n", seconds_since(t0));
   t0 = Clock::now();
-  std::printf("[2/4] train: %s\n", (out / "db.c2f").string().c_str());
+  std::printf("[2/4] train: %s (SHOT-colour, support 4 cm, keypoints every 1 cm)\n", (out / "db.c2f").string().c_str());
   std::fflush(stdout);
   const auto sources = wf::model_sources((out / "models").string());
-  const c2f::TrainedModels m = wf::train(sources, wf::FeatureSettings{}, [](const std::string& s) {
+  // SHOT-colour with a 4 cm support: on these rendered boxes, cans and bottles SHOT352 at 2 cm finds
+  // about half of the objects (docs/benchmarks.md); texture and a wider support see past flat faces
+  wf::FeatureSettings features;
+  features.color = true;
+  features.shot_radius = 0.04f;
+  const c2f::TrainedModels m = wf::train(sources, features, [](const std::string& s) {
     std::printf("      %s\n", s.c_str());
     std::fflush(stdout);
   });
@@ -364,6 +369,14 @@ int main(int argc, char** argv) {
       ->add_option("--min-keypoint-support", rparams.min_keypoint_support,
                    "share of a segment's keypoints RANSAC must keep")
       ->check(CLI::Range(0.0, 1.0));
+  recog
+      ->add_option("--max-free-space-violation", rparams.max_free_space_violation,
+                   "share of a hypothesis' visible model points the depth image may see through")
+      ->check(CLI::Range(0.0, 1.0));
+  recog
+      ->add_option("--icp-anchor-weight", rparams.icp_anchor_weight,
+                   "weight of the RANSAC keypoint pairs in ICP (pins symmetric shapes; 0 = off)")
+      ->check(CLI::NonNegativeNumber);
   recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
   auto* segm = app.add_subcommand("segment", "segment a scene: support plane, supervoxels, convexity");
   segm->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)");
@@ -422,10 +435,11 @@ int main(int argc, char** argv) {
           std::fprintf(
               stderr,
               "  %s score %.3f | segment %zu: %zu matches, group %zu, RANSAC %zu inliers, ICP %s (rmse %.2f mm), "
-              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f\n",
+              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f\n",
               d.name.c_str(), d.score, d.segments.front(), d.stats.matches, d.stats.group_size, d.stats.ransac_inliers,
               d.stats.icp_converged ? "converged" : "not converged", 1000 * d.stats.icp_rmse,
-              d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio);
+              d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio,
+              d.stats.free_space_violation);
       }
       if (out_file.empty())
         std::printf("%s\n", out.dump(2).c_str());

@@ -240,7 +240,18 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
         std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) + " dropped)");
   t0 = Clock::now();
   const std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
-  r.detections = rec_->recognize(segments);
+  // organized scenes: the depth image for the free-space check
+  DepthImage depth;
+  if (scene.height > 1) {
+    Eigen::Matrix3Xf xyz(3, Eigen::Index(scene.size()));
+    for (std::size_t i = 0; i < scene.size(); ++i) xyz.col(Eigen::Index(i)) = scene[i].getVector3fMap();
+    try {
+      depth = DepthImage::from_organized(xyz, int(scene.width), int(scene.height));
+    } catch (const c2f::invalid_argument&) {
+      depth = DepthImage{};  // too few points to fix the intrinsics: no free-space check
+    }
+  }
+  r.detections = rec_->recognize(segments, {}, &depth);
   r.timings.recognition = ms_since(t0);
   // stage times of the segments that gave detections, each segment once
   std::map<std::size_t, std::pair<double, double>> per_segment;

@@ -21,5 +21,6 @@
 #include "c2f/search/kdtree_index.hpp"
 #include "c2f/search/lnbnn.hpp"
 #include "c2f/search/nbnn.hpp"
+#include "c2f/verification/free_space.hpp"
 #include "c2f/verification/normal_histogram.hpp"
 #include "c2f/verification/scene_consistency.hpp"

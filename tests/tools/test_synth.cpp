@@ -107,12 +107,12 @@ struct MeshDistance {
 
 SynthParams small_params() {
   SynthParams p;
-  p.objects = 3;
+  p.objects = 4;  // a box, a can, a bottle and a mug
   p.scenes = 1;
   p.views_per_scene = 2;
   p.training_views = 3;
-  p.min_per_scene = 3;
-  p.max_per_scene = 3;
+  p.min_per_scene = 4;
+  p.max_per_scene = 4;
   return p;
 }
 
@@ -134,8 +134,8 @@ TEST_CASE("c2f synth: the same seed writes the same bytes, another seed other sc
     CHECK(slurp(e.path()) == slurp(b / rel));
     ++files;
   }
-  CHECK(files ==
-        3 * (3 * 2 + 1) + 2 * 2 + 1);  // views + poses + mesh per object, 2 scene views x 2 files, dataset.json
+  // per object 3 views + 3 poses + its mesh; 2 scene views x (cloud, ground truth); dataset.json
+  CHECK(files == 4 * (3 * 2 + 1) + 2 * 2 + 1);
   CHECK(slurp(a / "scenes" / "scene_000_0.pcd") != slurp(c / "scenes" / "scene_000_0.pcd"));
   for (const fs::path& d : {a, b, c}) fs::remove_all(d);
 }
@@ -148,7 +148,7 @@ TEST_CASE("c2f synth: ground-truth poses put the meshes onto the rendered depth 
   std::map<std::string, Mesh> meshes;
   for (const auto& e : fs::directory_iterator(out / "meshes"))
     meshes.emplace(e.path().stem().string(), load_ply(e.path().string(), e.path().stem().string()));
-  REQUIRE(meshes.size() == 3);
+  REQUIRE(meshes.size() == 4);
   std::size_t checked = 0;
   float worst = 0;
   for (const std::string v : {"scene_000_0", "scene_000_1"}) {
@@ -157,7 +157,7 @@ TEST_CASE("c2f synth: ground-truth poses put the meshes onto the rendered depth 
     const Pcd pcd = read_pcd(out / "scenes" / (v + ".pcd"));
     CHECK(pcd.width == 640);
     CHECK(pcd.height == 480);
-    REQUIRE(gt["objects"].size() == 3);
+    REQUIRE(gt["objects"].size() == 4);
     for (const auto& o : gt["objects"]) {
       const Mesh& m = meshes.at(o["object"].get<std::string>());
       const MeshDistance dist(m);

@@ -76,3 +76,44 @@ TEST_CASE("verify_pose rejects clouds without normals and bad poses", "[verifica
   nan(0, 3) = std::numeric_limits<float>::quiet_NaN();
   CHECK_THROWS_AS(verify_pose(with, with, nan), c2f::invalid_argument);
 }
+
+TEST_CASE("free space: the intrinsics of an organized cloud, and model points the depth image sees through",
+          "[verification][free_space]") {
+  // a wall at z = 1 m seen by a 160 x 120 pinhole camera
+  const int w = 160, h = 120;
+  const float fx = 130.0f, fy = 131.0f, cx = 79.5f, cy = 60.25f;
+  Eigen::Matrix3Xf xyz(3, w * h);
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      const float z = 1.0f;
+      xyz.col(v * w + u) = Eigen::Vector3f((float(u) - cx) / fx * z, (float(v) - cy) / fy * z, z);
+    }
+  xyz.col(5).setConstant(std::numeric_limits<float>::quiet_NaN());
+  const c2f::DepthImage img = c2f::DepthImage::from_organized(xyz, w, h);
+  CHECK(img.fx == Approx(fx).epsilon(1e-4));
+  CHECK(img.fy == Approx(fy).epsilon(1e-4));
+  CHECK(img.cx == Approx(cx).margin(1e-3));
+  CHECK(img.cy == Approx(cy).margin(1e-3));
+  CHECK(std::isnan(img.at(5, 0)));
+  // a 10 cm patch facing the camera (normals towards -z)
+  Eigen::Matrix3Xf patch(3, 121), normals(3, 121);
+  for (int i = 0; i < 121; ++i) {
+    patch.col(i) = Eigen::Vector3f(0.01f * float(i % 11) - 0.05f, 0.01f * float(i / 11) - 0.05f, 0.0f);
+    normals.col(i) = Eigen::Vector3f(0, 0, -1);
+  }
+  auto at_depth = [](float z) { return Eigen::Isometry3f(Eigen::Translation3f(0, 0, z)); };
+  const c2f::FreeSpaceResult on = c2f::free_space_check(patch, normals, at_depth(1.0f), img);
+  CHECK(on.tested == 121);
+  CHECK(on.explained == 121);
+  CHECK(on.violations == 0);
+  // 5 cm in front of the wall: the sensor saw the wall through it
+  const c2f::FreeSpaceResult front = c2f::free_space_check(patch, normals, at_depth(0.95f), img);
+  CHECK(front.violation_ratio() == Approx(1.0));
+  // behind the wall: hidden, no evidence either way
+  const c2f::FreeSpaceResult behind = c2f::free_space_check(patch, normals, at_depth(1.05f), img);
+  CHECK(behind.violations == 0);
+  CHECK(behind.explained == 0);
+  // turned away from the camera: not tested
+  CHECK(c2f::free_space_check(patch, -normals, at_depth(0.95f), img).tested == 0);
+  CHECK_THROWS_AS(c2f::DepthImage::from_organized(xyz, w + 1, h), c2f::invalid_argument);
+}

@@ -35,6 +35,7 @@
 #include "c2f/search/indexed_cloud.hpp"
 #include "c2f/search/kdtree_index.hpp"
 #include "c2f/search/lnbnn.hpp"
+#include "c2f/verification/free_space.hpp"
 #include "c2f/verification/normal_histogram.hpp"
 #include "c2f/verification/scene_consistency.hpp"
 
@@ -84,6 +85,7 @@ struct DetectionStats {
   double histogram_intersection = 0.0;  ///< S(A, B), Eq. 8
   double scene_inlier_ratio = 0.0;      ///< segment points explained by the posed model
   double model_inlier_ratio = 0.0;      ///< visible model points explained by the segment
+  double free_space_violation = 0.0;    ///< tested model points the depth image sees through (0 without one)
 };
 
 /// Wall time of each stage for the segment a detection came from [ms].
@@ -130,8 +132,10 @@ struct RecognizerParams {
   SceneConsistencyParams consistency;  ///< validation: overlapping hypotheses
   double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
   /// RANSAC inliers must be at least this share of the segment's keypoints, in [0, 1]: a chance group of
-  /// a few consistent matches on a look-alike shape is not a detection.
-  double min_keypoint_support = 0.1;
+  /// a few consistent matches on a look-alike shape is not a detection. Low, because a model trained
+  /// from many views matches a segment sparsely (rendered boxes and cans: 2-5% of a segment's keypoints
+  /// in the winning group); the verifier and the free-space check carry the rejection.
+  double min_keypoint_support = 0.02;
   /// ICP keeps RANSAC's inlier keypoint pairs as anchors with this share of the total weight (see
   /// IcpAnchors): they pin the rotation of symmetric shapes that the surface leaves loose; 0 = off.
   double icp_anchor_weight = 0.1;
@@ -139,6 +143,10 @@ struct RecognizerParams {
   /// segment fitted by a corner of a large model is not that model (occlusion lowers the share, so keep
   /// it well below 1 - expected occlusion).
   double min_model_inlier_ratio = 0.2;
+  /// With a depth image given to recognize(): hypotheses whose visible model points the sensor sees
+  /// through (measured depth behind them) more often than this are dropped, in [0, 1].
+  double max_free_space_violation = 0.1;
+  FreeSpaceParams free_space;
   std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
 };
 
@@ -172,6 +180,8 @@ class Recognizer {
     detail::require(params.icp_anchor_weight >= 0.0, fn, "icp_anchor_weight must be >= 0");
     detail::require(params.min_model_inlier_ratio >= 0.0 && params.min_model_inlier_ratio <= 1.0, fn,
                     "min_model_inlier_ratio must be in [0, 1]");
+    detail::require(params.max_free_space_violation >= 0.0 && params.max_free_space_violation <= 1.0, fn,
+                    "max_free_space_violation must be in [0, 1]");
     for (std::size_t o = 0; o < db_.num_objects(); ++o) {
       if (!models.empty()) {
         detail::require(models[o].points.cols() > 0, fn, "the model of '", db_.object_name(o), "' is empty");
@@ -197,8 +207,10 @@ class Recognizer {
   /// @return detections by descending score
   /// @throws c2f::invalid_argument when a segment's sizes disagree, its descriptors have the wrong dimension,
   ///         or a value is NaN/inf
+  /// @param depth optional depth image of the scene (organized scenes): enables the free-space check
   [[nodiscard]] std::vector<Detection> recognize(const std::vector<SceneSegment>& segments,
-                                                 const RecognitionCallback& progress = {}) const {
+                                                 const RecognitionCallback& progress = {},
+                                                 const DepthImage* depth = nullptr) const {
     for (std::size_t s = 0; s < segments.size(); ++s) check_segment(segments[s], s);
     const std::size_t threads = resolve_threads(params_.num_threads);
     const std::size_t inner = segments.size() > 1 ? 1 : threads;
@@ -220,7 +232,7 @@ class Recognizer {
     std::vector<Detection> all;
     for (auto& v : per_segment)
       for (auto& d : v)
-        if (valid(d)) all.push_back(std::move(d));
+        if (valid(d) && free_space_ok(d, depth)) all.push_back(std::move(d));
     all = non_maximum_suppression(std::move(all), params_.nms);
     auto box_of = [&](std::size_t object) { return models_[object].box(); };
     auto merge = [&](const Detection& kept, const Detection& weaker) {
@@ -322,6 +334,17 @@ class Recognizer {
       report(s, "fine", out.size());
     }
     return out;
+  }
+
+  // the free-space check, recorded in the statistics; true without a depth image
+  bool free_space_ok(Detection& d, const DepthImage* depth) const {
+    if (!depth || depth->empty()) return true;
+    const IndexedCloud<PointIndex>& model = models_[d.object];
+    if (!model.has_normals()) return true;
+    const FreeSpaceResult r = free_space_check(model.points(), model.normals(), Eigen::Isometry3f(d.T_scene_model),
+                                               *depth, params_.free_space);
+    d.stats.free_space_violation = r.violation_ratio();
+    return d.stats.free_space_violation <= params_.max_free_space_violation;
   }
 
   bool valid(const Detection& d) const {

@@ -1,0 +1,101 @@
+#pragma once
+/// @file
+/// Free-space check of a pose hypothesis against the scene's depth image: a model point that faces the
+/// camera and projects onto a pixel whose measured depth lies clearly *behind* it would have hidden
+/// what the sensor saw there, so the hypothesis puts matter where there is none. Occluded model points
+/// (the measured depth is in front) and pixels without depth say nothing. This rejects a model that
+/// explains its segment but sticks out of it into empty space (a bottle laid over a can, a large box
+/// over a small one), which the segment-side checks cannot see.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <vector>
+
+#include "c2f/core/error.hpp"
+#include "c2f/core/types.hpp"
+
+namespace c2f {
+
+/// A depth image with pinhole intrinsics (camera x right, y down, z forward); NaN where there is no depth.
+struct DepthImage {
+  int width = 0, height = 0;
+  float fx = 0, fy = 0, cx = 0, cy = 0;
+  std::vector<float> depth;  ///< row-major, z [m]
+  bool empty() const { return depth.empty(); }
+  float at(int u, int v) const { return depth[std::size_t(v) * std::size_t(width) + std::size_t(u)]; }
+
+  /// From an organized cloud (point (u, v) in column v * width + u, NaN where invalid); the intrinsics
+  /// are fitted to the points by least squares (u = fx x / z + cx, v = fy y / z + cy).
+  /// @throws c2f::invalid_argument when sizes disagree or fewer than 100 valid points fix the intrinsics
+  static DepthImage from_organized(const Eigen::Matrix3Xf& xyz, int width, int height) {
+    detail::require(width > 0 && height > 0 && xyz.cols() == Eigen::Index(width) * height,
+                    "DepthImage::from_organized: ", xyz.cols(), " points are not ", width, " x ", height);
+    DepthImage d;
+    d.width = width;
+    d.height = height;
+    d.depth.assign(std::size_t(xyz.cols()), std::numeric_limits<float>::quiet_NaN());
+    // sums for the two 1-D regressions
+    double n = 0, sa = 0, saa = 0, su = 0, sau = 0, sb = 0, sbb = 0, sv = 0, sbv = 0;
+    for (int v = 0; v < height; ++v)
+      for (int u = 0; u < width; ++u) {
+        const Eigen::Vector3f p = xyz.col(Eigen::Index(v) * width + u);
+        if (!p.allFinite() || p.z() <= 0) continue;
+        d.depth[std::size_t(v) * std::size_t(width) + std::size_t(u)] = p.z();
+        const double a = p.x() / p.z(), b = p.y() / p.z();
+        n += 1, sa += a, saa += a * a, su += u, sau += a * u, sb += b, sbb += b * b, sv += v, sbv += b * v;
+      }
+    detail::require(n >= 100, "DepthImage::from_organized: only ", n, " valid points");
+    const double da = n * saa - sa * sa, db = n * sbb - sb * sb;
+    detail::require(da > 0 && db > 0, "DepthImage::from_organized: the points do not fix the intrinsics");
+    d.fx = float((n * sau - sa * su) / da);
+    d.cx = float((su - d.fx * sa) / n);
+    d.fy = float((n * sbv - sb * sv) / db);
+    d.cy = float((sv - d.fy * sb) / n);
+    return d;
+  }
+};
+
+struct FreeSpaceParams {
+  float tolerance = 0.015f;      ///< measured depth this far behind a model point is a violation [m]
+  float min_view_cosine = 0.3f;  ///< model points facing the camera less are not tested
+};
+
+struct FreeSpaceResult {
+  std::size_t tested = 0;      ///< model points facing the camera inside the image with a measured depth
+  std::size_t explained = 0;   ///< measured depth within the tolerance
+  std::size_t violations = 0;  ///< measured depth behind the model point
+  double violation_ratio() const { return tested ? double(violations) / double(tested) : 0.0; }
+};
+
+/// Tests the posed model's points (model frame, with normals) against the depth image.
+inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals,
+                                        const Eigen::Isometry3f& T_scene_model, const DepthImage& image,
+                                        const FreeSpaceParams& params = {}) {
+  detail::require(normals.cols() == points.cols(), "free_space_check: ", points.cols(), " points but ", normals.cols(),
+                  " normals");
+  FreeSpaceResult r;
+  if (image.empty()) return r;
+  const Eigen::Matrix3f R = T_scene_model.linear();
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const Eigen::Vector3f q = T_scene_model * Eigen::Vector3f(points.col(i));
+    if (!(q.z() > 0)) continue;
+    const Eigen::Vector3f n = R * Eigen::Vector3f(normals.col(i));
+    if (-n.dot(q) < params.min_view_cosine * q.norm() * n.norm()) continue;  // faces away or grazing
+    const int u = int(std::lround(image.fx * q.x() / q.z() + image.cx));
+    const int v = int(std::lround(image.fy * q.y() / q.z() + image.cy));
+    if (u < 0 || v < 0 || u >= image.width || v >= image.height) continue;
+    const float z = image.at(u, v);
+    if (!std::isfinite(z)) continue;
+    ++r.tested;
+    if (z > q.z() + params.tolerance)
+      ++r.violations;
+    else if (z > q.z() - params.tolerance)
+      ++r.explained;
+  }
+  return r;
+}
+
+}  // namespace c2f
