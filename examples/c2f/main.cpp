@@ -256,6 +256,8 @@ int run_synth_demo(const SynthDemoOptions& o) {
   std::printf("      done in %.1f s\n", seconds_since(t0));
   t0 = Clock::now();
   const wf::SceneRecognizer rec((out / "db.c2f").string());
+  fs::remove_all(out / "detections");  // the demo's own outputs of an earlier run
+  fs::remove_all(out / "overlays");
   fs::create_directories(out / "detections");
   fs::create_directories(out / "overlays");
   const auto scenes = cloud_files((out / "scenes").string(), "--scenes");

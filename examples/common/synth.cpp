@@ -196,6 +196,13 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
   detail::require(p.training_views >= 1, "synth: training views must be >= 1");
   const std::vector<Mesh> objects = dataset_objects(p);
   const fs::path out(out_dir);
+  if (fs::exists(out) && !fs::is_empty(out)) {
+    // a previous data set is replaced (stale scenes would be evaluated); anything else is left alone
+    detail::require(fs::exists(out / "dataset.json"), "synth: '", out_dir,
+                    "' exists and is not a c2f synth folder (no dataset.json): refusing to write into it");
+    for (const char* sub : {"models", "meshes", "scenes"}) fs::remove_all(out / sub);
+    fs::remove(out / "dataset.json");
+  }
   fs::create_directories(out / "models");
   fs::create_directories(out / "meshes");
   fs::create_directories(out / "scenes");

@@ -137,6 +137,16 @@ TEST_CASE("c2f synth: the same seed writes the same bytes, another seed other sc
   // per object 3 views + 3 poses + its mesh; 2 scene views x (cloud, ground truth); dataset.json
   CHECK(files == 4 * (3 * 2 + 1) + 2 * 2 + 1);
   CHECK(slurp(a / "scenes" / "scene_000_0.pcd") != slurp(c / "scenes" / "scene_000_0.pcd"));
+  // writing again replaces an earlier data set, and refuses a folder that is not one
+  p.scenes = 0;
+  write_dataset(a.string(), p);
+  CHECK(!fs::exists(a / "scenes" / "scene_000_0.pcd"));
+  const fs::path other = scratch("other");
+  fs::create_directories(other);
+  std::ofstream(other / "notes.txt") << "mine";
+  CHECK_THROWS_WITH(write_dataset(other.string(), p), Catch::Contains("not a c2f synth folder"));
+  CHECK(fs::exists(other / "notes.txt"));
+  fs::remove_all(other);
   for (const fs::path& d : {a, b, c}) fs::remove_all(d);
 }
 

@@ -13,7 +13,9 @@
 #include "c2f/pcl/cloud.hpp"
 #include "c2f/pcl/features.hpp"
 #include "c2f/pcl/io.hpp"
+#include "common/evaluate.hpp"
 #include "common/pcl_workflow.hpp"
+#include "common/synth.hpp"
 
 namespace fs = std::filesystem;
 using namespace c2f;
@@ -196,4 +198,42 @@ TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl]
   for (std::uint32_t l : r.labels) max_label = std::max(max_label, l);
   CHECK(max_label == r.num_segments);  // labels 0 (background) .. n
   CHECK_THROWS_AS(workflow::write_labels(scene, {1, 2, 3}, out), c2f::invalid_argument);
+}
+
+TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evaluate finds the objects",
+          "[pcl][synth]") {
+  const fs::path dir = fs::temp_directory_path() / "c2f_test_synth_pipeline";
+  fs::remove_all(dir);
+  synth::SynthParams p;
+  p.objects = 3;  // a box, a can, a bottle
+  p.scenes = 1;
+  p.views_per_scene = 2;
+  p.training_views = 18;
+  p.min_per_scene = p.max_per_scene = 3;
+  synth::write_dataset(dir.string(), p);
+  workflow::FeatureSettings fs_;
+  fs_.color = true;
+  fs_.shot_radius = 0.04f;
+  const TrainedModels m = workflow::train(workflow::model_sources((dir / "models").string()), fs_);
+  REQUIRE(m.objects.size() == 3);
+  CHECK(m.objects[0].surfaces.size() == 18);
+  save_trained_models((dir / "db.c2f").string(), m);
+  const workflow::SceneRecognizer rec((dir / "db.c2f").string());
+  std::vector<eval::GtScene> truth;
+  std::vector<eval::DetScene> found;
+  for (const std::string v : {"scene_000_0", "scene_000_1"}) {
+    truth.push_back(eval::load_ground_truth((dir / "scenes" / (v + ".json")).string()));
+    const workflow::SceneResult r = rec.recognize(workflow::Scene::load((dir / "scenes" / (v + ".pcd")).string()));
+    eval::DetScene d{v, {}};
+    for (const Detection& det : r.detections) d.detections.push_back({det.name, det.T_scene_model.cast<double>(), det.score});
+    found.push_back(d);
+  }
+  const eval::EvalResult r = eval::evaluate(truth, found);
+  INFO(eval::report_text(r, eval::EvalParams{}));
+  CHECK(r.tp + r.fn == 6);
+  CHECK(r.tp >= 5);
+  CHECK(r.fp <= 1);
+  CHECK(r.mean(&eval::PoseErrors::translation) < 0.01);
+  CHECK(r.mean(&eval::PoseErrors::rotation_deg) < 3.0);
+  fs::remove_all(dir);
 }
