@@ -364,7 +364,7 @@ int main(int argc, char** argv) {
   recog->add_option("--scene", scene_file, "scene cloud (.pcd / .ply), or a folder of them")->required();
   recog->add_option("--out", out_file, "detections JSON (default: standard output); a folder for a folder of scenes");
   recog->add_option("--image", image_file, "overlay PNG of the posed models (organized scenes); a folder for a folder");
-  c2f::RecognizerParams rparams;
+  c2f::RecognizerParams rparams = wf::scene_recognizer_defaults();
   recog->add_option("--min-score", rparams.min_score, "verifier score a detection needs, in [0, 1]")
       ->check(CLI::Range(0.0, 1.0));
   recog

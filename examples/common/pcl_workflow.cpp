@@ -208,6 +208,12 @@ unsigned Scene::width() const { return cloud_->points->width; }
 unsigned Scene::height() const { return cloud_->points->height; }
 std::size_t Scene::size() const { return cloud_->points->size(); }
 
+RecognizerParams scene_recognizer_defaults() {
+  RecognizerParams p;
+  p.min_keypoint_support = 0.02;
+  return p;
+}
+
 SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params) {
   const TrainedModels m = load_trained_models(file);
   settings_ = FeatureSettings::from_json(m.metadata);

@@ -88,11 +88,16 @@ struct SceneResult {
   SceneTimings timings;
 };
 
+/// The Recognizer's parameters for SHOT on scene clouds: min_keypoint_support 0.02 (SHOT from many
+/// views matches a segment sparsely; the verifier and the free-space check carry the rejection).
+RecognizerParams scene_recognizer_defaults();
+
 /// A loaded database ready to recognise.
 class SceneRecognizer {
  public:
   /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file
-  explicit SceneRecognizer(const std::string& database_file, const RecognizerParams& params = {});
+  explicit SceneRecognizer(const std::string& database_file,
+                           const RecognizerParams& params = scene_recognizer_defaults());
   const FeatureSettings& settings() const { return settings_; }
   const Recognizer<BruteForceIndex>& recognizer() const { return *rec_; }
   /// @throws c2f::invalid_argument on a scene with only NaNs

@@ -132,10 +132,10 @@ struct RecognizerParams {
   SceneConsistencyParams consistency;  ///< validation: overlapping hypotheses
   double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
   /// RANSAC inliers must be at least this share of the segment's keypoints, in [0, 1]: a chance group of
-  /// a few consistent matches on a look-alike shape is not a detection. Low, because a model trained
-  /// from many views matches a segment sparsely (rendered boxes and cans: 2-5% of a segment's keypoints
-  /// in the winning group); the verifier and the free-space check carry the rejection.
-  double min_keypoint_support = 0.02;
+  /// a few consistent matches on a look-alike shape is not a detection. Descriptors that repeat less
+  /// between views need less: with SHOT from 37 rendered views the winning group held 2-5% of a
+  /// segment's keypoints, and the PCL workflow uses 0.02 with the free-space check (docs/concepts.md).
+  double min_keypoint_support = 0.1;
   /// ICP keeps RANSAC's inlier keypoint pairs as anchors with this share of the total weight (see
   /// IcpAnchors): they pin the rotation of symmetric shapes that the surface leaves loose; 0 = off.
   double icp_anchor_weight = 0.1;
