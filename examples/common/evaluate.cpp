@@ -209,12 +209,21 @@ EvalResult evaluate(const std::vector<GtScene>& truth, const std::vector<DetScen
       PoseErrors best_e;
       double best_cost = std::numeric_limits<double>::infinity();
       std::string why = "no such object in the scene";
+      double closest = std::numeric_limits<double>::infinity();
       for (std::size_t i = 0; i < g.objects.size(); ++i) {
-        if (taken[i] || g.objects[i].object != d.object) continue;
+        if (g.objects[i].object != d.object) continue;
+        if (taken[i]) {
+          if (!std::isfinite(closest)) why = "a second detection of an instance already matched";
+          continue;
+        }
         const PoseErrors e = pose_errors(d.T_scene_model, g.objects[i], p.symmetry);
-        char buf[96];
-        std::snprintf(buf, sizeof buf, "pose off by %.1f mm / %.1f deg", e.translation * 1e3, e.rotation_deg);
-        why = buf;
+        const double c = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
+        if (c < closest) {  // the reason names the closest free instance
+          closest = c;
+          char buf[96];
+          std::snprintf(buf, sizeof buf, "pose off by %.1f mm / %.1f deg", e.translation * 1e3, e.rotation_deg);
+          why = buf;
+        }
         if (e.translation > p.max_translation || e.rotation_deg > p.max_rotation_deg) continue;
         const double cost = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
         if (cost < best_cost) {

@@ -368,18 +368,23 @@ inline Mesh load_obj(const std::string& file, const std::string& name) {
       detail::require(bool(s) && v.allFinite(), "mesh '", file, "' line ", line_no, ": bad vertex");
       m.vertices.push_back(v);
     } else if (tag == "vt") {
-      Eigen::Vector2f t;
-      s >> t.x() >> t.y();
-      vt.push_back(t);
+      Eigen::Vector2f t = Eigen::Vector2f::Zero();  // "vt u" alone is valid OBJ: v = 0
+      s >> t.x();
+      if (s) s >> t.y();
+      vt.push_back(t.allFinite() ? t : Eigen::Vector2f::Zero());
     } else if (tag == "f") {
       std::vector<std::pair<long, long>> corners;
       std::string c;
       while (s >> c) {
         long vi = 0, ti = 0;
         const auto slash = c.find('/');
-        vi = std::stol(c.substr(0, slash));
-        if (slash != std::string::npos && slash + 1 < c.size() && c[slash + 1] != '/')
-          ti = std::stol(c.substr(slash + 1, c.find('/', slash + 1) - slash - 1));
+        try {
+          vi = std::stol(c.substr(0, slash));
+          if (slash != std::string::npos && slash + 1 < c.size() && c[slash + 1] != '/')
+            ti = std::stol(c.substr(slash + 1, c.find('/', slash + 1) - slash - 1));
+        } catch (const std::exception&) {
+          detail::throw_invalid("mesh '", file, "' line ", line_no, ": bad face corner '", c, "'");
+        }
         if (vi < 0) vi += long(m.vertices.size()) + 1;
         if (ti < 0) ti += long(vt.size()) + 1;
         detail::require(vi >= 1 && std::size_t(vi) <= m.vertices.size(), "mesh '", file, "' line ", line_no,
@@ -413,13 +418,16 @@ inline Mesh load_obj(const std::string& file, const std::string& name) {
 inline Mesh load_ply(const std::string& file, const std::string& name) {
   std::ifstream in(file, std::ios::binary);
   detail::require(bool(in), "cannot read mesh '", file, "': no such file or unreadable");
-  std::string line, format;
-  std::size_t nv = 0, nf = 0;
   struct Prop {
     std::string type, name, list_count, list_item;
   };
-  std::vector<Prop> vprops, fprops;
-  std::string element;
+  struct Element {
+    std::string name;
+    std::size_t count = 0;
+    std::vector<Prop> props;
+  };
+  std::vector<Element> elements;  // in file order: vertex, face and any other (skipped)
+  std::string line, format;
   std::getline(in, line);
   detail::require(line.rfind("ply", 0) == 0, "mesh '", file, "' is not a PLY file");
   while (std::getline(in, line)) {
@@ -429,17 +437,18 @@ inline Mesh load_ply(const std::string& file, const std::string& name) {
     s >> tag;
     if (tag == "format") s >> format;
     if (tag == "element") {
-      std::size_t n = 0;
-      s >> element >> n;
-      if (element == "vertex") nv = n;
-      if (element == "face") nf = n;
+      Element e;
+      s >> e.name >> e.count;
+      detail::require(bool(s), "mesh '", file, "': bad element line '", line, "'");
+      elements.push_back(e);
     }
     if (tag == "property") {
+      detail::require(!elements.empty(), "mesh '", file, "': a property before any element");
       Prop p;
       s >> p.type;
       if (p.type == "list") s >> p.list_count >> p.list_item;
       s >> p.name;
-      (element == "vertex" ? vprops : fprops).push_back(p);
+      elements.back().props.push_back(p);
     }
     if (tag == "end_header") break;
   }
@@ -488,44 +497,52 @@ inline Mesh load_ply(const std::string& file, const std::string& name) {
   };
   const bool ascii = format == "ascii";
   auto value = [&](const std::string& t) -> double {
-    if (!ascii) return read_bin(t);
     double v = 0;
-    in >> v;
+    if (ascii)
+      in >> v;
+    else
+      v = read_bin(t);
+    detail::require(bool(in), "mesh '", file, "' is truncated or malformed");
     return v;
+  };
+  // a count or an index read as a double: finite, a whole number, in [0, limit)
+  auto index = [&](double v, double limit, const char* what) {
+    detail::require(std::isfinite(v) && v >= 0 && v < limit && v == std::floor(v), "mesh '", file, "': ", what, " ", v,
+                    " out of range");
+    return std::size_t(v);
   };
   Mesh m;
   m.name = name;
-  for (std::size_t i = 0; i < nv; ++i) {
-    Eigen::Vector3f v = Eigen::Vector3f::Zero();
-    for (const Prop& p : vprops) {
-      if (p.type == "list") {
-        const auto n = std::size_t(value(p.list_count));
-        for (std::size_t k = 0; k < n; ++k) value(p.list_item);
-        continue;
+  std::size_t nv = 0;
+  for (const Element& e : elements) {
+    const bool is_vertex = e.name == "vertex", is_face = e.name == "face";
+    if (is_vertex) nv = e.count;
+    for (std::size_t i = 0; i < e.count; ++i) {
+      Eigen::Vector3f v = Eigen::Vector3f::Zero();
+      for (const Prop& p : e.props) {
+        if (p.type == "list") {
+          const std::size_t n = index(value(p.list_count), 1e6, "list length");
+          std::vector<std::uint32_t> ids;
+          for (std::size_t k = 0; k < n; ++k) {
+            const double x = value(p.list_item);
+            if (is_face && (p.name == "vertex_indices" || p.name == "vertex_index"))
+              ids.push_back(std::uint32_t(index(x, double(nv), "face vertex index")));
+          }
+          for (std::size_t k = 2; k < ids.size(); ++k) m.faces.push_back({ids[0], ids[k - 1], ids[k]});
+          continue;
+        }
+        const double x = value(p.type);
+        if (is_vertex && p.name == "x") v.x() = float(x);
+        if (is_vertex && p.name == "y") v.y() = float(x);
+        if (is_vertex && p.name == "z") v.z() = float(x);
       }
-      const double x = value(p.type);
-      if (p.name == "x") v.x() = float(x);
-      if (p.name == "y") v.y() = float(x);
-      if (p.name == "z") v.z() = float(x);
-    }
-    m.vertices.push_back(v);
-  }
-  for (std::size_t i = 0; i < nf; ++i) {
-    for (const Prop& p : fprops) {
-      if (p.type != "list") {
-        value(p.type);
-        continue;
+      if (is_vertex) {
+        detail::require(v.allFinite(), "mesh '", file, "': vertex ", i, " is not finite");
+        m.vertices.push_back(v);
       }
-      const auto n = std::size_t(value(p.list_count));
-      std::vector<std::uint32_t> ids;
-      for (std::size_t k = 0; k < n; ++k) ids.push_back(std::uint32_t(value(p.list_item)));
-      if (p.name != "vertex_indices" && p.name != "vertex_index") continue;
-      for (std::uint32_t id : ids)
-        detail::require(id < m.vertices.size(), "mesh '", file, "': face vertex index ", id, " out of range");
-      for (std::size_t k = 2; k < ids.size(); ++k) m.faces.push_back({ids[0], ids[k - 1], ids[k]});
     }
+    if (is_vertex) detail::require(m.vertices.size() == nv, "mesh '", file, "' is truncated");
   }
-  detail::require(bool(in) || in.eof(), "mesh '", file, "' is truncated");
   detail::require(!m.faces.empty(), "mesh '", file, "' has no faces");
   detail_mesh::texture_if_missing(m, detail_mesh::name_seed(name));
   return m;

@@ -100,24 +100,77 @@ void write_pose(const std::string& file, const Eigen::Matrix4f& T) {
   detail::require(bool(out), "writing '", file, "' failed");
 }
 
+std::string lzf_compress(const std::string& in) {
+  // liblzf's format, as PCL's lzfDecompress reads it: a control byte c < 32 starts c + 1 literal
+  // bytes; otherwise a back reference of length (c >> 5) + 2 (7: plus the next byte) at distance
+  // ((c & 31) << 8 | next byte) + 1. Greedy matching through a hash of 3-byte sequences.
+  const std::size_t n = in.size();
+  const auto* b = reinterpret_cast<const unsigned char*>(in.data());
+  std::string out;
+  out.reserve(n / 2 + 64);
+  constexpr std::size_t hash_bits = 16, max_off = 1u << 13, max_len = 2 + 7 + 255;
+  std::vector<std::int64_t> table(std::size_t(1) << hash_bits, -1);
+  auto hash = [&](std::size_t i) {
+    const std::uint32_t v = std::uint32_t(b[i]) << 16 | std::uint32_t(b[i + 1]) << 8 | b[i + 2];
+    return std::size_t((v * 2654435761u) >> (32 - hash_bits));
+  };
+  std::size_t lit_start = 0, i = 0;
+  auto flush_literals = [&](std::size_t end) {
+    while (lit_start < end) {
+      const std::size_t run = std::min<std::size_t>(32, end - lit_start);
+      out.push_back(char(run - 1));
+      out.append(in, lit_start, run);
+      lit_start += run;
+    }
+  };
+  while (i + 2 < n) {
+    const std::size_t h = hash(i);
+    const std::int64_t ref = table[h];
+    table[h] = std::int64_t(i);
+    if (ref >= 0 && i - std::size_t(ref) <= max_off && b[ref] == b[i] && b[ref + 1] == b[i + 1] &&
+        b[ref + 2] == b[i + 2]) {
+      std::size_t len = 3;
+      const std::size_t limit = std::min(max_len, n - i);
+      while (len < limit && b[std::size_t(ref) + len] == b[i + len]) ++len;
+      flush_literals(i);
+      const std::size_t off = i - std::size_t(ref) - 1, l = len - 2;
+      if (l < 7) {
+        out.push_back(char((l << 5) | (off >> 8)));
+      } else {
+        out.push_back(char((7 << 5) | (off >> 8)));
+        out.push_back(char(l - 7));
+      }
+      out.push_back(char(off & 0xff));
+      for (std::size_t k = i + 1; k < i + len && k + 2 < n; ++k) table[hash(k)] = std::int64_t(k);
+      i += len;
+      lit_start = i;
+    } else {
+      ++i;
+    }
+  }
+  flush_literals(n);
+  return out;
+}
+
 void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& cam,
                const std::vector<std::uint32_t>& labels, const std::vector<int>& crop) {
   const int u0 = crop.empty() ? 0 : crop[0], v0 = crop.empty() ? 0 : crop[1];
   const int u1 = crop.empty() ? b.width - 1 : crop[2], v1 = crop.empty() ? b.height - 1 : crop[3];
   const int w = u1 - u0 + 1, h = v1 - v0 + 1;
   const bool with_label = !labels.empty();
+  const std::size_t n = std::size_t(w) * std::size_t(h);
   std::ostringstream head;
   head << "# .PCD v0.7 - Point Cloud Data file format (c2f synth)\nVERSION 0.7\n"
        << "FIELDS x y z rgba" << (with_label ? " label" : "") << "\nSIZE 4 4 4 4" << (with_label ? " 4" : "")
        << "\nTYPE F F F U" << (with_label ? " U" : "") << "\nCOUNT 1 1 1 1" << (with_label ? " 1" : "") << "\nWIDTH "
-       << w << "\nHEIGHT " << h << "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << std::size_t(w) * std::size_t(h)
-       << "\nDATA binary\n";
-  const std::size_t stride = with_label ? 20 : 16;
-  std::string data(std::size_t(w) * std::size_t(h) * stride, '\0');
+       << w << "\nHEIGHT " << h << "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << n << "\nDATA binary_compressed\n";
+  // binary_compressed holds the fields one after the other (all x, then all y, ...), LZF-compressed
+  const std::size_t fields = with_label ? 5 : 4;
+  std::string data(n * fields * 4, '\0');
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  std::size_t o = 0;
+  std::size_t i = 0;
   for (int v = v0; v <= v1; ++v)
-    for (int u = u0; u <= u1; ++u) {
+    for (int u = u0; u <= u1; ++u, ++i) {
       const std::size_t k = std::size_t(v) * std::size_t(b.width) + std::size_t(u);
       const bool valid = std::isfinite(b.depth[k]);
       const Eigen::Vector3f p = valid ? b.point(cam, u, v) : Eigen::Vector3f(nan, nan, nan);
@@ -125,18 +178,20 @@ void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& ca
       const std::uint32_t rgba = 0xFF000000u | (std::uint32_t(std::lround(c.x() * 255)) << 16) |
                                  (std::uint32_t(std::lround(c.y() * 255)) << 8) |
                                  std::uint32_t(std::lround(c.z() * 255));
-      std::memcpy(&data[o], p.data(), 12);
-      std::memcpy(&data[o + 12], &rgba, 4);
-      if (with_label) std::memcpy(&data[o + 16], &labels[k], 4);
-      o += stride;
+      for (int f = 0; f < 3; ++f) std::memcpy(&data[(std::size_t(f) * n + i) * 4], &p[f], 4);
+      std::memcpy(&data[(3 * n + i) * 4], &rgba, 4);
+      if (with_label) std::memcpy(&data[(4 * n + i) * 4], &labels[k], 4);
     }
+  const std::string packed = lzf_compress(data);
+  const auto sizes = std::array<std::uint32_t, 2>{std::uint32_t(packed.size()), std::uint32_t(data.size())};
   const std::string tmp = file + ".tmp";
   {
     std::ofstream out(tmp, std::ios::binary);
     detail::require(bool(out), "cannot write '", tmp, "'");
     const std::string hs = head.str();
     out.write(hs.data(), std::streamsize(hs.size()));
-    out.write(data.data(), std::streamsize(data.size()));
+    out.write(reinterpret_cast<const char*>(sizes.data()), 8);
+    out.write(packed.data(), std::streamsize(packed.size()));
     detail::require(bool(out), "writing '", tmp, "' failed");
   }
   fs::rename(tmp, file);
@@ -225,7 +280,8 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
           look_at(target + spherical(p.training_distance, azimuth, elevation), target);
       RenderBuffers b(cam.width, cam.height);
       render({{&m, T_cam_model, 0}}, cam, b);
-      apply_sensor(b, cam, p.sensor, p.seed * 0x9E37u + o * 1000 + v);
+      apply_sensor(b, cam, p.sensor,
+                   detail::SplitMix64(p.seed, (std::uint64_t(o) << 20) | v).next());  // (object, view)
       int u0 = cam.width, v0 = cam.height, u1 = -1, v1 = -1;
       for (int y = 0; y < cam.height; ++y)
         for (int x = 0; x < cam.width; ++x)
@@ -345,7 +401,8 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
       render(inst, cam, b);
       std::vector<std::uint32_t> labels(b.id.size());
       for (std::size_t k = 0; k < labels.size(); ++k) labels[k] = b.id[k] < 0 ? 0u : std::uint32_t(b.id[k]);
-      apply_sensor(b, cam, p.sensor, p.seed * 0x51u + s * 100 + v + 1000003);
+      apply_sensor(b, cam, p.sensor,
+                   detail::SplitMix64(p.seed, (std::uint64_t(1) << 62) | (std::uint64_t(s) << 20) | v).next());
       for (std::size_t k = 0; k < labels.size(); ++k)
         if (!std::isfinite(b.depth[k])) labels[k] = 0;
       char stem[64];
@@ -382,6 +439,13 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
       std::ofstream js(out / "scenes" / (std::string(stem) + ".json"));
       js << gt.dump(2) << '\n';
       detail::require(bool(js), "writing the ground truth of '", stem, "' failed");
+    }
+    if (log && best_min < p.min_visible) {
+      char line[160];
+      std::snprintf(line, sizeof line,
+                    "synth: warning: scene %zu: after 60 layouts an object still shows only %.2f (< %.2f)", s + 1,
+                    best_min, p.min_visible);
+      log(line);
     }
     if (log) {
       char line[160];

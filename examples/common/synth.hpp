@@ -15,6 +15,7 @@
 ///   OUT/dataset.json              the parameters it was made with
 /// Everything is a function of the parameters and the seed: the same seed writes the same bytes.
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -58,7 +59,10 @@ std::vector<Mesh> dataset_objects(const SynthParams& params);
 /// Renders and writes the whole data set. @throws c2f::invalid_argument on bad parameters or I/O errors
 void write_dataset(const std::string& out_dir, const SynthParams& params, const Log& log = {});
 
-/// Writes an organized binary PCD (x y z rgba, and label when `labels` is not empty) of the buffers;
+/// LZF compression (liblzf's format, what PCL's binary_compressed PCDs hold).
+std::string lzf_compress(const std::string& data);
+
+/// Writes an organized binary_compressed PCD (x y z rgba, and label when `labels` is not empty);
 /// `crop` = {u0, v0, u1, v1} inclusive (all of it when empty).
 void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& cam,
                const std::vector<std::uint32_t>& labels = {}, const std::vector<int>& crop = {});

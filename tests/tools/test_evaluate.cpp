@@ -1,5 +1,6 @@
 // Tests of `c2f evaluate` (examples/common/evaluate.hpp): Table 1 counts, errors up to symmetry, per-axis
 // errors, ADD-S, and refusal of malformed files.
+#include <unistd.h>
 #include <Eigen/Geometry>
 #include <catch2/catch.hpp>
 #include <filesystem>
@@ -107,7 +108,7 @@ TEST_CASE("evaluate: per-axis rotation errors, n-fold symmetry, scenes without d
 }
 
 TEST_CASE("evaluate: ADD and ADD-S from the mesh, files read and refused", "[evaluate]") {
-  const fs::path dir = fs::temp_directory_path() / "c2f_test_evaluate";
+  const fs::path dir = fs::temp_directory_path() / ("c2f_test_evaluate_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir / "meshes");
   c2f::synth::save_ply(c2f::synth::make_can("can", 0.03f, 0.1f, 1), (dir / "meshes" / "can.ply").string());

@@ -1,5 +1,6 @@
 // Tests of `c2f synth` (examples/common/synth.hpp, render.hpp, mesh.hpp): same seed, same bytes; the
 // ground truth puts the meshes onto the rendered depth; the sensor model's noise; mesh readers.
+#include <unistd.h>
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <cstring>
@@ -19,7 +20,8 @@ using namespace c2f::synth;
 namespace {
 
 fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("c2f_test_synth_" + name);
+  // the process id keeps concurrent runs of the suite (ctest -j, two checkouts) apart
+  const fs::path p = fs::temp_directory_path() / ("c2f_test_synth_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   return p;
 }
@@ -31,7 +33,30 @@ std::string slurp(const fs::path& p) {
   return s.str();
 }
 
-/// Reads the binary PCDs that write_pcd writes: xyz and label (0 without a label field).
+/// LZF decompression, written from the format (liblzf: control byte < 32 = that many + 1 literals,
+/// else a back reference); independent of the writer's code.
+std::string lzf_decompress(const std::string& in, std::size_t out_size) {
+  std::string out;
+  std::size_t i = 0;
+  while (i < in.size()) {
+    const unsigned c = std::uint8_t(in[i++]);
+    if (c < 32) {
+      REQUIRE(i + c + 1 <= in.size());
+      out.append(in, i, c + 1);
+      i += c + 1;
+      continue;
+    }
+    std::size_t len = c >> 5;
+    if (len == 7) len += std::uint8_t(in[i++]);
+    const std::size_t off = ((c & 31u) << 8) + std::uint8_t(in[i++]) + 1;
+    REQUIRE(off <= out.size());
+    for (std::size_t k = 0, from = out.size() - off; k < len + 2; ++k) out.push_back(out[from + k]);
+  }
+  REQUIRE(out.size() == out_size);
+  return out;
+}
+
+/// Reads the binary_compressed PCDs that write_pcd writes: xyz and label (0 without a label field).
 struct Pcd {
   int width = 0, height = 0;
   std::vector<Eigen::Vector3f> xyz;
@@ -39,7 +64,8 @@ struct Pcd {
 };
 Pcd read_pcd(const fs::path& p) {
   const std::string s = slurp(p);
-  const std::size_t data = s.find("DATA binary\n");
+  const std::string tag = "DATA binary_compressed\n";
+  const std::size_t data = s.find(tag);
   REQUIRE(data != std::string::npos);
   std::istringstream head(s.substr(0, data));
   std::string line;
@@ -50,14 +76,17 @@ Pcd read_pcd(const fs::path& p) {
     if (line.rfind("HEIGHT", 0) == 0) out.height = std::stoi(line.substr(7));
     if (line.rfind("FIELDS", 0) == 0) has_label = line.find("label") != std::string::npos;
   }
-  const std::size_t stride = has_label ? 20 : 16, n = std::size_t(out.width) * std::size_t(out.height);
-  const char* d = s.data() + data + 12;
-  REQUIRE(s.size() == data + 12 + n * stride);
-  for (std::size_t i = 0; i < n; ++i) {
+  const std::size_t n = std::size_t(out.width) * std::size_t(out.height), fields = has_label ? 5 : 4;
+  std::uint32_t sizes[2];
+  std::memcpy(sizes, s.data() + data + tag.size(), 8);
+  REQUIRE(s.size() == data + tag.size() + 8 + sizes[0]);
+  REQUIRE(sizes[1] == n * fields * 4);
+  const std::string raw = lzf_decompress(s.substr(data + tag.size() + 8), sizes[1]);
+  for (std::size_t i = 0; i < n; ++i) {  // one field after the other
     Eigen::Vector3f v;
-    std::memcpy(v.data(), d + i * stride, 12);
+    for (int f = 0; f < 3; ++f) std::memcpy(&v[f], raw.data() + (std::size_t(f) * n + i) * 4, 4);
     std::uint32_t l = 0;
-    if (has_label) std::memcpy(&l, d + i * stride + 16, 4);
+    if (has_label) std::memcpy(&l, raw.data() + (4 * n + i) * 4, 4);
     out.xyz.push_back(v);
     out.label.push_back(l);
   }
@@ -264,6 +293,20 @@ TEST_CASE("c2f synth: the sensor model adds depth noise growing with distance, a
     }
   CHECK(grazing > 1000);
   CHECK(lost == grazing);
+}
+
+TEST_CASE("c2f synth: LZF compression round-trips and compresses repeats", "[synth]") {
+  std::string data;
+  for (int i = 0; i < 5000; ++i) data += char(i % 7) + std::string(i % 13, char(i % 251));  // runs, repeats
+  for (int i = 0; i < 3000; ++i) data.push_back(char((i * 2654435761u) >> 13));             // noise
+  const std::string packed = lzf_compress(data);
+  CHECK(packed.size() < data.size() * 3 / 4);
+  const std::string same(100000, 'x');
+  CHECK(lzf_compress(same).size() < same.size() / 80);  // 3 bytes per reference of at most 264
+  CHECK(lzf_decompress(lzf_compress(same), same.size()) == same);
+  CHECK(lzf_decompress(packed, data.size()) == data);
+  CHECK(lzf_decompress(lzf_compress("ab"), 2) == "ab");
+  CHECK(lzf_compress("").empty());
 }
 
 TEST_CASE("c2f synth: symmetry of the generated shapes", "[synth]") {

@@ -116,4 +116,8 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
   // turned away from the camera: not tested
   CHECK(c2f::free_space_check(patch, -normals, at_depth(0.95f), img).tested == 0);
   CHECK_THROWS_AS(c2f::DepthImage::from_organized(xyz, w + 1, h), c2f::invalid_argument);
+  // the same cloud moved out of the camera frame is refused
+  Eigen::Matrix3Xf moved = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitX()).toRotationMatrix() * xyz;
+  moved.colwise() += Eigen::Vector3f(0, 0, 0.3f);
+  CHECK_THROWS_WITH(c2f::DepthImage::from_organized(moved, w, h), Catch::Contains("not in a pinhole camera"));
 }

@@ -29,7 +29,8 @@ struct DepthImage {
 
   /// From an organized cloud (point (u, v) in column v * width + u, NaN where invalid); the intrinsics
   /// are fitted to the points by least squares (u = fx x / z + cx, v = fy y / z + cy).
-  /// @throws c2f::invalid_argument when sizes disagree or fewer than 100 valid points fix the intrinsics
+  /// @throws c2f::invalid_argument when sizes disagree, fewer than 100 valid points fix the intrinsics, or
+  ///         the points are not in a camera frame (RMS reprojection of the fit 0.5 px or more)
   static DepthImage from_organized(const Eigen::Matrix3Xf& xyz, int width, int height) {
     detail::require(width > 0 && height > 0 && xyz.cols() == Eigen::Index(width) * height,
                     "DepthImage::from_organized: ", xyz.cols(), " points are not ", width, " x ", height);
@@ -54,6 +55,18 @@ struct DepthImage {
     d.cx = float((su - d.fx * sa) / n);
     d.fy = float((n * sbv - sb * sv) / db);
     d.cy = float((sv - d.fy * sb) / n);
+    // a cloud moved out of the camera frame (still organized) fits no pinhole: refuse it
+    double sq = 0;
+    for (int v = 0; v < height; ++v)
+      for (int u = 0; u < width; ++u) {
+        const Eigen::Vector3f p = xyz.col(Eigen::Index(v) * width + u);
+        if (!p.allFinite() || p.z() <= 0) continue;
+        const double du = d.fx * p.x() / p.z() + d.cx - u, dv = d.fy * p.y() / p.z() + d.cy - v;
+        sq += du * du + dv * dv;
+      }
+    detail::require(std::sqrt(sq / n) < 0.5,
+                    "DepthImage::from_organized: the points are not in a pinhole camera's frame (", std::sqrt(sq / n),
+                    " px RMS from the best fit)");
     return d;
   }
 };

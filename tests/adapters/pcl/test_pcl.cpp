@@ -200,9 +200,8 @@ TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl]
   CHECK_THROWS_AS(workflow::write_labels(scene, {1, 2, 3}, out), c2f::invalid_argument);
 }
 
-TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evaluate finds the objects",
-          "[pcl][synth]") {
-  const fs::path dir = fs::temp_directory_path() / "c2f_test_synth_pipeline";
+TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evaluate finds the objects", "[pcl][synth]") {
+  const fs::path dir = fs::temp_directory_path() / ("c2f_test_synth_pipeline_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   synth::SynthParams p;
   p.objects = 3;  // a box, a can, a bottle
@@ -225,7 +224,8 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
     truth.push_back(eval::load_ground_truth((dir / "scenes" / (v + ".json")).string()));
     const workflow::SceneResult r = rec.recognize(workflow::Scene::load((dir / "scenes" / (v + ".pcd")).string()));
     eval::DetScene d{v, {}};
-    for (const Detection& det : r.detections) d.detections.push_back({det.name, det.T_scene_model.cast<double>(), det.score});
+    for (const Detection& det : r.detections)
+      d.detections.push_back({det.name, det.T_scene_model.cast<double>(), det.score});
     found.push_back(d);
   }
   const eval::EvalResult r = eval::evaluate(truth, found);
