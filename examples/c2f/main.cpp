@@ -175,6 +175,31 @@ nlohmann::json detections_json(const std::string& scene_file, const wf::SceneRes
         {{"object", d.name}, {"T_scene_model", pose_json(d.T_scene_model)}, {"score", d.score}});
   return out;
 }
+
+/// Recognises every scene of a folder: DET/NAME.json per scene and, when `image_dir` is not empty,
+/// IMAGE/NAME.png; one progress line each. Returns the scenes' total time [ms].
+double recognize_folder(const wf::SceneRecognizer& rec, const std::string& scene_dir, const std::string& det_dir,
+                        const std::string& image_dir, const char* indent) {
+  namespace fs = std::filesystem;
+  fs::create_directories(det_dir);
+  if (!image_dir.empty()) fs::create_directories(image_dir);
+  const auto files = cloud_files(scene_dir, "--scene");
+  double total_ms = 0;
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    const wf::Scene scene = wf::Scene::load(files[i]);
+    const wf::SceneResult r = rec.recognize(scene);
+    const std::string stem = fs::path(files[i]).stem().string();
+    write_text_atomically((fs::path(det_dir) / (stem + ".json")).string(), detections_json(files[i], r).dump(2) + "\n");
+    if (!image_dir.empty()) rec.write_overlay(scene, r, (fs::path(image_dir) / (stem + ".png")).string());
+    total_ms += r.timings.total;
+    std::string names;
+    for (const auto& d : r.detections) names += " " + d.name;
+    std::printf("%s[%zu/%zu] %s: %zu detections in %.0f ms:%s\n", indent, i + 1, files.size(), stem.c_str(),
+                r.detections.size(), r.timings.total, names.c_str());
+    std::fflush(stdout);
+  }
+  return total_ms / double(files.size());
+}
 #endif
 
 struct EvaluateOptions {
@@ -258,25 +283,10 @@ int run_synth_demo(const SynthDemoOptions& o) {
   const wf::SceneRecognizer rec((out / "db.c2f").string());
   fs::remove_all(out / "detections");  // the demo's own outputs of an earlier run
   fs::remove_all(out / "overlays");
-  fs::create_directories(out / "detections");
-  fs::create_directories(out / "overlays");
-  const auto scenes = cloud_files((out / "scenes").string(), "--scenes");
-  std::printf("[3/4] recognize %zu scene views\n", scenes.size());
-  double total_ms = 0;
-  for (const auto& f : scenes) {
-    const wf::Scene scene = wf::Scene::load(f);
-    const wf::SceneResult r = rec.recognize(scene);
-    const std::string stem = fs::path(f).stem().string();
-    write_text_atomically((out / "detections" / (stem + ".json")).string(), detections_json(f, r).dump(2) + "\n");
-    rec.write_overlay(scene, r, (out / "overlays" / (stem + ".png")).string());
-    total_ms += r.timings.total;
-    std::string names;
-    for (const auto& d : r.detections) names += " " + d.name;
-    std::printf("      %s: %zu detections in %.0f ms:%s\n", stem.c_str(), r.detections.size(), r.timings.total,
-                names.c_str());
-    std::fflush(stdout);
-  }
-  std::printf("      done in %.1f s (%.0f ms per scene view)\n", seconds_since(t0), total_ms / double(scenes.size()));
+  std::printf("[3/4] recognize the scene views\n");
+  const double per_scene_ms = recognize_folder(rec, (out / "scenes").string(), (out / "detections").string(),
+                                               (out / "overlays").string(), "      ");
+  std::printf("      done in %.1f s (%.0f ms per scene view)\n", seconds_since(t0), per_scene_ms);
   std::printf("[4/4] evaluate\n");
   EvaluateOptions eo;
   eo.gt = (out / "scenes").string();
@@ -403,20 +413,7 @@ int main(int argc, char** argv) {
     if (*recog && std::filesystem::is_directory(scene_file)) {
       const wf::SceneRecognizer rec(db_file, rparams);
       c2f::detail::require(!out_file.empty(), "recognize: --out FOLDER is required with a folder of scenes");
-      std::filesystem::create_directories(out_file);
-      if (!image_file.empty()) std::filesystem::create_directories(image_file);
-      const auto files = cloud_files(scene_file, "--scene");
-      for (std::size_t i = 0; i < files.size(); ++i) {
-        const wf::Scene scene = wf::Scene::load(files[i]);
-        const wf::SceneResult r = rec.recognize(scene);
-        const std::string stem = std::filesystem::path(files[i]).stem().string();
-        write_text_atomically((std::filesystem::path(out_file) / (stem + ".json")).string(),
-                              detections_json(files[i], r).dump(2) + "\n");
-        if (!image_file.empty())
-          rec.write_overlay(scene, r, (std::filesystem::path(image_file) / (stem + ".png")).string());
-        std::fprintf(stderr, "[%zu/%zu] %s: %zu detections, %.0f ms\n", i + 1, files.size(), stem.c_str(),
-                     r.detections.size(), r.timings.total);
-      }
+      recognize_folder(rec, scene_file, out_file, image_file, "");
       return 0;
     }
     if (*recog) {

@@ -12,6 +12,8 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <tuple>
+#include <utility>
 
 #include "c2f/core/error.hpp"
 #include "c2f/search/indexed_cloud.hpp"
@@ -44,6 +46,14 @@ Eigen::Matrix4d matrix16(const json& j, const std::string& file, const char* wha
   detail::require((R.transpose() * R - Eigen::Matrix3d::Identity()).norm() < 1e-3 && R.determinant() > 0, "'", file,
                   "': ", what, " is not a rigid transform");
   return T;
+}
+
+/// The name and pose of one entry of "objects" or "detections".
+std::pair<std::string, Eigen::Matrix4d> named_pose(const json& o, const std::string& file, const char* what) {
+  detail::require(o.contains("object") && o["object"].is_string(), "'", file, "': ", what, " without \"object\" name");
+  std::string name = o["object"].get<std::string>();
+  detail::require(o.contains("T_scene_model"), "'", file, "': ", what, " '", name, "' has no T_scene_model");
+  return {name, matrix16(o["T_scene_model"], file, "T_scene_model")};
 }
 
 std::string scene_stem(const json& j, const std::string& file) {
@@ -94,10 +104,7 @@ GtScene load_ground_truth(const std::string& file) {
                   "': no \"objects\" array (ground truth)");
   for (const json& o : j["objects"]) {
     GtObject g;
-    detail::require(o.contains("object") && o["object"].is_string(), "'", file, "': an object without \"object\" name");
-    g.object = o["object"].get<std::string>();
-    detail::require(o.contains("T_scene_model"), "'", file, "': object '", g.object, "' has no T_scene_model");
-    g.T_scene_model = matrix16(o["T_scene_model"], file, "T_scene_model");
+    std::tie(g.object, g.T_scene_model) = named_pose(o, file, "an object");
     if (o.contains("visible_fraction")) g.visible_fraction = o["visible_fraction"].get<double>();
     if (o.contains("symmetry")) {
       g.symmetry_order = o["symmetry"].value("order", 0);
@@ -121,10 +128,7 @@ DetScene load_detections(const std::string& file) {
                   "': no \"detections\" array (c2f recognize --out writes one)");
   for (const json& o : j["detections"]) {
     DetObject d;
-    detail::require(o.contains("object") && o["object"].is_string(), "'", file, "': a detection without \"object\"");
-    d.object = o["object"].get<std::string>();
-    detail::require(o.contains("T_scene_model"), "'", file, "': detection '", d.object, "' has no T_scene_model");
-    d.T_scene_model = matrix16(o["T_scene_model"], file, "T_scene_model");
+    std::tie(d.object, d.T_scene_model) = named_pose(o, file, "a detection");
     d.score = o.value("score", 0.0);
     s.detections.push_back(d);
   }

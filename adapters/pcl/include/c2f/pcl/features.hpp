@@ -194,7 +194,6 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     lrf.setSearchSurface(surface);
     lrf.compute(*frames);
     for (std::size_t k = 0; k < frames->size() && k < candidates.size(); ++k) {
-      float* x = (*frames)[k].x_axis;
       float* y = (*frames)[k].y_axis;
       float* z = (*frames)[k].z_axis;
       const auto& n = (*surface_normals)[candidates[k]];
@@ -203,39 +202,34 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
           z[c] = -z[c];
           y[c] = -y[c];
         }
-      (void)x;
     }
   }
   std::vector<const float*> rows;
   std::size_t dim = 0;
   ::pcl::PointCloud<::pcl::SHOT352> shot;
   ::pcl::PointCloud<::pcl::SHOT1344> shot_color;
-  if (params.color) {
-    if constexpr (::pcl::traits::has_color_v<PointT>) {
-      ::pcl::SHOTColorEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT1344> est(params.num_threads);
-      est.setRadiusSearch(sr);
-      est.setSearchMethod(tree);
-      est.setInputCloud(keys);
-      est.setInputNormals(surface_normals);
-      est.setSearchSurface(surface);
-      if (frames) est.setInputReferenceFrames(frames);
-      est.compute(shot_color);
-      dim = 1344;
-      for (const auto& d : shot_color) rows.push_back(d.descriptor);
-    } else {
-      ::c2f::detail::throw_invalid("extract_features: SHOT-colour needs a point type with RGB");
-    }
-  } else {
-    ::pcl::SHOTEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT352> est(params.num_threads);
+  auto compute = [&](auto& est, auto& result) {  // SHOT and SHOT-colour take the same inputs
     est.setRadiusSearch(sr);
     est.setSearchMethod(tree);
     est.setInputCloud(keys);
     est.setInputNormals(surface_normals);
     est.setSearchSurface(surface);
     if (frames) est.setInputReferenceFrames(frames);
-    est.compute(shot);
+    est.compute(result);
+    for (const auto& d : result) rows.push_back(d.descriptor);
+  };
+  if (params.color) {
+    if constexpr (::pcl::traits::has_color_v<PointT>) {
+      ::pcl::SHOTColorEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT1344> est(params.num_threads);
+      compute(est, shot_color);
+      dim = 1344;
+    } else {
+      ::c2f::detail::throw_invalid("extract_features: SHOT-colour needs a point type with RGB");
+    }
+  } else {
+    ::pcl::SHOTEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT352> est(params.num_threads);
+    compute(est, shot);
     dim = 352;
-    for (const auto& d : shot) rows.push_back(d.descriptor);
   }
   std::vector<std::size_t> kept;
   for (std::size_t k = 0; k < rows.size() && k < candidates.size(); ++k) {
