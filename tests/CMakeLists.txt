@@ -15,6 +15,11 @@ if(TARGET c2f::faiss)
   target_sources(c2f_tests PRIVATE adapters/test_faiss.cpp)
   target_link_libraries(c2f_tests PRIVATE c2f::faiss)
 endif()
+if(TARGET c2f::opencv)
+  target_sources(c2f_tests PRIVATE adapters/opencv/test_opencv.cpp)
+  target_link_libraries(c2f_tests PRIVATE c2f::opencv)
+endif()
+target_compile_definitions(c2f_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
 
 # The tool's own parts without PCL (synth, evaluate, plots): built without -march=native like the
