@@ -38,7 +38,11 @@ if(TARGET c2f_pcl_workflow)
   add_executable(c2f_pcl_tests main.cpp adapters/pcl/test_pcl.cpp)
   target_include_directories(c2f_pcl_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
   target_compile_definitions(c2f_pcl_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f_synth c2f::pcl Catch2::Catch2 c2f_warnings)
+  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f_synth c2f_model_files c2f::pcl Catch2::Catch2 c2f_warnings)
+  if(TARGET c2f::opencv)  # a model built from rendered frames, trained and recognised
+    target_link_libraries(c2f_pcl_tests PRIVATE c2f::opencv)
+    target_compile_definitions(c2f_pcl_tests PRIVATE C2F_TEST_OPENCV)
+  endif()
   # Debian's PCL is built as C++14, where PCL_MAKE_ALIGNED_OPERATOR_NEW gives point clouds Eigen's
   # operator new (malloc); in C++17 code the same class has none, so a cloud PCL allocates and our
   # shared_ptr deletes goes malloc -> operator delete: benign with glibc, but ASan aborts on it.

@@ -6,7 +6,7 @@
 //   c2f evaluate   detections against ground truth: Table 1, per-axis errors, a PNG plot
 //   c2f segment    scene cloud -> the scene with a label per point; --eval: IoU against ground truth
 //   c2f features-demo  coarse + fine + validation on synthetic descriptors (no PCL needed)
-// (build-model arrives with its stage.)
+//   c2f build-model  RGB-D frames of an object -> model PCD (a surface per view) + trajectory (with OpenCV)
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
@@ -26,6 +26,9 @@
 #endif
 #ifdef C2F_HAVE_PCL
 #include "common/pcl_workflow.hpp"
+#endif
+#ifdef C2F_HAVE_OPENCV
+#include "common/build_model.hpp"
 #endif
 
 namespace {
@@ -395,9 +398,26 @@ int main(int argc, char** argv) {
   segm->add_option("--out", out_file, "the scene with a label per point (PCD)");
   segm->add_option("--eval", eval_dir, "score against ground-truth labels: a folder of labelled PCDs (or one file)");
 #endif
+#ifdef C2F_HAVE_OPENCV
+  c2f::workflow::BuildModelOptions bo;
+  auto* bmodel = app.add_subcommand("build-model", "build a model from RGB-D frames: SIFT, RANSAC + ICP, pose graph");
+  bmodel->add_option("--frames", bo.frames, "folder with color/, depth/ and a camera JSON")->required();
+  bmodel->add_option("--out", bo.out, "model PCD to write (one labelled surface per view)")->required();
+  bmodel->add_option("--trajectory", bo.trajectory, "camera trajectory to write (default: OUT.trajectory.log)");
+  bmodel->add_option("--gt-trajectory", bo.gt_trajectory, "compare with this trajectory, aligned at the first frame");
+  bmodel->add_flag("--no-plane", bo.no_plane, "no support plane to remove (frames of a room, not of an object)");
+  bmodel->add_option("--max-depth", bo.max_depth, "farther depth is dropped [m]")->check(CLI::PositiveNumber);
+  bmodel->add_option("--crop-radius", bo.crop_radius, "keep points this close to the object's axis [m] (0 = all)")
+      ->check(CLI::NonNegativeNumber);
+  bmodel->add_option("--depth-scale", bo.depth_scale, "depth image units per metre")->check(CLI::PositiveNumber);
+  bmodel->add_option("--ratio", bo.ratio, "SIFT ratio test")->check(CLI::Range(0.1, 1.0));
+#endif
   CLI11_PARSE(app, argc, argv);
 
   try {
+#ifdef C2F_HAVE_OPENCV
+    if (*bmodel) return c2f::workflow::run_build_model(bo, log_line);
+#endif
 #ifdef C2F_HAVE_PCL
     if (*sdemo) return run_synth_demo(so);
     if (*train) {

@@ -80,16 +80,39 @@ std::vector<ModelSource> model_sources(const std::string& path, const char* opti
   detail::require(fs::exists(path), option, " '", path, "': no such file or directory");
   auto is_cloud = [](const fs::path& p) { return p.extension() == ".pcd" || p.extension() == ".ply"; };
   std::vector<ModelSource> out;
+  // a model file: one view, or one per label of a labelled PCD
+  auto model_file = [](const fs::path& f) {
+    ModelSource m{f.stem().string(), {{f.string(), Eigen::Matrix4f::Identity(), -1}}};
+    if (f.extension() != ".pcd") return m;
+    pcl::PCLPointCloud2 header;
+    Eigen::Vector4f origin;
+    Eigen::Quaternionf orientation;
+    int version = 0, type = 0;
+    unsigned int offset = 0;
+    pcl::PCDReader reader;
+    if (reader.readHeader(f.string(), header, origin, orientation, version, type, offset) < 0) return m;
+    bool labelled = false;
+    for (const auto& fl : header.fields) labelled |= fl.name == "label";
+    if (!labelled) return m;
+    const auto labels = pcl_adapter::load_blob(f.string()).to_cloud<pcl::Label>();
+    std::vector<std::uint32_t> distinct;
+    for (const auto& l : *labels) distinct.push_back(l.label);
+    std::sort(distinct.begin(), distinct.end());
+    distinct.erase(std::unique(distinct.begin(), distinct.end()), distinct.end());
+    if (distinct.size() < 2) return m;
+    m.views.clear();
+    for (std::uint32_t l : distinct) m.views.push_back({f.string(), Eigen::Matrix4f::Identity(), std::int64_t(l)});
+    return m;
+  };
   if (fs::is_regular_file(path)) {
     detail::require(is_cloud(path), option, " '", path, "' is not a .pcd or .ply file");
-    return {{fs::path(path).stem().string(), {{path, Eigen::Matrix4f::Identity()}}}};
+    return {model_file(path)};
   }
   std::vector<fs::path> entries;
   for (const auto& e : fs::directory_iterator(path)) entries.push_back(e.path());
   std::sort(entries.begin(), entries.end());
   for (const fs::path& e : entries) {
-    if (fs::is_regular_file(e) && is_cloud(e))
-      out.push_back({e.stem().string(), {{e.string(), Eigen::Matrix4f::Identity()}}});
+    if (fs::is_regular_file(e) && is_cloud(e)) out.push_back(model_file(e));
     if (!fs::is_directory(e)) continue;
     std::vector<fs::path> views;
     for (const auto& v : fs::directory_iterator(e))
@@ -106,6 +129,40 @@ std::vector<ModelSource> model_sources(const std::string& path, const char* opti
     out.push_back(std::move(m));
   }
   detail::require(!out.empty(), option, " '", path, "' holds no .pcd / .ply model and no folder of views");
+  return out;
+}
+
+// The points of one label of a model PCD, with a viewpoint that turns normals the way the file's face:
+// far out along their mean (a view's normals all face its camera), or, without normals in the file,
+// out from the model's centre.
+static pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
+  const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(view.file);
+  const auto all = blob.to_cloud<PointT>();
+  const auto labels = blob.to_cloud<pcl::Label>();
+  const bool with_normals = blob.has_field("normal_x");
+  pcl::PointCloud<pcl::Normal>::Ptr normals;
+  if (with_normals) normals = blob.to_cloud<pcl::Normal>();
+  pcl::PointCloud<PointT>::Ptr out(new pcl::PointCloud<PointT>);
+  Eigen::Vector3f mean_normal = Eigen::Vector3f::Zero(), centre = Eigen::Vector3f::Zero(),
+                  model_centre = Eigen::Vector3f::Zero();
+  std::size_t n_all = 0;
+  for (std::size_t i = 0; i < all->size(); ++i) {
+    const Eigen::Vector3f p = (*all)[i].getVector3fMap();
+    if (!p.allFinite()) continue;
+    model_centre += p, ++n_all;
+    if (std::int64_t((*labels)[i].label) != view.label) continue;
+    out->push_back((*all)[i]);
+    centre += p;
+    if (with_normals && (*normals)[i].getNormalVector3fMap().allFinite())
+      mean_normal += (*normals)[i].getNormalVector3fMap();
+  }
+  detail::require(!out->empty(), "model '", view.file, "': label ", view.label, " has no finite point");
+  centre /= float(out->size());
+  model_centre /= float(std::max<std::size_t>(n_all, 1));
+  Eigen::Vector3f dir = mean_normal.norm() > 1e-6f ? mean_normal.normalized() : Eigen::Vector3f(centre - model_centre);
+  if (dir.norm() < 1e-6f) dir = Eigen::Vector3f::UnitZ();
+  const Eigen::Vector3f viewpoint = centre + 10.0f * dir.normalized();
+  out->sensor_origin_ = Eigen::Vector4f(viewpoint.x(), viewpoint.y(), viewpoint.z(), 0.0f);
   return out;
 }
 
@@ -128,7 +185,7 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
     std::vector<PointNormalCloud> dense;
     std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0;
     for (const ModelView& view : src.views) {
-      const auto cloud = pcl_adapter::load_cloud<PointT>(view.file);
+      const auto cloud = view.label < 0 ? pcl_adapter::load_cloud<PointT>(view.file) : labelled_view(view);
       points += cloud->size();
       pcl_adapter::CloudFeatures f;
       try {

@@ -31,6 +31,9 @@ using Log = std::function<void(const std::string&)>;
 struct ModelView {
   std::string file;
   Eigen::Matrix4f T_view_model = Eigen::Matrix4f::Identity();
+  /// >= 0: the view is the points of `file` with this `label` (a model PCD of `c2f build-model`, already in
+  /// the model frame); their normals are re-estimated and turned the way the file's own normals face
+  std::int64_t label = -1;
 };
 /// A model to train: a name and its views (one trained surface each).
 struct ModelSource {
@@ -39,6 +42,7 @@ struct ModelSource {
 };
 /// The models of a path: a model file (NAME.pcd / NAME.ply), or a folder of them and of `NAME/`
 /// folders of views `*.pcd` each with its pose `*.txt` (as `c2f synth` writes them), sorted by name.
+/// A PCD with a `label` field of several values (`c2f build-model`) gives one view per label.
 /// @throws c2f::invalid_argument on a missing path, no model, a view without its pose or a bad pose
 std::vector<ModelSource> model_sources(const std::string& path, const char* option = "--models");
 /// Reads a pose file: 4 lines of 4 numbers, a rigid transform. @throws c2f::invalid_argument otherwise

@@ -16,6 +16,11 @@
 #include "common/evaluate.hpp"
 #include "common/pcl_workflow.hpp"
 #include "common/synth.hpp"
+#ifdef C2F_TEST_OPENCV
+#include "c2f/opencv/model_building.hpp"
+#include "common/model_files.hpp"
+#include "rendered_frames.hpp"
+#endif
 
 namespace fs = std::filesystem;
 using namespace c2f;
@@ -237,3 +242,74 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
   CHECK(r.mean(&eval::PoseErrors::rotation_deg) < 3.0);
   fs::remove_all(dir);
 }
+
+#ifdef C2F_TEST_OPENCV
+TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as well as one trained on the true views",
+          "[pcl][opencv][synth]") {
+  const fs::path dir = fs::temp_directory_path() / ("c2f_test_built_model_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  synth::SynthParams p;
+  p.objects = 3;  // a box, a can, a bottle
+  p.scenes = 2;
+  p.views_per_scene = 2;
+  p.training_views = 18;
+  p.min_per_scene = p.max_per_scene = 3;
+  synth::write_dataset(dir.string(), p);
+  const std::vector<synth::Mesh> meshes = synth::dataset_objects(p);
+  const std::string name = meshes[0].name;  // the box: rebuilt from frames
+  // frames of the box on a table, around it; the model it gives, put into the mesh's frame through the
+  // first camera's true pose (the issue's "aligned at the first frame")
+  const test::TurntableSet t = test::turntable(18, 20.0f, &meshes[0]);
+  const opencv::BuiltModel built = opencv::build_model(t.frames);
+  REQUIRE(built.surfaces.size() == 18);
+  const Eigen::Matrix4f T_mesh_model = (t.T_world_object.inverse() * t.T_camera_world[0].inverse()).matrix() *
+                                       inverse_pose(built.surfaces[0].T_model_camera);
+  std::vector<workflow::LabelledSurface> surfaces;
+  for (std::size_t k = 0; k < built.surfaces.size(); ++k)
+    surfaces.push_back({std::uint32_t(k), transform_points(T_mesh_model, built.surfaces[k].cloud.points),
+                        transform_normals(T_mesh_model, built.surfaces[k].cloud.normals), built.surfaces[k].rgb});
+  const fs::path built_dir = dir / "built";
+  fs::create_directories(built_dir);
+  workflow::write_model_pcd((built_dir / (name + ".pcd")).string(), surfaces);
+
+  workflow::FeatureSettings fs_;
+  fs_.color = true;
+  fs_.shot_radius = 0.04f;
+  std::vector<workflow::ModelSource> true_views = workflow::model_sources((dir / "models").string());
+  std::vector<workflow::ModelSource> with_built = true_views;
+  const auto from_file = workflow::model_sources((built_dir / (name + ".pcd")).string());
+  REQUIRE(from_file.size() == 1);
+  CHECK(from_file[0].views.size() == 18);  // one view per label
+  const auto it = std::find_if(with_built.begin(), with_built.end(), [&](const auto& m) { return m.name == name; });
+  REQUIRE(it != with_built.end());
+  *it = from_file[0];
+  auto run = [&](const std::vector<workflow::ModelSource>& sources, const std::string& db) {
+    save_trained_models((dir / db).string(), workflow::train(sources, fs_));
+    const workflow::SceneRecognizer rec((dir / db).string());
+    std::vector<eval::GtScene> truth;
+    std::vector<eval::DetScene> found;
+    for (const std::string v : {"scene_000_0", "scene_000_1", "scene_001_0", "scene_001_1"}) {
+      eval::GtScene g = eval::load_ground_truth((dir / "scenes" / (v + ".json")).string());
+      eval::DetScene d{v, {}};
+      const workflow::SceneResult r = rec.recognize(workflow::Scene::load((dir / "scenes" / (v + ".pcd")).string()));
+      for (const Detection& det : r.detections)
+        if (det.name == name) d.detections.push_back({det.name, det.T_scene_model.cast<double>(), det.score});
+      g.objects.erase(
+          std::remove_if(g.objects.begin(), g.objects.end(), [&](const eval::GtObject& o) { return o.object != name; }),
+          g.objects.end());
+      truth.push_back(g);
+      found.push_back(d);
+    }
+    return eval::evaluate(truth, found);
+  };
+  const eval::EvalResult base = run(true_views, "true.c2f"), mine = run(with_built, "built.c2f");
+  INFO("trained on the true views:\n" << eval::report_text(base, eval::EvalParams{}));
+  INFO("trained on the built model:\n" << eval::report_text(mine, eval::EvalParams{}));
+  REQUIRE(base.tp + base.fn == 4);  // the box in 2 scenes x 2 views
+  CHECK(mine.tp >= base.tp);
+  CHECK(mine.fp <= base.fp);
+  CHECK(mine.mean(&eval::PoseErrors::translation) < 0.01);
+  CHECK(mine.mean(&eval::PoseErrors::rotation_deg) < 3.0);
+  fs::remove_all(dir);
+}
+#endif
