@@ -58,6 +58,27 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
   FeatureDatabaseBuilder b;
   r.add_to(b);
   CHECK(b.num_surfaces() == 4);
+  CHECK(r.extra_types.empty());
+  {  // an extra descriptor type (SIFT beside SHOT) round-trips too
+    TrainedModels x = sample_models();
+    x.extra_types = {"sift"};
+    x.objects[1].extra = {{x.objects[0].surfaces[0]}};  // object 0 has none of that type
+    save_trained_models(file, x);
+    const TrainedModels y = load_trained_models(file);
+    REQUIRE(y.extra_types == std::vector<std::string>{"sift"});
+    REQUIRE(y.objects[0].extra.size() == 1);
+    CHECK(y.objects[0].extra[0].empty());
+    REQUIRE(y.objects[1].extra.size() == 1);
+    REQUIRE(y.objects[1].extra[0].size() == 1);
+    CHECK(y.objects[1].extra[0][0].descriptors == x.objects[0].surfaces[0].descriptors);
+    FeatureDatabaseBuilder e;
+    y.add_extra_to(e, 0);
+    CHECK(e.num_objects() == 2);
+    CHECK(e.num_surfaces() == 1);
+    x.objects[0].extra = {{}, {}};
+    CHECK_THROWS_WITH(save_trained_models(file, x), Catch::Contains("extra descriptor types"));
+    save_trained_models(file, m);
+  }
 
   const std::vector<char> good = bytes(file);
   std::vector<char> bad = good;

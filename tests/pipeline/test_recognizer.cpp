@@ -137,3 +137,63 @@ TEST_CASE("recognize is const and gives the same detections when called from two
   for (std::size_t i = 0; i < a.size(); ++i) CHECK(a[i].T_scene_model == ref1[i].T_scene_model);
   for (std::size_t i = 0; i < b.size(); ++i) CHECK(b[i].T_scene_model == ref2[i].T_scene_model);
 }
+
+TEST_CASE("extra descriptor types: candidates of either type are tried, correspondences pooled", "[pipeline][extra]") {
+  const examples::SyntheticSceneWorld world;  // 3 objects
+  const examples::SyntheticScene sc = world.scene({0, 1, 2}, 3);
+  auto copy_db = [&]() {
+    FeatureDatabaseBuilder b;
+    world.train(b);
+    return b.build<BruteForceIndex>();
+  };
+  auto found = [&](const std::vector<Detection>& dets) {
+    std::vector<int> f(3, 0);
+    for (const Detection& d : dets)
+      if (pose_error(d.T_scene_model, sc.T_scene_model[d.object]).translation < 0.005) ++f[d.object];
+    return f;
+  };
+  Recognizer<BruteForceIndex> primary_only = make_recognizer(world);
+  Recognizer<BruteForceIndex> both = make_recognizer(world);
+  REQUIRE(both.add_descriptor_type(copy_db()) == 0);  // a second type that describes the same keypoints
+  CHECK(both.num_extra_types() == 1);
+
+  SECTION("a type that repeats the primary finds the same objects from twice the correspondences") {
+    std::vector<SceneSegment> segs = sc.segments;
+    for (auto& s : segs) s.extra = {SegmentFeatures{s.keypoints, s.descriptors}};
+    const std::vector<Detection> a = primary_only.recognize(sc.segments), b = both.recognize(segs);
+    CHECK(found(a) == std::vector<int>{1, 1, 1});
+    CHECK(found(b) == std::vector<int>{1, 1, 1});
+    for (const Detection& d : b) {
+      CHECK(d.stats.extra_matches > 0);
+      CHECK(d.stats.matches == 2 * d.stats.extra_matches);
+    }
+  }
+  SECTION("where the primary descriptors say nothing, the extra type's candidates are still found") {
+    std::vector<SceneSegment> blind = sc.segments;
+    c2f::detail::SplitMix64 rng(9);
+    for (std::size_t i = 0; i < blind.size(); ++i) {
+      blind[i].extra = {SegmentFeatures{blind[i].keypoints, blind[i].descriptors}};
+      if (i == 1)  // object 1's segment: primary descriptors replaced by noise
+        for (Eigen::Index k = 0; k < blind[i].descriptors.size(); ++k)
+          blind[i].descriptors.data()[k] = float(rng.uniform() * 2 - 1);
+    }
+    std::vector<SceneSegment> blind_primary = blind;
+    for (auto& s : blind_primary) s.extra.clear();
+    const std::vector<int> a = found(primary_only.recognize(blind_primary)), b = found(both.recognize(blind));
+    CHECK(a[1] == 0);                       // the primary alone misses it ...
+    CHECK(b == std::vector<int>{1, 1, 1});  // ... with the extra type it is found, and nothing is lost
+  }
+  SECTION("bad input") {
+    FeatureDatabaseBuilder other;
+    other.add_object("somebody_else");
+    other.add_surface(0, world.models()[0].keypoints,
+                      DescriptorMatrix(DescriptorMatrix::Ones(world.models()[0].keypoints.cols(), 8)));
+    CHECK_THROWS_WITH(both.add_descriptor_type(other.build<BruteForceIndex>()), Catch::Contains("objects"));
+    std::vector<SceneSegment> segs = sc.segments;
+    segs[0].extra = {SegmentFeatures{segs[0].keypoints, DescriptorMatrix::Zero(segs[0].keypoints.cols(), 5)}};
+    CHECK_THROWS_WITH(both.recognize(segs), Catch::Contains("dimension 5"));
+    segs[0].extra = {SegmentFeatures{}, SegmentFeatures{}};
+    CHECK_THROWS_WITH(both.recognize(segs), Catch::Contains("2 extra descriptor types"));
+    CHECK_THROWS_WITH(primary_only.recognize(segs), Catch::Contains("has 0"));
+  }
+}

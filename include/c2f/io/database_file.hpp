@@ -9,7 +9,9 @@
 /// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 FNV-1a-64 of the
 /// payload | payload. Payload: string metadata | u32 objects | per object: string name, u32 surfaces,
 /// per surface: u32 n, u32 dim, 3n floats points, 3n floats normals, n*dim floats descriptors;
-/// then u32 n, 3n floats points, 3n floats normals of its dense model.
+/// then u32 n, 3n floats points, 3n floats normals of its dense model. Version 2 adds, after the
+/// metadata, u32 extra descriptor types and their names (strings), and after each object's dense
+/// model, per extra type: u32 surfaces and their records. Version 1 files (no extra types) still load.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -39,18 +41,31 @@ struct TrainedObject {
   std::string name;                      ///< the model's file name without extension
   std::vector<TrainedSurface> surfaces;  ///< one per view
   PointNormalCloud dense;                ///< dense model for ICP and verification
+  /// Surfaces of the extra descriptor types (TrainedModels::extra_types), one list per type; a view
+  /// that gave no features of a type is left out of that list (so views need not line up by index).
+  std::vector<std::vector<TrainedSurface>> extra;
 };
 
 /// Everything a database file holds.
 struct TrainedModels {
   std::string metadata;  ///< feature settings (JSON text), so recognition matches training
   std::vector<TrainedObject> objects;
+  std::vector<std::string> extra_types;  ///< names of the extra descriptor types (e.g. "sift"), in order
 
   /// Adds every surface to a builder, in object order.
   void add_to(FeatureDatabaseBuilder& builder) const {
     for (const auto& o : objects) {
       const std::size_t id = builder.add_object(o.name);
       for (const auto& s : o.surfaces) builder.add_surface(id, s.keypoints, s.descriptors);
+    }
+  }
+  /// Adds every object and its surfaces of extra type `t` to a builder, in object order (objects without
+  /// such surfaces are added empty, so that object ids agree with add_to()).
+  void add_extra_to(FeatureDatabaseBuilder& builder, std::size_t t) const {
+    for (const auto& o : objects) {
+      const std::size_t id = builder.add_object(o.name);
+      if (t < o.extra.size())
+        for (const auto& s : o.extra[t]) builder.add_surface(id, s.keypoints, s.descriptors);
     }
   }
   /// Dense models by object id.
@@ -63,7 +78,7 @@ struct TrainedModels {
 
 namespace detail {
 inline constexpr char db_magic[8] = {'C', '2', 'F', 'D', 'B', '\r', '\n', '\x1a'};
-inline constexpr std::uint32_t db_version = 1;
+inline constexpr std::uint32_t db_version = 2;
 
 inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ull;
@@ -148,11 +163,12 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
   detail::require(!models.objects.empty(), "save_trained_models: no object to save");
   detail::Writer w;
   w.str(models.metadata);
+  w.pod(std::uint32_t(models.extra_types.size()));
+  for (const auto& t : models.extra_types) w.str(t);
   w.pod(std::uint32_t(models.objects.size()));
-  for (const auto& o : models.objects) {
-    w.str(o.name);
-    w.pod(std::uint32_t(o.surfaces.size()));
-    for (const auto& s : o.surfaces) {
+  auto write_surfaces = [&](const TrainedObject& o, const std::vector<TrainedSurface>& surfaces) {
+    w.pod(std::uint32_t(surfaces.size()));
+    for (const auto& s : surfaces) {
       detail::require(
           s.keypoints.points.cols() == s.descriptors.rows() && s.keypoints.normals.cols() == s.keypoints.points.cols(),
           "save_trained_models: a surface of '", o.name, "' has mismatched sizes");
@@ -162,9 +178,17 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
       w.floats(s.keypoints.normals.data(), std::size_t(s.keypoints.normals.size()));
       w.floats(s.descriptors.data(), std::size_t(s.descriptors.size()));
     }
+  };
+  for (const auto& o : models.objects) {
+    w.str(o.name);
+    write_surfaces(o, o.surfaces);
     detail::require(o.dense.normals.cols() == o.dense.points.cols(), "save_trained_models: the dense model of '",
                     o.name, "' needs one normal per point");
     detail::write_cloud(w, o.dense);
+    detail::require(o.extra.size() <= models.extra_types.size(), "save_trained_models: '", o.name, "' has ",
+                    o.extra.size(), " extra descriptor types but the models name ", models.extra_types.size());
+    for (std::size_t t = 0; t < models.extra_types.size(); ++t)
+      write_surfaces(o, t < o.extra.size() ? o.extra[t] : std::vector<TrainedSurface>{});
   }
   const std::string tmp = path + ".tmp";
   {
@@ -205,8 +229,8 @@ inline TrainedModels load_trained_models(const std::string& path) {
   std::memcpy(&version, all.data() + 8, 4);
   std::memcpy(&size, all.data() + 12, 8);
   std::memcpy(&sum, all.data() + 20, 8);
-  detail::require(version == detail::db_version, "database '", path, "' has format version ", version,
-                  "; this c2f reads version ", detail::db_version, ": train it again");
+  detail::require(version == 1 || version == detail::db_version, "database '", path, "' has format version ", version,
+                  "; this c2f reads versions 1 to ", detail::db_version, ": train it again");
   detail::require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header,
                   " of ", size, " payload bytes)");
   detail::require(detail::fnv1a64(all.data() + header, size) == sum, "corrupt database '", path,
@@ -214,10 +238,13 @@ inline TrainedModels load_trained_models(const std::string& path) {
   detail::Reader r(all.data() + header, size, path);
   TrainedModels m;
   m.metadata = r.str();
-  const std::uint32_t objects = r.pod<std::uint32_t>();
-  for (std::uint32_t o = 0; o < objects; ++o) {
-    TrainedObject obj;
-    obj.name = r.str();
+  if (version >= 2) {
+    const std::uint32_t types = r.pod<std::uint32_t>();
+    r.need(std::size_t(types) * 4);
+    for (std::uint32_t t = 0; t < types; ++t) m.extra_types.push_back(r.str());
+  }
+  auto read_surfaces = [&]() {
+    std::vector<TrainedSurface> out;
     const std::uint32_t surfaces = r.pod<std::uint32_t>();
     for (std::uint32_t s = 0; s < surfaces; ++s) {
       const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
@@ -226,11 +253,19 @@ inline TrainedModels load_trained_models(const std::string& path) {
       ts.keypoints = detail::read_cloud(r, n);
       ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
       r.floats(ts.descriptors.data(), std::size_t(n) * dim);
-      obj.surfaces.push_back(std::move(ts));
+      out.push_back(std::move(ts));
     }
+    return out;
+  };
+  const std::uint32_t objects = r.pod<std::uint32_t>();
+  for (std::uint32_t o = 0; o < objects; ++o) {
+    TrainedObject obj;
+    obj.name = r.str();
+    obj.surfaces = read_surfaces();
     const std::uint32_t n = r.pod<std::uint32_t>();
     r.need(std::size_t(n) * 6 * sizeof(float));
     obj.dense = detail::read_cloud(r, n);
+    for (std::size_t t = 0; t < m.extra_types.size(); ++t) obj.extra.push_back(read_surfaces());
     m.objects.push_back(std::move(obj));
   }
   detail::require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");

@@ -41,12 +41,22 @@
 
 namespace c2f {
 
+/// Keypoints and descriptors of one more descriptor type in a segment (the generalized feature vector:
+/// e.g. SIFT on the colour image, back-projected to 3D, beside SHOT).
+struct SegmentFeatures {
+  Eigen::Matrix3Xf keypoints;    ///< 3 x K keypoints [m], scene frame
+  DescriptorMatrix descriptors;  ///< K x D descriptors of that type
+};
+
 /// One scene segment: its dense surface (for ICP and verification) and its sparse model M^s.
 struct SceneSegment {
   Eigen::Matrix3Xf points;       ///< 3 x N surface points [m], scene (camera) frame
   Eigen::Matrix3Xf normals;      ///< 3 x N unit normals of those points
   Eigen::Matrix3Xf keypoints;    ///< 3 x K keypoints [m], scene frame
   DescriptorMatrix descriptors;  ///< K x D descriptors, row i describes keypoints.col(i)
+  /// Features of the extra descriptor types, in the order of Recognizer::add_descriptor_type (fewer
+  /// entries than types, or empty ones: that type found nothing in this segment).
+  std::vector<SegmentFeatures> extra;
 };
 
 /// Builds a SceneSegment from any cloud types (the surface cloud must have normals) and features.
@@ -74,7 +84,8 @@ SceneSegment make_segment(const SurfaceCloud& surface, const KeypointCloud& keyp
 struct DetectionStats {
   std::size_t candidate_surfaces = 0;   ///< LNBNN candidate surfaces of this object in the segment
   double vote_share = 0.0;              ///< the object's share of the segment's votes
-  std::size_t matches = 0;              ///< descriptor correspondences after the threshold
+  std::size_t matches = 0;              ///< descriptor correspondences after the threshold (all types)
+  std::size_t extra_matches = 0;        ///< of those, from the extra descriptor types
   std::size_t group_size = 0;           ///< correspondences of the geometric-consistency group
   std::size_t ransac_iterations = 0;    ///< hypotheses RANSAC drew
   std::size_t ransac_inliers = 0;       ///< RANSAC inliers among the group
@@ -197,6 +208,34 @@ class Recognizer {
     }
   }
 
+  /// Adds a descriptor type with its own merged database (one index over all its surfaces) over the same
+  /// objects, in the same order. Segments then carry its features in SceneSegment::extra, in the order the
+  /// types were added. Scene synthesis with several types (docs/concepts.md, "generalized feature vector"):
+  /// each type runs LNBNN over its own index and votes on its own; a segment's candidates are the union of
+  /// every type's candidates, ranked by the sum of their vote shares (the primary type's order breaks
+  /// ties); each candidate is matched with every type (against that type's candidate surfaces of the object,
+  /// or, where the type did not vote for it, against its surfaces of the same views as the other types'
+  /// candidates) and the correspondences are pooled for grouping, RANSAC and the ICP anchors. A candidate
+  /// of the primary type alone is therefore still tried, with at least the same correspondences.
+  /// @param matching this type's descriptor threshold and ratio test (its min_matches is not used: the
+  ///                 pooled correspondences pass the primary's match-number check)
+  /// @return the type's position in SceneSegment::extra
+  /// @throws c2f::invalid_argument when the objects differ from the primary database's
+  std::size_t add_descriptor_type(FeatureDatabase<DbIndex> db, const MatchParams& matching = {}) {
+    const char* fn = "Recognizer::add_descriptor_type: ";
+    detail::require(db.num_objects() == db_.num_objects(), fn, "the database has ", db.num_objects(),
+                    " objects but the primary has ", db_.num_objects());
+    for (std::size_t o = 0; o < db.num_objects(); ++o)
+      detail::require(db.object_name(o) == db_.object_name(o), fn, "object ", o, " is '", db.object_name(o),
+                      "' but the primary's is '", db_.object_name(o), "'");
+    detail::require(matching.ratio > 0.0f && matching.ratio <= 1.0f && matching.max_sq_dist > 0.0f, fn,
+                    "matching parameters out of range");
+    extra_.push_back({std::move(db), matching});
+    return extra_.size() - 1;
+  }
+  std::size_t num_extra_types() const { return extra_.size(); }
+  const FeatureDatabase<DbIndex>& extra_database(std::size_t t) const { return extra_.at(t).db; }
+
   const FeatureDatabase<DbIndex>& database() const { return db_; }
   const IndexedCloud<PointIndex>& model(std::size_t object) const { return models_.at(object); }
   const Params& params() const { return params_; }
@@ -258,42 +297,128 @@ class Recognizer {
     detail::require(s.points.allFinite() && s.normals.allFinite() && s.keypoints.allFinite(), fn, "segment ", i,
                     " has a NaN or infinite point or normal");
     detail::require(s.descriptors.allFinite(), fn, "segment ", i, " has a NaN or infinite descriptor");
+    detail::require(s.extra.size() <= extra_.size(), fn, "segment ", i, " has features of ", s.extra.size(),
+                    " extra descriptor types but the recognizer has ", extra_.size());
+    for (std::size_t t = 0; t < s.extra.size(); ++t) {
+      const SegmentFeatures& f = s.extra[t];
+      detail::require(std::size_t(f.descriptors.rows()) == std::size_t(f.keypoints.cols()), fn, "segment ", i,
+                      ", extra type ", t, ": ", f.keypoints.cols(), " keypoints but ", f.descriptors.rows(),
+                      " descriptors");
+      detail::require(f.descriptors.rows() == 0 || std::size_t(f.descriptors.cols()) == extra_[t].db.dim(), fn,
+                      "segment ", i, ", extra type ", t, ": descriptors of dimension ", f.descriptors.cols(),
+                      " but its database has ", extra_[t].db.dim());
+      detail::require(f.keypoints.allFinite() && f.descriptors.allFinite(), fn, "segment ", i, ", extra type ", t,
+                      ": a NaN or infinite keypoint or descriptor");
+    }
   }
+
+  // one candidate object of a segment with its candidate surfaces per descriptor type (0 = primary)
+  struct Candidate {
+    std::size_t object = 0;
+    double vote_share = 0.0;  // summed over the types
+    std::size_t rank = 0;     // position among the primary's candidates (past them: after them)
+    std::vector<std::vector<std::size_t>> surfaces;
+  };
+
+  // The coarse stage over every descriptor type, combined as add_descriptor_type() describes.
+  std::vector<Candidate> coarse_candidates(const SceneSegment& seg, std::size_t threads) const {
+    const std::size_t types = 1 + extra_.size();
+    LnbnnParams lp = params_.lnbnn;
+    lp.num_threads = threads;
+    std::vector<Candidate> out;
+    auto entry = [&](std::size_t object) -> Candidate& {
+      for (auto& c : out)
+        if (c.object == object) return c;
+      out.push_back({object, 0.0, invalid_index, std::vector<std::vector<std::size_t>>(types)});
+      return out.back();
+    };
+    for (std::size_t t = 0; t < types; ++t) {
+      const DescriptorMatrix* d =
+          t == 0 ? &seg.descriptors : (t - 1 < seg.extra.size() ? &seg.extra[t - 1].descriptors : nullptr);
+      if (!d || d->rows() == 0) continue;
+      const std::vector<ObjectCandidate> votes = vote(lnbnn(type_db(t), *d, lp), params_.voting);
+      for (std::size_t r = 0; r < votes.size(); ++r) {
+        Candidate& c = entry(votes[r].object);
+        c.vote_share += votes[r].vote_share;
+        c.surfaces[t] = votes[r].surfaces;
+        if (t == 0) c.rank = r;
+      }
+    }
+    // a type that did not vote for a candidate: its surfaces of the views the other types chose
+    for (auto& c : out)
+      for (std::size_t t = 0; t < types; ++t) {
+        if (!c.surfaces[t].empty()) continue;
+        const auto [first, count] = type_db(t).object_surfaces(c.object);
+        for (std::size_t u = 0; u < types; ++u)
+          for (std::size_t s : c.surfaces[u]) {
+            const std::size_t view = type_db(u).surface(s).view;
+            for (std::size_t k = first; k < first + count; ++k)
+              if (type_db(t).surface(k).view == view &&
+                  std::find(c.surfaces[t].begin(), c.surfaces[t].end(), k) == c.surfaces[t].end())
+                c.surfaces[t].push_back(k);
+          }
+      }
+    if (types > 1)  // one type: the vote's own order (its rule), exactly as without extra types
+      std::stable_sort(out.begin(), out.end(), [](const Candidate& a, const Candidate& b) {
+        if (a.vote_share != b.vote_share) return a.vote_share > b.vote_share;
+        return a.rank < b.rank;
+      });
+    return out;
+  }
+
+  const FeatureDatabase<DbIndex>& type_db(std::size_t t) const { return t == 0 ? db_ : extra_[t - 1].db; }
 
   template <class Report>
   std::vector<Detection> recognize_segment(const SceneSegment& seg, const IndexedCloud<PointIndex>& cloud,
                                            std::size_t s, std::size_t threads, Report& report) const {
     std::vector<Detection> out;
-    if (seg.descriptors.rows() == 0) return out;
+    std::size_t num_keypoints = std::size_t(seg.keypoints.cols());
+    for (const auto& f : seg.extra) num_keypoints += std::size_t(f.keypoints.cols());
+    if (num_keypoints == 0) return out;
     StageTimings base;
     auto t0 = Clock::now();
-    LnbnnParams lp = params_.lnbnn;
-    lp.num_threads = threads;
-    const LnbnnResult coarse = lnbnn(db_, seg.descriptors, lp);
-    const std::vector<ObjectCandidate> candidates = vote(coarse, params_.voting);
+    const std::vector<Candidate> candidates = coarse_candidates(seg, threads);
     base.coarse_ms = detail::ms_since(t0);
     report(s, "coarse", 0);
 
-    MatchParams mp = params_.matching;
-    mp.num_threads = threads;
-    const DescriptorView queries = make_view(seg.descriptors);
+    const std::size_t types = 1 + extra_.size();
     for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
-      const ObjectCandidate& cand = candidates[ci];
+      const Candidate& cand = candidates[ci];
       StageTimings tm = base;
       t0 = Clock::now();
-      const std::vector<Correspondence> matches = match_surfaces<MatchIndex>(db_, queries, cand.surfaces, mp);
+      // every type's correspondences, pooled: pair k is (scene_pts.col(k), model_pts.col(k))
+      std::vector<Correspondence> matches;
+      std::vector<Eigen::Vector3f> scene_pts, model_pts;
+      std::size_t candidate_surfaces = 0, extra_matches = 0;
+      for (std::size_t t = 0; t < types; ++t) {
+        const DescriptorMatrix* d =
+            t == 0 ? &seg.descriptors : (t - 1 < seg.extra.size() ? &seg.extra[t - 1].descriptors : nullptr);
+        if (!d || d->rows() == 0 || cand.surfaces[t].empty()) continue;
+        const Eigen::Matrix3Xf& kp = t == 0 ? seg.keypoints : seg.extra[t - 1].keypoints;
+        MatchParams mp = t == 0 ? params_.matching : extra_[t - 1].matching;
+        mp.num_threads = threads;
+        candidate_surfaces += cand.surfaces[t].size();
+        for (const Correspondence& c : match_surfaces<MatchIndex>(type_db(t), make_view(*d), cand.surfaces[t], mp)) {
+          matches.push_back({matches.size(), matches.size(), c.sq_dist});
+          scene_pts.push_back(kp.col(Eigen::Index(c.query)));
+          model_pts.push_back(type_db(t).points().col(Eigen::Index(c.model)));
+          extra_matches += t > 0;
+        }
+      }
       tm.matching_ms = detail::ms_since(t0);
-      if (!passes_match_number(matches, mp)) continue;
+      if (!passes_match_number(matches, params_.matching)) continue;
+      Eigen::Matrix3Xf Q(3, Eigen::Index(matches.size())), M(3, Eigen::Index(matches.size()));
+      for (std::size_t k = 0; k < matches.size(); ++k)
+        Q.col(Eigen::Index(k)) = scene_pts[k], M.col(Eigen::Index(k)) = model_pts[k];
       t0 = Clock::now();
-      const std::vector<CorrespondenceGroup> groups =
-          group_correspondences(matches, seg.keypoints, db_.points(), params_.grouping);
+      const std::vector<CorrespondenceGroup> groups = group_correspondences(matches, Q, M, params_.grouping);
       tm.grouping_ms = detail::ms_since(t0);
       for (std::size_t gi = 0; gi < groups.size(); ++gi) {
         const auto& members = groups[gi].members;
         Eigen::Matrix3Xf src(3, Eigen::Index(members.size())), dst(3, Eigen::Index(members.size()));
         for (std::size_t k = 0; k < members.size(); ++k) {
-          src.col(Eigen::Index(k)) = db_.points().col(Eigen::Index(matches[members[k]].model));
-          dst.col(Eigen::Index(k)) = seg.keypoints.col(Eigen::Index(matches[members[k]].query));
+          src.col(Eigen::Index(k)) = M.col(Eigen::Index(members[k]));
+          dst.col(Eigen::Index(k)) = Q.col(Eigen::Index(members[k]));
         }
         t0 = Clock::now();
         RansacParams rp = params_.ransac;
@@ -301,15 +426,15 @@ class Recognizer {
         rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(s) << 32) ^ (ci << 16) ^ gi).next();
         const RansacResult rr = ransac(src, dst, rp);
         tm.ransac_ms = detail::ms_since(t0);
-        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(seg.keypoints.cols()))
-          continue;
+        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(num_keypoints)) continue;
         Detection d;
         d.object = cand.object;
         d.name = db_.object_name(cand.object);
         d.segments = {s};
-        d.stats.candidate_surfaces = cand.surfaces.size();
+        d.stats.candidate_surfaces = candidate_surfaces;
         d.stats.vote_share = cand.vote_share;
         d.stats.matches = matches.size();
+        d.stats.extra_matches = extra_matches;
         d.stats.group_size = members.size();
         d.stats.ransac_iterations = rr.iterations;
         d.stats.ransac_inliers = rr.num_inliers;
@@ -403,7 +528,12 @@ class Recognizer {
     return m.score >= kept.score ? m : kept;
   }
 
+  struct ExtraType {
+    FeatureDatabase<DbIndex> db;
+    MatchParams matching;
+  };
   FeatureDatabase<DbIndex> db_;
+  std::vector<ExtraType> extra_;
   Params params_;
   std::vector<IndexedCloud<PointIndex>> models_;
 };
