@@ -372,6 +372,8 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   train->add_option("--shot-radius", fs.shot_radius, "SHOT support radius [m]")->check(CLI::PositiveNumber);
   train->add_flag("--color", fs.color, "SHOT-colour descriptors (1344-D) instead of SHOT (352-D)");
+  train->add_flag("--sift", fs.sift,
+                  "also SIFT on the colour image, back-projected to 3D (organized views; needs OpenCV)");
   auto* recog = app.add_subcommand("recognize", "recognise trained objects in a scene cloud");
   recog->add_option("--db", db_file, "database from c2f train")->required();
   recog->add_option("--scene", scene_file, "scene cloud (.pcd / .ply), or a folder of them")->required();
@@ -445,9 +447,9 @@ int main(int argc, char** argv) {
         const auto& t = r.timings;
         std::fprintf(
             stderr,
-            "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | segmentation %.0f | "
+            "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | segmentation %.0f | "
             "recognition %.0f (of which coarse %.0f, fine %.0f in the segments with detections) | total %.0f\n",
-            t.load, t.normals, t.keypoints, t.shot, t.segmentation, t.recognition, t.coarse, t.fine, t.total);
+            t.load, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.recognition, t.coarse, t.fine, t.total);
         std::fprintf(stderr, "%zu segments, %zu keypoints (%zu descriptors dropped), %zu detections\n", r.num_segments,
                      r.num_keypoints, r.dropped_descriptors, r.detections.size());
         for (const auto& d : r.detections)

@@ -18,6 +18,9 @@
 #include "c2f/pcl/io.hpp"
 #include "c2f/pcl/pipeline.hpp"
 #include "c2f/pcl/segmentation.hpp"
+#ifdef C2F_WORKFLOW_OPENCV
+#include "c2f/opencv/sift.hpp"
+#endif
 
 namespace c2f::workflow {
 namespace {
@@ -33,9 +36,53 @@ std::string FeatureSettings::to_json() const {
   nlohmann::json j{{"descriptor", color ? "SHOT1344" : "SHOT352"},
                    {"model_keypoint_radius", model_keypoint_radius},
                    {"scene_keypoint_radius", scene_keypoint_radius},
-                   {"shot_radius", shot_radius}};
+                   {"shot_radius", shot_radius},
+                   {"sift", sift}};
   return j.dump();
 }
+
+bool have_sift() {
+#ifdef C2F_WORKFLOW_OPENCV
+  return true;
+#else
+  return false;
+#endif
+}
+
+namespace {
+// SIFT of an organized cloud's colour image, back-projected through its own points; `pixel` gets
+// each kept keypoint's point index. False (nothing computed) for an unorganized cloud.
+bool organized_sift(const pcl::PointCloud<PointT>& cloud, PointNormalCloud& keypoints, DescriptorMatrix& descriptors,
+                    std::vector<std::size_t>* pixel = nullptr) {
+#ifdef C2F_WORKFLOW_OPENCV
+  if (!cloud.isOrganized() || cloud.height < 2) return false;
+  const int w = int(cloud.width), h = int(cloud.height);
+  cv::Mat color(h, w, CV_8UC3), xyz(h, w, CV_32FC3);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      const PointT& p = cloud(std::size_t(u), std::size_t(v));
+      color.at<cv::Vec3b>(v, u) = cv::Vec3b(p.b, p.g, p.r);
+      xyz.at<cv::Vec3f>(v, u) = std::isfinite(p.z) ? cv::Vec3f(p.x, p.y, p.z) : cv::Vec3f(nan, nan, nan);
+    }
+  opencv::SiftParams sp;
+  sp.contrast_threshold = 0.02;  // objects' prints: half OpenCV's default, as for model building
+  const opencv::SiftFeatures f = opencv::sift_features(color, xyz, sp);
+  keypoints.points = f.points;
+  keypoints.normals = f.normals;
+  descriptors = f.descriptors;
+  if (pixel) {
+    pixel->clear();
+    for (const auto& k : f.keypoints2d)
+      pixel->push_back(std::size_t(cvRound(k.pt.y)) * std::size_t(w) + std::size_t(cvRound(k.pt.x)));
+  }
+  return true;
+#else
+  (void)cloud, (void)keypoints, (void)descriptors, (void)pixel;
+  return false;
+#endif
+}
+}  // namespace
 
 FeatureSettings FeatureSettings::from_json(const std::string& text) {
   FeatureSettings s;
@@ -45,6 +92,7 @@ FeatureSettings FeatureSettings::from_json(const std::string& text) {
     s.model_keypoint_radius = j.at("model_keypoint_radius").get<float>();
     s.scene_keypoint_radius = j.at("scene_keypoint_radius").get<float>();
     s.shot_radius = j.at("shot_radius").get<float>();
+    s.sift = j.value("sift", false);
   } catch (const nlohmann::json::exception& e) {
     detail::throw_invalid("the database's feature settings are unreadable: ", e.what());
   }
@@ -175,15 +223,18 @@ TrainedModels train(const std::vector<std::string>& files, const FeatureSettings
 
 TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& settings, const Log& log) {
   detail::require(!models.empty(), "train: no model file given");
+  detail::require(!settings.sift || have_sift(), "train: SIFT needs the OpenCV adapter, which this build lacks");
   TrainedModels m;
   m.metadata = settings.to_json();
+  if (settings.sift) m.extra_types = {"sift"};
   const pcl_adapter::FeatureParams params = feature_params(settings, false);
   for (const ModelSource& src : models) {
     const auto t0 = Clock::now();
     TrainedObject o;
     o.name = src.name;
     std::vector<PointNormalCloud> dense;
-    std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0;
+    std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0, sift_keypoints = 0, sift_views = 0;
+    if (settings.sift) o.extra.resize(1);
     for (const ModelView& view : src.views) {
       const auto cloud = view.label < 0 ? pcl_adapter::load_cloud<PointT>(view.file) : labelled_view(view);
       points += cloud->size();
@@ -213,6 +264,13 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
       o.surfaces.push_back({to_model(pcl_adapter::keypoint_cloud(f)), f.descriptors});
       dense.push_back(to_model(pcl_adapter::dense_surface(f)));
       keypoints += f.keypoints.size();
+      PointNormalCloud sk;
+      DescriptorMatrix sd;
+      if (settings.sift && organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
+        o.extra[0].push_back({to_model(std::move(sk)), std::move(sd)});
+        sift_keypoints += std::size_t(o.extra[0].back().descriptors.rows());
+        ++sift_views;
+      }
       dropped += f.dropped_descriptors;
     }
     detail::require(!o.surfaces.empty(), "model '", src.name, "': no view gives descriptors");
@@ -236,7 +294,11 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
       log("trained '" + o.name + "': " + std::to_string(o.surfaces.size()) + " surface(s) from " +
           std::to_string(points) + " points, " + std::to_string(keypoints) + " keypoints (" + std::to_string(dropped) +
           " dropped: invalid reference frame" + (skipped ? ", " + std::to_string(skipped) + " views skipped" : "") +
-          "), dense model " + std::to_string(o.dense.points.cols()) + " points, " + std::to_string(int(ms_since(t0))) +
+          "), " +
+          (settings.sift
+               ? std::to_string(sift_keypoints) + " SIFT keypoints in " + std::to_string(sift_views) + " views, "
+               : std::string()) +
+          "dense model " + std::to_string(o.dense.points.cols()) + " points, " + std::to_string(int(ms_since(t0))) +
           " ms");
     m.objects.push_back(std::move(o));
   }
@@ -277,6 +339,18 @@ SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams
   FeatureDatabaseBuilder b;
   m.add_to(b);
   rec_ = std::make_unique<Recognizer<BruteForceIndex>>(b.build<BruteForceIndex>(), m.dense_models(), params);
+  for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
+    detail::require(m.extra_types[t] == "sift", "database '", file, "' has descriptor type '", m.extra_types[t],
+                    "', which this c2f cannot compute");
+    detail::require(have_sift(), "database '", file, "' holds SIFT features, but this build has no OpenCV adapter");
+    FeatureDatabaseBuilder e;
+    m.add_extra_to(e, t);
+    if (e.num_surfaces() == 0) continue;
+    MatchParams mp;
+    mp.max_sq_dist = 0.49f;  // unit SIFT: distance 0.7 (unrelated descriptors are ~1.0-1.2 apart)
+    rec_->add_descriptor_type(e.build<BruteForceIndex>(), mp);
+    sift_ = true;
+  }
 }
 
 SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
@@ -302,7 +376,33 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
     log("features: " + std::to_string(f.surface.points.cols()) + " surface points, " +
         std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) + " dropped)");
   t0 = Clock::now();
-  const std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
+  std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
+  if (sift_) {  // SIFT keypoints go to the segment of their pixel (none on the background)
+    PointNormalCloud sk;
+    DescriptorMatrix sd;
+    std::vector<std::size_t> pixel;
+    if (organized_sift(scene, sk, sd, &pixel)) {
+      std::vector<std::vector<Eigen::Index>> of(segments.size());
+      for (std::size_t k = 0; k < pixel.size(); ++k)
+        if (const std::uint32_t l = seg.labels[pixel[k]]; l > 0 && l <= segments.size())
+          of[l - 1].push_back(Eigen::Index(k));
+      std::size_t n = 0;
+      for (std::size_t s = 0; s < segments.size(); ++s) {
+        SegmentFeatures sf;
+        sf.keypoints.resize(3, Eigen::Index(of[s].size()));
+        sf.descriptors.resize(Eigen::Index(of[s].size()), sd.cols());
+        for (std::size_t j = 0; j < of[s].size(); ++j) {
+          sf.keypoints.col(Eigen::Index(j)) = sk.points.col(of[s][j]);
+          sf.descriptors.row(Eigen::Index(j)) = sd.row(of[s][j]);
+        }
+        n += of[s].size();
+        segments[s].extra = {std::move(sf)};
+      }
+      r.num_sift_keypoints = n;
+      if (log) log("SIFT: " + std::to_string(n) + " keypoints on the segments");
+    }
+    r.timings.sift = ms_since(t0);
+  }
   // organized scenes: the depth image for the free-space check
   DepthImage depth;
   if (scene.height > 1) {

@@ -19,12 +19,18 @@ struct FeatureSettings {
   float scene_keypoint_radius = 0.01f;  ///< [m]
   float shot_radius = 0.02f;            ///< [m]
   bool color = false;                   ///< SHOT-colour
+  /// also SIFT on the colour image, back-projected to 3D (organized views and scenes only; needs the
+  /// OpenCV adapter): a second descriptor type beside SHOT (Recognizer::add_descriptor_type)
+  bool sift = false;
   int threads = 0;
   std::string to_json() const;
   static FeatureSettings from_json(const std::string& text);  ///< throws c2f::invalid_argument
 };
 
 using Log = std::function<void(const std::string&)>;
+
+/// True when this build has the OpenCV adapter (FeatureSettings::sift needs it).
+bool have_sift();
 
 /// One view of a model: a cloud and its pose T_view_model (model -> view camera; identity for a model
 /// cloud already in its own frame).
@@ -81,14 +87,15 @@ class Scene {
 
 /// Per-stage timings of SceneRecognizer::recognize [ms].
 struct SceneTimings {
-  double load = 0, normals = 0, keypoints = 0, shot = 0, segmentation = 0, coarse = 0, fine = 0, recognition = 0,
+  double load = 0, normals = 0, keypoints = 0, shot = 0, sift = 0, segmentation = 0, coarse = 0, fine = 0,
+         recognition = 0,
          total = 0;  ///< coarse / fine: summed over the segments that gave detections; recognition: all of it
 };
 
 struct SceneResult {
   std::vector<Detection> detections;
   std::vector<std::uint32_t> labels;  ///< segmentation, one per scene point
-  std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0;
+  std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0, num_sift_keypoints = 0;
   SceneTimings timings;
 };
 
@@ -113,6 +120,7 @@ class SceneRecognizer {
  private:
   FeatureSettings settings_;
   std::unique_ptr<Recognizer<BruteForceIndex>> rec_;
+  bool sift_ = false;  ///< the database has SIFT features: scenes get them too
 };
 
 /// Writes an RGB8 image (row-major, top row first) as PNG.

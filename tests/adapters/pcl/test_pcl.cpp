@@ -240,6 +240,38 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
   CHECK(r.fp <= 1);
   CHECK(r.mean(&eval::PoseErrors::translation) < 0.01);
   CHECK(r.mean(&eval::PoseErrors::rotation_deg) < 3.0);
+  if (workflow::have_sift()) {  // SIFT beside SHOT: every detection SHOT alone made is made again
+    fs_.sift = true;
+    const TrainedModels ms = workflow::train(workflow::model_sources((dir / "models").string()), fs_);
+    REQUIRE(ms.extra_types == std::vector<std::string>{"sift"});
+    REQUIRE(ms.objects[0].extra.size() == 1);
+    CHECK(ms.objects[0].extra[0].size() >= 12);  // most of the 18 views give SIFT features
+    save_trained_models((dir / "db_sift.c2f").string(), ms);
+    const workflow::SceneRecognizer rs((dir / "db_sift.c2f").string());
+    std::vector<eval::DetScene> found_sift;
+    std::size_t sift_matches = 0;
+    for (const std::string v : {"scene_000_0", "scene_000_1"}) {
+      const workflow::SceneResult res = rs.recognize(workflow::Scene::load((dir / "scenes" / (v + ".pcd")).string()));
+      CHECK(res.num_sift_keypoints > 0);
+      eval::DetScene d{v, {}};
+      for (const Detection& det : res.detections) {
+        d.detections.push_back({det.name, det.T_scene_model.cast<double>(), det.score});
+        sift_matches += det.stats.extra_matches;
+      }
+      found_sift.push_back(d);
+    }
+    const eval::EvalResult rsift = eval::evaluate(truth, found_sift);
+    INFO("with SIFT:\n" << eval::report_text(rsift, eval::EvalParams{}));
+    CHECK(sift_matches > 0);                   // SIFT correspondences took part
+    for (const eval::Match& tp : r.matches) {  // the true positives
+      const bool again = std::any_of(rsift.matches.begin(), rsift.matches.end(), [&](const eval::Match& n) {
+        return n.scene == tp.scene && n.object == tp.object;
+      });
+      INFO(tp.object << " in " << tp.scene);
+      CHECK(again);
+    }
+    CHECK(rsift.fp <= r.fp);
+  }
   fs::remove_all(dir);
 }
 
