@@ -2,6 +2,10 @@
 #include <c2f/c2f.hpp>
 #include <cstdio>
 
+#ifdef CONSUMER_WITH_OPENCV
+bool opencv_part_works();
+#endif
+
 int main() {
   c2f::FeatureDatabaseBuilder builder;
   for (int o = 0; o < 3; ++o) {
@@ -15,5 +19,9 @@ int main() {
   const c2f::DescriptorMatrix segment = c2f::DescriptorMatrix::Constant(5, 8, 2.f);
   const auto best = c2f::vote(c2f::lnbnn(db, segment));
   std::printf("consumer: best object %s\n", db.object_name(best.front().object).c_str());
+#ifdef CONSUMER_WITH_OPENCV
+  if (!opencv_part_works()) return 1;
+  std::printf("consumer: the opencv component works\n");
+#endif
   return best.front().object == 2 ? 0 : 1;
 }

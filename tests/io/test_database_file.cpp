@@ -1,5 +1,6 @@
 // The database file: round trip, and refusal of truncated, corrupted and foreign files.
 #include <catch2/catch.hpp>
+#include <cstring>
 
 #include <unistd.h>
 #include <filesystem>
@@ -80,6 +81,27 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
     save_trained_models(file, m);
   }
 
+  {  // a version-1 file (no extra descriptor types: no type count after the metadata) still loads
+    std::vector<char> v2 = bytes(file);
+    const std::size_t header = 8 + 4 + 8 + 8;
+    std::uint32_t meta_len;
+    std::memcpy(&meta_len, v2.data() + header, 4);
+    std::vector<char> payload(v2.begin() + std::ptrdiff_t(header), v2.end());
+    payload.erase(payload.begin() + 4 + meta_len, payload.begin() + 4 + meta_len + 4);  // the u32 type count (0)
+    std::vector<char> v1(v2.begin(), v2.begin() + std::ptrdiff_t(header));
+    const std::uint32_t version = 1;
+    const std::uint64_t size = payload.size(), sum = c2f::detail::fnv1a64(payload.data(), payload.size());
+    std::memcpy(v1.data() + 8, &version, 4);
+    std::memcpy(v1.data() + 12, &size, 8);
+    std::memcpy(v1.data() + 20, &sum, 8);
+    v1.insert(v1.end(), payload.begin(), payload.end());
+    write(file, v1);
+    const TrainedModels old = load_trained_models(file);
+    CHECK(old.objects.size() == 2);
+    CHECK(old.extra_types.empty());
+    CHECK(old.objects[1].surfaces[1].descriptors == m.objects[1].surfaces[1].descriptors);
+    save_trained_models(file, m);
+  }
   const std::vector<char> good = bytes(file);
   std::vector<char> bad = good;
   bad[bad.size() / 2] ^= 0x5a;

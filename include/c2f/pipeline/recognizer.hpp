@@ -158,6 +158,13 @@ struct RecognizerParams {
   /// through (measured depth behind them) more often than this are dropped, in [0, 1].
   double max_free_space_violation = 0.1;
   FreeSpaceParams free_space;
+  /// Competing poses of one instance: a hypothesis is dropped when another of the same object overlaps it
+  /// (bounding boxes, consistency.min_overlap) in a pose that is not a duplicate (nms), scores at most
+  /// support_margin below it, and has at least support_ratio times its RANSAC inliers. The verifier cannot
+  /// tell a mug turned about its axis from the right one (measured: S(A, B) 0.830 for a pose 26 degrees off
+  /// with 11 inliers, 0.785 for the right one with 33); the descriptors can. support_margin = 0: off.
+  double support_margin = 0.1;
+  double support_ratio = 1.5;   ///< >= 1
   std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
 };
 
@@ -193,6 +200,8 @@ class Recognizer {
                     "min_model_inlier_ratio must be in [0, 1]");
     detail::require(params.max_free_space_violation >= 0.0 && params.max_free_space_violation <= 1.0, fn,
                     "max_free_space_violation must be in [0, 1]");
+    detail::require(params.support_margin >= 0.0 && params.support_ratio >= 1.0, fn,
+                    "support_margin must be >= 0 and support_ratio >= 1");
     for (std::size_t o = 0; o < db_.num_objects(); ++o) {
       if (!models.empty()) {
         detail::require(models[o].points.cols() > 0, fn, "the model of '", db_.object_name(o), "' is empty");
@@ -272,6 +281,7 @@ class Recognizer {
     for (auto& v : per_segment)
       for (auto& d : v)
         if (valid(d) && free_space_ok(d, depth)) all.push_back(std::move(d));
+    all = drop_outsupported(std::move(all));
     all = non_maximum_suppression(std::move(all), params_.nms);
     auto box_of = [&](std::size_t object) { return models_[object].box(); };
     auto merge = [&](const Detection& kept, const Detection& weaker) {
@@ -458,6 +468,28 @@ class Recognizer {
       }
       report(s, "fine", out.size());
     }
+    return out;
+  }
+
+  // RecognizerParams::support_margin: competing poses of one instance, decided by keypoint support
+  std::vector<Detection> drop_outsupported(std::vector<Detection> all) const {
+    if (params_.support_margin <= 0.0) return all;
+    std::vector<char> drop(all.size(), 0);
+    for (std::size_t h = 0; h < all.size(); ++h)
+      for (std::size_t g = 0; g < all.size() && !drop[h]; ++g) {
+        const Detection &H = all[h], &G = all[g];
+        if (g == h || G.object != H.object || drop[g]) continue;
+        if (G.score < H.score - params_.support_margin) continue;
+        if (double(G.stats.ransac_inliers) < params_.support_ratio * double(H.stats.ransac_inliers)) continue;
+        if (is_duplicate(G, H, params_.nms)) continue;  // the same pose: NMS keeps one
+        const Eigen::AlignedBox3f& box = models_[H.object].box();
+        const double o = std::max(box_overlap(box, H.T_scene_model, box, G.T_scene_model),
+                                  box_overlap(box, G.T_scene_model, box, H.T_scene_model));
+        if (o >= params_.consistency.min_overlap) drop[h] = 1;
+      }
+    std::vector<Detection> out;
+    for (std::size_t h = 0; h < all.size(); ++h)
+      if (!drop[h]) out.push_back(std::move(all[h]));
     return out;
   }
 

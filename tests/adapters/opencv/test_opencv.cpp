@@ -123,7 +123,7 @@ TEST_CASE("opencv: SIFT keypoints are back-projected onto their pixel, without d
   CHECK_THROWS_AS(sift_features(f.color, cv::Mat(10, 10, CV_32FC3)), c2f::invalid_argument);
 }
 
-TEST_CASE("pose graph: exact edges pull perturbed poses onto the truth; a loop closure spreads a chain's drift",
+TEST_CASE("pose graph: exact edges pull perturbed poses onto the truth, a loop closure spreads a chain's drift",
           "[registration]") {
   std::vector<Eigen::Matrix4d> truth;
   for (int i = 0; i < 8; ++i) {  // a circle of poses
@@ -229,6 +229,7 @@ TEST_CASE("model building: the rgbd_sequence trajectory within 2 cm and 2 degree
   p.remove_plane = false;  // a room, not an object on a table
   p.range.max_depth = 4.0f;
   p.surface_spacing = 0.02f;
+  p.surface_stride = 4;  // the trajectory is what is checked here: fewer surface points (faster under ASan)
   const BuiltModel m = build_model(frames, p);
   REQUIRE(m.surfaces.size() == frames.size());
   const Eigen::Matrix4d T0_inv = c2f::detail::inverse_rigid(truth[0]);

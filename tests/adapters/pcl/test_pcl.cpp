@@ -287,8 +287,8 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
   p.training_views = 18;
   p.min_per_scene = p.max_per_scene = 3;
   synth::write_dataset(dir.string(), p);
-  const std::vector<synth::Mesh> meshes = synth::dataset_objects(p);
-  const std::string name = meshes[0].name;  // the box: rebuilt from frames
+  const std::vector<synth::Mesh> meshes = synth::dataset_objects(p);  // meshes[0]: the box
+  const std::string name = meshes[0].name;                            // the box: rebuilt from frames
   // frames of the box on a table, around it; the model it gives, put into the mesh's frame through the
   // first camera's true pose (the issue's "aligned at the first frame")
   const test::TurntableSet t = test::turntable(18, 20.0f, &meshes[0]);
@@ -307,14 +307,15 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
   workflow::FeatureSettings fs_;
   fs_.color = true;
   fs_.shot_radius = 0.04f;
+  // databases of the box alone: its true rendered views, or the built model (one view per label)
   std::vector<workflow::ModelSource> true_views = workflow::model_sources((dir / "models").string());
-  std::vector<workflow::ModelSource> with_built = true_views;
-  const auto from_file = workflow::model_sources((built_dir / (name + ".pcd")).string());
-  REQUIRE(from_file.size() == 1);
-  CHECK(from_file[0].views.size() == 18);  // one view per label
-  const auto it = std::find_if(with_built.begin(), with_built.end(), [&](const auto& m) { return m.name == name; });
-  REQUIRE(it != with_built.end());
-  *it = from_file[0];
+  true_views.erase(std::remove_if(true_views.begin(), true_views.end(),
+                                  [&](const workflow::ModelSource& m) { return m.name != name; }),
+                   true_views.end());
+  REQUIRE(true_views.size() == 1);
+  const auto with_built = workflow::model_sources((built_dir / (name + ".pcd")).string());
+  REQUIRE(with_built.size() == 1);
+  CHECK(with_built[0].views.size() == 18);  // one view per label
   auto run = [&](const std::vector<workflow::ModelSource>& sources, const std::string& db) {
     save_trained_models((dir / db).string(), workflow::train(sources, fs_));
     const workflow::SceneRecognizer rec((dir / db).string());
