@@ -10,6 +10,27 @@
 
 namespace c2f::workflow {
 
+// to FILE.tmp, flushed and closed, then renamed onto FILE; on any failure the temporary is removed
+static void write_atomically(const std::string& file, const std::string& data, std::ios::openmode mode) {
+  const std::string tmp = file + ".tmp";
+  bool ok = false;
+  {
+    std::ofstream out(tmp, mode | std::ios::trunc);
+    if (out) {
+      out.write(data.data(), std::streamsize(data.size()));
+      out.flush();
+      out.close();
+      ok = !out.fail();
+    }
+  }
+  std::error_code ec;
+  if (ok) std::filesystem::rename(tmp, file, ec);
+  if (!ok || ec) {
+    std::filesystem::remove(tmp, ec);
+    detail::throw_invalid("cannot write '", file, "' (no such folder, no permission, or disk full)");
+  }
+}
+
 void write_model_pcd(const std::string& file, const std::vector<LabelledSurface>& surfaces) {
   std::size_t n = 0;
   for (const auto& s : surfaces) {
@@ -42,14 +63,7 @@ void write_model_pcd(const std::string& file, const std::vector<LabelledSurface>
       std::memcpy(p + 28, &s.label, 4);
       p += 32;
     }
-  const std::string tmp = file + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    detail::require(bool(out), "cannot write '", file, "'");
-    out.write(data.data(), std::streamsize(data.size()));
-    detail::require(bool(out), "cannot write '", file, "' (disk full?)");
-  }
-  std::filesystem::rename(tmp, file);
+  write_atomically(file, data, std::ios::binary);
 }
 
 void write_trajectory(const std::string& file, const std::vector<std::size_t>& ids,
@@ -65,14 +79,7 @@ void write_trajectory(const std::string& file, const std::vector<std::size_t>& i
       o << buf;
     }
   }
-  const std::string tmp = file + ".tmp";
-  {
-    std::ofstream out(tmp);
-    detail::require(bool(out), "cannot write '", file, "'");
-    out << o.str();
-    detail::require(bool(out), "cannot write '", file, "' (disk full?)");
-  }
-  std::filesystem::rename(tmp, file);
+  write_atomically(file, o.str(), std::ios::out);
 }
 
 void read_trajectory(const std::string& file, std::vector<std::size_t>& ids, std::vector<Eigen::Matrix4d>& poses) {

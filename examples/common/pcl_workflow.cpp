@@ -267,13 +267,15 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
       PointNormalCloud sk;
       DescriptorMatrix sd;
       if (settings.sift && organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
-        o.extra[0].push_back({to_model(std::move(sk)), std::move(sd)});
+        o.extra[0].push_back({to_model(std::move(sk)), std::move(sd), std::int64_t(o.surfaces.size() - 1)});
         sift_keypoints += std::size_t(o.extra[0].back().descriptors.rows());
         ++sift_views;
       }
       dropped += f.dropped_descriptors;
     }
     detail::require(!o.surfaces.empty(), "model '", src.name, "': no view gives descriptors");
+    if (settings.sift && sift_views == 0 && log)
+      log("  no SIFT features for '" + src.name + "': SIFT needs organized views (colour images)");
     if (dense.size() == 1) {
       o.dense = std::move(dense.front());
     } else {  // the union of the views, thinned to the dense spacing
@@ -338,7 +340,9 @@ SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams
   settings_ = FeatureSettings::from_json(m.metadata);
   FeatureDatabaseBuilder b;
   m.add_to(b);
-  rec_ = std::make_unique<Recognizer<BruteForceIndex>>(b.build<BruteForceIndex>(), m.dense_models(), params);
+  RecognizerParams p = params;
+  if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = 0.1;  // measured with SIFT (docs)
+  rec_ = std::make_unique<Recognizer<BruteForceIndex>>(b.build<BruteForceIndex>(), m.dense_models(), p);
   for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
     detail::require(m.extra_types[t] == "sift", "database '", file, "' has descriptor type '", m.extra_types[t],
                     "', which this c2f cannot compute");
@@ -378,6 +382,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
   t0 = Clock::now();
   std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
   if (sift_) {  // SIFT keypoints go to the segment of their pixel (none on the background)
+    const auto t_sift = Clock::now();
     PointNormalCloud sk;
     DescriptorMatrix sd;
     std::vector<std::size_t> pixel;
@@ -401,7 +406,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
       r.num_sift_keypoints = n;
       if (log) log("SIFT: " + std::to_string(n) + " keypoints on the segments");
     }
-    r.timings.sift = ms_since(t0);
+    r.timings.sift = ms_since(t_sift);
   }
   // organized scenes: the depth image for the free-space check
   DepthImage depth;

@@ -64,6 +64,7 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
     TrainedModels x = sample_models();
     x.extra_types = {"sift"};
     x.objects[1].extra = {{x.objects[0].surfaces[0]}};  // object 0 has none of that type
+    x.objects[1].extra[0][0].view = 1;                  // computed from object 1's second view
     save_trained_models(file, x);
     const TrainedModels y = load_trained_models(file);
     REQUIRE(y.extra_types == std::vector<std::string>{"sift"});
@@ -72,33 +73,47 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
     REQUIRE(y.objects[1].extra.size() == 1);
     REQUIRE(y.objects[1].extra[0].size() == 1);
     CHECK(y.objects[1].extra[0][0].descriptors == x.objects[0].surfaces[0].descriptors);
+    CHECK(y.objects[1].extra[0][0].view == 1);
     FeatureDatabaseBuilder e;
     y.add_extra_to(e, 0);
     CHECK(e.num_objects() == 2);
     CHECK(e.num_surfaces() == 1);
+    const auto edb = e.build<BruteForceIndex>();
+    CHECK(edb.surface(0).object == 1);
+    CHECK(edb.surface(0).view == 1);  // the view it names, not its position (0)
     x.objects[0].extra = {{}, {}};
     CHECK_THROWS_WITH(save_trained_models(file, x), Catch::Contains("extra descriptor types"));
     save_trained_models(file, m);
   }
 
-  {  // a version-1 file (no extra descriptor types: no type count after the metadata) still loads
-    std::vector<char> v2 = bytes(file);
-    const std::size_t header = 8 + 4 + 8 + 8;
-    std::uint32_t meta_len;
-    std::memcpy(&meta_len, v2.data() + header, 4);
-    std::vector<char> payload(v2.begin() + std::ptrdiff_t(header), v2.end());
-    payload.erase(payload.begin() + 4 + meta_len, payload.begin() + 4 + meta_len + 4);  // the u32 type count (0)
-    std::vector<char> v1(v2.begin(), v2.begin() + std::ptrdiff_t(header));
+  {  // a version-1 file (no extra descriptor types, no view numbers), written here by its layout, still loads
+    c2f::detail::Writer w;
+    w.str(m.metadata);
+    w.pod(std::uint32_t(m.objects.size()));
+    for (const auto& o : m.objects) {
+      w.str(o.name);
+      w.pod(std::uint32_t(o.surfaces.size()));
+      for (const auto& sf : o.surfaces) {
+        w.pod(std::uint32_t(sf.keypoints.points.cols()));
+        w.pod(std::uint32_t(sf.descriptors.cols()));
+        w.floats(sf.keypoints.points.data(), std::size_t(sf.keypoints.points.size()));
+        w.floats(sf.keypoints.normals.data(), std::size_t(sf.keypoints.normals.size()));
+        w.floats(sf.descriptors.data(), std::size_t(sf.descriptors.size()));
+      }
+      c2f::detail::write_cloud(w, o.dense);
+    }
+    std::vector<char> v1(c2f::detail::db_magic, c2f::detail::db_magic + 8);
     const std::uint32_t version = 1;
-    const std::uint64_t size = payload.size(), sum = c2f::detail::fnv1a64(payload.data(), payload.size());
-    std::memcpy(v1.data() + 8, &version, 4);
-    std::memcpy(v1.data() + 12, &size, 8);
-    std::memcpy(v1.data() + 20, &sum, 8);
-    v1.insert(v1.end(), payload.begin(), payload.end());
+    const std::uint64_t size = w.buf.size(), sum = c2f::detail::fnv1a64(w.buf.data(), w.buf.size());
+    v1.insert(v1.end(), reinterpret_cast<const char*>(&version), reinterpret_cast<const char*>(&version) + 4);
+    v1.insert(v1.end(), reinterpret_cast<const char*>(&size), reinterpret_cast<const char*>(&size) + 8);
+    v1.insert(v1.end(), reinterpret_cast<const char*>(&sum), reinterpret_cast<const char*>(&sum) + 8);
+    v1.insert(v1.end(), w.buf.begin(), w.buf.end());
     write(file, v1);
     const TrainedModels old = load_trained_models(file);
     CHECK(old.objects.size() == 2);
     CHECK(old.extra_types.empty());
+    CHECK(old.objects[1].surfaces[1].view == -1);
     CHECK(old.objects[1].surfaces[1].descriptors == m.objects[1].surfaces[1].descriptors);
     save_trained_models(file, m);
   }

@@ -121,3 +121,50 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
   moved.colwise() += Eigen::Vector3f(0, 0, 0.3f);
   CHECK_THROWS_WITH(c2f::DepthImage::from_organized(moved, w, h), Catch::Contains("not in a pinhole camera"));
 }
+
+namespace {
+struct SupportHyp {
+  std::size_t object = 0;
+  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();
+  double score = 0.0;
+  std::size_t support = 0;
+};
+}  // namespace
+
+TEST_CASE("drop_outsupported: of competing poses of one instance, clearly better-supported wins close scores",
+          "[verification][support]") {
+  const Eigen::AlignedBox3f box(Eigen::Vector3f(-0.05f, -0.05f, 0.0f), Eigen::Vector3f(0.05f, 0.05f, 0.1f));
+  auto box_of = [&](std::size_t) { return box; };
+  auto support_of = [](const SupportHyp& h) { return h.support; };
+  const Eigen::Vector3f at(0.1f, 0.0f, 0.8f);
+  const SupportHyp turned{0, make_pose(Eigen::Vector3f::UnitZ(), 1.57f, at), 0.830, 11};  // a mug turned 90 deg
+  const SupportHyp right{0, make_pose(Eigen::Vector3f::UnitZ(), 0.0f, at), 0.785, 33};
+  const SupportParams on{0.1, 1.5};
+  const NmsParams nms;
+  auto run = [&](std::vector<SupportHyp> h, const SupportParams& p) {
+    return drop_outsupported(std::move(h), box_of, support_of, p, nms, 0.3);
+  };
+  std::vector<SupportHyp> r = run({turned, right}, on);
+  REQUIRE(r.size() == 1);
+  CHECK(r[0].support == 33);
+  r = run({right, turned}, on);  // input order does not matter
+  REQUIRE(r.size() == 1);
+  CHECK(r[0].support == 33);
+  CHECK(run({turned, right}, SupportParams{0.0, 1.5}).size() == 2);  // off
+  SupportHyp weak = right;
+  weak.support = 15;  // less than 1.5 x 11
+  CHECK(run({turned, weak}, on).size() == 2);
+  SupportHyp low = right;
+  low.score = 0.70;  // more than 0.1 below
+  CHECK(run({turned, low}, on).size() == 2);
+  SupportHyp other = right;
+  other.object = 1;  // another object: scene consistency decides, not this
+  CHECK(run({turned, other}, on).size() == 2);
+  SupportHyp near = right;
+  near.T_scene_model = make_pose(Eigen::Vector3f::UnitZ(), 1.5f, at);  // 4 degrees from `turned`: a duplicate
+  CHECK(run({turned, near}, on).size() == 2);
+  SupportHyp apart = right;
+  apart.T_scene_model = make_pose(Eigen::Vector3f::UnitZ(), 0.0f, Eigen::Vector3f(0.5f, 0.0f, 0.8f));  // no overlap
+  CHECK(run({turned, apart}, on).size() == 2);
+  CHECK_THROWS_AS(run({turned}, SupportParams{0.1, 0.5}), c2f::invalid_argument);
+}

@@ -11,7 +11,8 @@
 /// per surface: u32 n, u32 dim, 3n floats points, 3n floats normals, n*dim floats descriptors;
 /// then u32 n, 3n floats points, 3n floats normals of its dense model. Version 2 adds, after the
 /// metadata, u32 extra descriptor types and their names (strings), and after each object's dense
-/// model, per extra type: u32 surfaces and their records. Version 1 files (no extra types) still load.
+/// model, per extra type: u32 surfaces and their records; every surface record starts with an i64
+/// view number (-1: its position). Version 1 files (no extra types, no view numbers) still load.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -34,6 +35,8 @@ namespace c2f {
 struct TrainedSurface {
   PointNormalCloud keypoints;    ///< 3 x n keypoints and normals [m]
   DescriptorMatrix descriptors;  ///< n x dim
+  /// the view it was computed from (surfaces of two descriptor types pair by it); -1: its position
+  std::int64_t view = -1;
 };
 
 /// One trained object.
@@ -42,7 +45,8 @@ struct TrainedObject {
   std::vector<TrainedSurface> surfaces;  ///< one per view
   PointNormalCloud dense;                ///< dense model for ICP and verification
   /// Surfaces of the extra descriptor types (TrainedModels::extra_types), one list per type; a view
-  /// that gave no features of a type is left out of that list (so views need not line up by index).
+  /// that gave no features of a type is left out of that list, so each surface names its view
+  /// (TrainedSurface::view) to pair with the primary surfaces of the same view.
   std::vector<std::vector<TrainedSurface>> extra;
 };
 
@@ -56,7 +60,8 @@ struct TrainedModels {
   void add_to(FeatureDatabaseBuilder& builder) const {
     for (const auto& o : objects) {
       const std::size_t id = builder.add_object(o.name);
-      for (const auto& s : o.surfaces) builder.add_surface(id, s.keypoints, s.descriptors);
+      for (const auto& s : o.surfaces)
+        builder.add_surface(id, s.keypoints, s.descriptors, s.view < 0 ? invalid_index : std::size_t(s.view));
     }
   }
   /// Adds every object and its surfaces of extra type `t` to a builder, in object order (objects without
@@ -65,7 +70,8 @@ struct TrainedModels {
     for (const auto& o : objects) {
       const std::size_t id = builder.add_object(o.name);
       if (t < o.extra.size())
-        for (const auto& s : o.extra[t]) builder.add_surface(id, s.keypoints, s.descriptors);
+        for (const auto& s : o.extra[t])
+          builder.add_surface(id, s.keypoints, s.descriptors, s.view < 0 ? invalid_index : std::size_t(s.view));
     }
   }
   /// Dense models by object id.
@@ -172,6 +178,7 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
       detail::require(
           s.keypoints.points.cols() == s.descriptors.rows() && s.keypoints.normals.cols() == s.keypoints.points.cols(),
           "save_trained_models: a surface of '", o.name, "' has mismatched sizes");
+      w.pod(std::int64_t(s.view));
       w.pod(std::uint32_t(s.keypoints.points.cols()));
       w.pod(std::uint32_t(s.descriptors.cols()));
       w.floats(s.keypoints.points.data(), std::size_t(s.keypoints.points.size()));
@@ -247,9 +254,11 @@ inline TrainedModels load_trained_models(const std::string& path) {
     std::vector<TrainedSurface> out;
     const std::uint32_t surfaces = r.pod<std::uint32_t>();
     for (std::uint32_t s = 0; s < surfaces; ++s) {
+      const std::int64_t view = version >= 2 ? r.pod<std::int64_t>() : -1;
       const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
       r.need(std::size_t(n) * (6 + std::size_t(dim)) * sizeof(float));
       TrainedSurface ts;
+      ts.view = view;
       ts.keypoints = detail::read_cloud(r, n);
       ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
       r.floats(ts.descriptors.data(), std::size_t(n) * dim);

@@ -83,7 +83,7 @@ SceneSegment make_segment(const SurfaceCloud& surface, const KeypointCloud& keyp
 /// What each stage saw for one detection.
 struct DetectionStats {
   std::size_t candidate_surfaces = 0;   ///< LNBNN candidate surfaces of this object in the segment
-  double vote_share = 0.0;              ///< the object's share of the segment's votes
+  double vote_share = 0.0;              ///< the object's share of the segment's votes (summed over descriptor types)
   std::size_t matches = 0;              ///< descriptor correspondences after the threshold (all types)
   std::size_t extra_matches = 0;        ///< of those, from the extra descriptor types
   std::size_t group_size = 0;           ///< correspondences of the geometric-consistency group
@@ -162,8 +162,9 @@ struct RecognizerParams {
   /// (bounding boxes, consistency.min_overlap) in a pose that is not a duplicate (nms), scores at most
   /// support_margin below it, and has at least support_ratio times its RANSAC inliers. The verifier cannot
   /// tell a mug turned about its axis from the right one (measured: S(A, B) 0.830 for a pose 26 degrees off
-  /// with 11 inliers, 0.785 for the right one with 33); the descriptors can. support_margin = 0: off.
-  double support_margin = 0.1;
+  /// with 11 inliers, 0.785 for the right one with 33); the descriptors can. 0: off (the default; the
+  /// tool turns it on, 0.1, for databases with SIFT, where it was measured to help: docs/benchmarks.md).
+  double support_margin = 0.0;
   double support_ratio = 1.5;   ///< >= 1
   std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
 };
@@ -281,9 +282,11 @@ class Recognizer {
     for (auto& v : per_segment)
       for (auto& d : v)
         if (valid(d) && free_space_ok(d, depth)) all.push_back(std::move(d));
-    all = drop_outsupported(std::move(all));
-    all = non_maximum_suppression(std::move(all), params_.nms);
     auto box_of = [&](std::size_t object) { return models_[object].box(); };
+    all = drop_outsupported(
+        std::move(all), box_of, [](const Detection& d) { return d.stats.ransac_inliers; },
+        SupportParams{params_.support_margin, params_.support_ratio}, params_.nms, params_.consistency.min_overlap);
+    all = non_maximum_suppression(std::move(all), params_.nms);
     auto merge = [&](const Detection& kept, const Detection& weaker) {
       return merge_detections(kept, weaker, segments, threads);
     };
@@ -385,6 +388,9 @@ class Recognizer {
     std::size_t num_keypoints = std::size_t(seg.keypoints.cols());
     for (const auto& f : seg.extra) num_keypoints += std::size_t(f.keypoints.cols());
     if (num_keypoints == 0) return out;
+    // min_keypoint_support counts the primary type's keypoints (so extra types never raise the bar for
+    // a pose the primary alone supports), or all of them when the primary has none
+    const std::size_t support_base = seg.keypoints.cols() > 0 ? std::size_t(seg.keypoints.cols()) : num_keypoints;
     StageTimings base;
     auto t0 = Clock::now();
     const std::vector<Candidate> candidates = coarse_candidates(seg, threads);
@@ -436,7 +442,7 @@ class Recognizer {
         rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(s) << 32) ^ (ci << 16) ^ gi).next();
         const RansacResult rr = ransac(src, dst, rp);
         tm.ransac_ms = detail::ms_since(t0);
-        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(num_keypoints)) continue;
+        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(support_base)) continue;
         Detection d;
         d.object = cand.object;
         d.name = db_.object_name(cand.object);
@@ -468,28 +474,6 @@ class Recognizer {
       }
       report(s, "fine", out.size());
     }
-    return out;
-  }
-
-  // RecognizerParams::support_margin: competing poses of one instance, decided by keypoint support
-  std::vector<Detection> drop_outsupported(std::vector<Detection> all) const {
-    if (params_.support_margin <= 0.0) return all;
-    std::vector<char> drop(all.size(), 0);
-    for (std::size_t h = 0; h < all.size(); ++h)
-      for (std::size_t g = 0; g < all.size() && !drop[h]; ++g) {
-        const Detection &H = all[h], &G = all[g];
-        if (g == h || G.object != H.object || drop[g]) continue;
-        if (G.score < H.score - params_.support_margin) continue;
-        if (double(G.stats.ransac_inliers) < params_.support_ratio * double(H.stats.ransac_inliers)) continue;
-        if (is_duplicate(G, H, params_.nms)) continue;  // the same pose: NMS keeps one
-        const Eigen::AlignedBox3f& box = models_[H.object].box();
-        const double o = std::max(box_overlap(box, H.T_scene_model, box, G.T_scene_model),
-                                  box_overlap(box, G.T_scene_model, box, H.T_scene_model));
-        if (o >= params_.consistency.min_overlap) drop[h] = 1;
-      }
-    std::vector<Detection> out;
-    for (std::size_t h = 0; h < all.size(); ++h)
-      if (!drop[h]) out.push_back(std::move(all[h]));
     return out;
   }
 

@@ -22,7 +22,7 @@ namespace c2f {
 /// One trained surface (a view of an object): its object and its rows in the database.
 struct SurfaceInfo {
   std::size_t object = 0;  ///< object id
-  std::size_t view = 0;    ///< view number within the object, in the order the views were added
+  std::size_t view = 0;    ///< view number within the object: as given to add_surface, else the order added
   std::size_t first = 0;   ///< first database row of this surface
   std::size_t count = 0;   ///< number of rows (descriptors) of this surface
 };
@@ -110,8 +110,11 @@ class FeatureDatabaseBuilder {
   /// @param descriptors N descriptors (any type with feature_traits), all of one dimension
   /// @throws c2f::invalid_argument on an unknown object, N == 0, N mismatch, a dimension that differs
   ///         from earlier surfaces, NaN/inf values, zero normals, or normals on some surfaces only
+  /// @param view        the view's number (SurfaceInfo::view), e.g. to pair surfaces of two descriptor
+  ///                    types of the same view; invalid_index: the object's surface count so far
   template <class Cloud, class Features>
-  std::size_t add_surface(std::size_t object, const Cloud& keypoints, const Features& descriptors) {
+  std::size_t add_surface(std::size_t object, const Cloud& keypoints, const Features& descriptors,
+                          std::size_t view = invalid_index) {
     static_assert(traits::is_cloud_v<Cloud>, "c2f: keypoints need c2f::traits::cloud_traits");
     static_assert(traits::is_features_v<Features>, "c2f: descriptors need c2f::traits::feature_traits");
     const char* fn = "FeatureDatabaseBuilder::add_surface: ";
@@ -127,6 +130,7 @@ class FeatureDatabaseBuilder {
     detail::require(num_surfaces_ == 0 || with_normals == has_normals_, fn,
                     "every surface must come with normals, or none");
     Surface s;
+    s.view = view == invalid_index ? objects_[object].surfaces.size() : view;
     s.points.resize(3, Eigen::Index(n));
     s.normals.setZero(3, Eigen::Index(n));
     s.descriptors = copy_descriptors(descriptors, "FeatureDatabaseBuilder::add_surface");
@@ -178,7 +182,7 @@ class FeatureDatabaseBuilder {
         db.normals_.middleCols(Eigen::Index(r), n) = s.normals;
         db.descriptors_.middleRows(Eigen::Index(r), n) = s.descriptors;
         std::fill_n(db.entry_surface_.begin() + std::ptrdiff_t(r), n, std::uint32_t(db.surfaces_.size()));
-        db.surfaces_.push_back({o, v, r, std::size_t(n)});
+        db.surfaces_.push_back({o, s.view, r, std::size_t(n)});
         r += std::size_t(n);
       }
     }
@@ -203,6 +207,7 @@ class FeatureDatabaseBuilder {
   struct Surface {
     Eigen::Matrix3Xf points, normals;
     DescriptorMatrix descriptors;
+    std::size_t view = 0;
   };
   struct Object {
     std::string name;

@@ -83,6 +83,55 @@ template <class H>
   return kept;
 }
 
+/// Parameters of drop_outsupported().
+struct SupportParams {
+  double margin = 0.0;  ///< a rival may score at most this much lower, >= 0 (0: off)
+  double ratio = 1.5;   ///< ... and needs at least this many times the support, >= 1
+};
+
+/// Competing poses of one instance, decided by keypoint support: a hypothesis is dropped when a kept one
+/// of the same object overlaps it (posed boxes, min_overlap) in a pose that is not a duplicate (nms),
+/// scores at most `margin` below it and has at least `ratio` times its support. Hypotheses are taken by
+/// descending support (ties: score, then input order), so the result does not depend on the input order
+/// otherwise. `support_of(h)` gives a hypothesis' support (e.g. its RANSAC inliers).
+template <class H, class BoxOf, class SupportOf>
+[[nodiscard]] std::vector<H> drop_outsupported(std::vector<H> hyps, BoxOf&& box_of, SupportOf&& support_of,
+                                               const SupportParams& params, const NmsParams& nms, double min_overlap) {
+  detail::require(params.margin >= 0.0 && params.ratio >= 1.0, "drop_outsupported: margin must be >= 0 and ratio >= 1");
+  if (params.margin <= 0.0 || hyps.size() < 2) return hyps;
+  std::vector<std::size_t> order(hyps.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+    const double sa = double(support_of(hyps[a])), sb = double(support_of(hyps[b]));
+    if (sa != sb) return sa > sb;
+    return hyps[a].score > hyps[b].score;
+  });
+  std::vector<char> keep(hyps.size(), 0);
+  std::vector<std::size_t> kept;
+  for (std::size_t h : order) {
+    const H& x = hyps[h];
+    bool dominated = false;
+    for (std::size_t g : kept) {
+      const H& y = hyps[g];
+      if (y.object != x.object || y.score < x.score - params.margin) continue;
+      if (double(support_of(y)) < params.ratio * double(support_of(x))) continue;
+      if (is_duplicate(y, x, nms)) continue;  // the same pose: NMS keeps one
+      const Eigen::AlignedBox3f box = box_of(x.object);
+      const double o = std::max(box_overlap(box, x.T_scene_model, box, y.T_scene_model),
+                                box_overlap(box, y.T_scene_model, box, x.T_scene_model));
+      if (o >= min_overlap) {
+        dominated = true;
+        break;
+      }
+    }
+    if (!dominated) keep[h] = 1, kept.push_back(h);
+  }
+  std::vector<H> out;
+  for (std::size_t h = 0; h < hyps.size(); ++h)
+    if (keep[h]) out.push_back(std::move(hyps[h]));
+  return out;
+}
+
 /// Parameters of enforce_scene_consistency().
 struct SceneConsistencyParams {
   double min_overlap = 0.3;  ///< boxes overlap when this share of either one lies in the other, in (0, 1]

@@ -309,6 +309,7 @@ TEST_CASE("model building: rendered views of a box on a table give its surface w
     zmax = std::max(zmax, surf.cloud.points.row(2).maxCoeff());
   }
   CHECK(zmin > -0.005f);
+  CHECK(zmin < 0.015f);  // the box's foot stands on the plane: its lowest kept points just above the cut
   CHECK(zmax == Approx(0.26f).margin(0.01f));
 }
 
@@ -323,4 +324,11 @@ TEST_CASE("model building: bad input is refused", "[opencv]") {
   CHECK_THROWS_WITH(build_model({f}, p), Catch::Contains("ratio"));
   p = {};
   CHECK_THROWS_WITH(build_model({f, f}, p), Catch::Contains("no frame is usable"));  // no texture at all
+  p.max_back = 0;
+  CHECK_THROWS_WITH(build_model({f}, p), Catch::Contains("max_back"));
+  p = {};
+  p.range.min_depth = 3.0f;
+  CHECK_THROWS_WITH(build_model({f}, p), Catch::Contains("depth range"));
+  CHECK_THROWS_WITH(organized_normal(cv::Mat(4, 4, CV_32FC3), 9, 0), Catch::Contains("outside"));
+  CHECK_THROWS_WITH(organized_normal(cv::Mat(4, 4, CV_8UC1), 0, 0), Catch::Contains("CV_32FC3"));
 }

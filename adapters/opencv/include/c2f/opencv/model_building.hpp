@@ -253,6 +253,12 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
   ::c2f::detail::require(p.ratio > 0 && p.ratio <= 1, fn, "ratio must be in (0, 1]");
   ::c2f::detail::require(p.icp_stride > 0 && p.surface_stride > 0, fn, "strides must be > 0");
   ::c2f::detail::require(p.min_inliers >= 3, fn, "min_inliers must be >= 3");
+  ::c2f::detail::require(p.max_back >= 1, fn, "max_back must be >= 1");
+  ::c2f::detail::require(p.range.min_depth >= 0 && p.range.min_depth < p.range.max_depth, fn,
+                         "the depth range must have 0 <= min_depth < max_depth");
+  ::c2f::detail::require(p.normal_radius_px > 0 && p.normal_max_distance > 0 && p.refine_distance > 0 &&
+                             p.plane_threshold > 0 && p.surface_spacing >= 0 && p.crop_radius >= 0,
+                         fn, "normal window, refine_distance and plane_threshold must be > 0, spacings and crops >= 0");
   for (const auto& f : frames)
     ::c2f::detail::require(!f.color.empty(), fn, "frame '", f.name, "' has no colour image (SIFT needs one)");
   auto say = [&](const std::string& s) {

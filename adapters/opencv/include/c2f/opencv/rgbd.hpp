@@ -98,8 +98,13 @@ inline bool valid_point(const cv::Vec3f& p) { return std::isfinite(p[2]); }
 /// The normal at pixel (u, v) of an organized point image: the smallest principal direction of the
 /// valid points within `radius_px` pixels and `max_distance` metres of the centre, turned towards the
 /// camera. NaN when the centre is invalid or fewer than 5 points qualify.
+/// @throws c2f::invalid_argument when xyz is not CV_32FC3, (u, v) lies outside it, or a parameter is not > 0
 inline Eigen::Vector3f organized_normal(const cv::Mat& xyz, int u, int v, int radius_px = 3,
                                         float max_distance = 0.02f) {
+  ::c2f::detail::require(xyz.type() == CV_32FC3, "organized_normal: the point image must be CV_32FC3");
+  ::c2f::detail::require(u >= 0 && v >= 0 && u < xyz.cols && v < xyz.rows, "organized_normal: pixel (", u, ", ", v,
+                         ") lies outside the ", xyz.cols, "x", xyz.rows, " image");
+  ::c2f::detail::require(radius_px > 0 && max_distance > 0, "organized_normal: radius_px and max_distance must be > 0");
   const Eigen::Vector3f none = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
   const cv::Vec3f& c = xyz.at<cv::Vec3f>(v, u);
   if (!valid_point(c)) return none;

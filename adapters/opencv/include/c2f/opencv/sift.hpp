@@ -60,7 +60,8 @@ inline SiftFeatures sift_features(const cv::Mat& color, const cv::Mat& xyz, cons
   ::c2f::detail::require(mask.empty() || (mask.type() == CV_8UC1 && mask.size() == color.size()), fn,
                          "the mask must be CV_8UC1 of the colour image's size");
   ::c2f::detail::require(params.max_features >= 0 && params.octave_layers > 0 && params.contrast_threshold >= 0 &&
-                             params.sigma > 0 && params.normal_radius_px > 0 && params.normal_max_distance > 0,
+                             params.edge_threshold > 0 && params.sigma > 0 && params.normal_radius_px > 0 &&
+                             params.normal_max_distance > 0,
                          fn, "parameters out of range");
   cv::Mat gray;
   if (color.channels() == 3)
