@@ -25,6 +25,14 @@
 namespace fs = std::filesystem;
 using namespace c2f;
 
+// Under AddressSanitizer (5-10x slower) the longest end-to-end tests recognise fewer scene views, to keep
+// CI within its time; the code they run is the same.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+
 namespace {
 std::string data_dir() {
   for (const char* d : {"../shared/data", "../../shared/data", "../../../shared/data"})
@@ -250,7 +258,9 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
     const workflow::SceneRecognizer rs((dir / "db_sift.c2f").string());
     std::vector<eval::DetScene> found_sift;
     std::size_t sift_matches = 0;
-    for (const std::string v : {"scene_000_0", "scene_000_1"}) {
+    const std::vector<std::string> sift_views =
+        kSanitized ? std::vector<std::string>{"scene_000_0"} : std::vector<std::string>{"scene_000_0", "scene_000_1"};
+    for (const std::string& v : sift_views) {
       const workflow::SceneResult res = rs.recognize(workflow::Scene::load((dir / "scenes" / (v + ".pcd")).string()));
       CHECK(res.num_sift_keypoints > 0);
       eval::DetScene d{v, {}};
@@ -263,7 +273,8 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
     const eval::EvalResult rsift = eval::evaluate(truth, found_sift);
     INFO("with SIFT:\n" << eval::report_text(rsift, eval::EvalParams{}));
     CHECK(sift_matches > 0);                   // SIFT correspondences took part
-    for (const eval::Match& tp : r.matches) {  // the true positives
+    for (const eval::Match& tp : r.matches) {  // the true positives (of the views recognised again)
+      if (std::find(sift_views.begin(), sift_views.end(), tp.scene) == sift_views.end()) continue;
       const bool again = std::any_of(rsift.matches.begin(), rsift.matches.end(), [&](const eval::Match& n) {
         return n.scene == tp.scene && n.object == tp.object;
       });
@@ -321,7 +332,10 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
     const workflow::SceneRecognizer rec((dir / db).string());
     std::vector<eval::GtScene> truth;
     std::vector<eval::DetScene> found;
-    for (const std::string v : {"scene_000_0", "scene_000_1", "scene_001_0", "scene_001_1"}) {
+    const std::vector<std::string> views =
+        kSanitized ? std::vector<std::string>{"scene_000_0", "scene_001_0"}
+                   : std::vector<std::string>{"scene_000_0", "scene_000_1", "scene_001_0", "scene_001_1"};
+    for (const std::string& v : views) {
       eval::GtScene g = eval::load_ground_truth((dir / "scenes" / (v + ".json")).string());
       eval::DetScene d{v, {}};
       const workflow::SceneResult r = rec.recognize(workflow::Scene::load((dir / "scenes" / (v + ".pcd")).string()));
@@ -338,7 +352,7 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
   const eval::EvalResult base = run(true_views, "true.c2f"), mine = run(with_built, "built.c2f");
   INFO("trained on the true views:\n" << eval::report_text(base, eval::EvalParams{}));
   INFO("trained on the built model:\n" << eval::report_text(mine, eval::EvalParams{}));
-  REQUIRE(base.tp + base.fn == 4);  // the box in 2 scenes x 2 views
+  REQUIRE(base.tp + base.fn == (kSanitized ? 2u : 4u));  // the box in 2 scenes x 2 views (ASan: 1 view each)
   CHECK(mine.tp >= base.tp);
   CHECK(mine.fp <= base.fp);
   CHECK(mine.mean(&eval::PoseErrors::translation) < 0.01);
