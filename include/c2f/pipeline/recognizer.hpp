@@ -346,8 +346,7 @@ class Recognizer {
       return out.back();
     };
     for (std::size_t t = 0; t < types; ++t) {
-      const DescriptorMatrix* d =
-          t == 0 ? &seg.descriptors : (t - 1 < seg.extra.size() ? &seg.extra[t - 1].descriptors : nullptr);
+      const DescriptorMatrix* d = type_descriptors(seg, t);
       if (!d || d->rows() == 0) continue;
       const std::vector<ObjectCandidate> votes = vote(lnbnn(type_db(t), *d, lp), params_.voting);
       for (std::size_t r = 0; r < votes.size(); ++r) {
@@ -379,6 +378,11 @@ class Recognizer {
     return out;
   }
 
+  // a segment's descriptors of type t (0 = primary), or nullptr when it has none of that type
+  static const DescriptorMatrix* type_descriptors(const SceneSegment& seg, std::size_t t) {
+    if (t == 0) return &seg.descriptors;
+    return t - 1 < seg.extra.size() ? &seg.extra[t - 1].descriptors : nullptr;
+  }
   const FeatureDatabase<DbIndex>& type_db(std::size_t t) const { return t == 0 ? db_ : extra_[t - 1].db; }
 
   template <class Report>
@@ -407,8 +411,7 @@ class Recognizer {
       std::vector<Eigen::Vector3f> scene_pts, model_pts;
       std::size_t candidate_surfaces = 0, extra_matches = 0;
       for (std::size_t t = 0; t < types; ++t) {
-        const DescriptorMatrix* d =
-            t == 0 ? &seg.descriptors : (t - 1 < seg.extra.size() ? &seg.extra[t - 1].descriptors : nullptr);
+        const DescriptorMatrix* d = type_descriptors(seg, t);
         if (!d || d->rows() == 0 || cand.surfaces[t].empty()) continue;
         const Eigen::Matrix3Xf& kp = t == 0 ? seg.keypoints : seg.extra[t - 1].keypoints;
         MatchParams mp = t == 0 ? params_.matching : extra_[t - 1].matching;

@@ -50,6 +50,17 @@ fs::path scratch(const std::string& name) {
   fs::create_directories(p.parent_path());
   return p;
 }
+// a box, a can and a bottle, each in every one of `scenes` scenes seen from 2 viewpoints; 18 training views
+synth::SynthParams small_rendered_set(const fs::path& dir, std::size_t scenes) {
+  synth::SynthParams p;
+  p.objects = 3;
+  p.scenes = scenes;
+  p.views_per_scene = 2;
+  p.training_views = 18;
+  p.min_per_scene = p.max_per_scene = 3;
+  synth::write_dataset(dir.string(), p);
+  return p;
+}
 Eigen::Matrix4f read_pose(const std::string& file) {
   std::ifstream f(file);
   Eigen::Matrix4f T;
@@ -216,13 +227,7 @@ TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl]
 TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evaluate finds the objects", "[pcl][synth]") {
   const fs::path dir = fs::temp_directory_path() / ("c2f_test_synth_pipeline_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  synth::SynthParams p;
-  p.objects = 3;  // a box, a can, a bottle
-  p.scenes = 1;
-  p.views_per_scene = 2;
-  p.training_views = 18;
-  p.min_per_scene = p.max_per_scene = 3;
-  synth::write_dataset(dir.string(), p);
+  const synth::SynthParams p = small_rendered_set(dir, 1);
   workflow::FeatureSettings fs_;
   fs_.color = true;
   fs_.shot_radius = 0.04f;
@@ -291,13 +296,7 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
           "[pcl][opencv][synth]") {
   const fs::path dir = fs::temp_directory_path() / ("c2f_test_built_model_" + std::to_string(::getpid()));
   fs::remove_all(dir);
-  synth::SynthParams p;
-  p.objects = 3;  // a box, a can, a bottle
-  p.scenes = 2;
-  p.views_per_scene = 2;
-  p.training_views = 18;
-  p.min_per_scene = p.max_per_scene = 3;
-  synth::write_dataset(dir.string(), p);
+  const synth::SynthParams p = small_rendered_set(dir, 2);
   const std::vector<synth::Mesh> meshes = synth::dataset_objects(p);  // meshes[0]: the box
   const std::string name = meshes[0].name;                            // the box: rebuilt from frames
   // frames of the box on a table, around it; the model it gives, put into the mesh's frame through the
