@@ -18,12 +18,10 @@
 
 #include "c2f/c2f.hpp"
 #include "common/evaluate.hpp"
+#include "common/index_factory.hpp"
 #include "common/plot.hpp"
 #include "common/synth.hpp"
 #include "common/synthetic_scene.hpp"
-#ifdef C2F_HAVE_HNSWLIB
-#include "c2f/hnswlib/hnsw_index.hpp"
-#endif
 #ifdef C2F_HAVE_PCL
 #include "common/pcl_workflow.hpp"
 #endif
@@ -44,8 +42,7 @@ struct DemoOptions {
   bool verbose = false;
 };
 
-template <class Index, class Params>
-int run_demo(const DemoOptions& opt, const Params& index_params) {
+int run_demo(const DemoOptions& opt) {
   auto t0 = Clock::now();
   c2f::examples::SyntheticSceneParams sp;
   sp.num_objects = opt.objects;
@@ -59,12 +56,13 @@ int run_demo(const DemoOptions& opt, const Params& index_params) {
   t0 = Clock::now();
   c2f::FeatureDatabaseBuilder builder;
   world.train(builder);
-  auto db = builder.build<Index>(index_params);
+  auto db = builder.build(
+      [&](c2f::DescriptorView v) { return c2f::workflow::make_descriptor_index(v, opt.index, opt.threads); });
   std::printf("[2/3] trained one merged %s index: %zu surfaces, %zu descriptors (%.2f s)\n", opt.index.c_str(),
               db.num_surfaces(), db.size(), seconds_since(t0));
   c2f::RecognizerParams rp;
   rp.num_threads = opt.threads;
-  const c2f::Recognizer<Index> rec(std::move(db), world.dense_models(), rp);
+  const c2f::Recognizer<c2f::AnyIndex> rec(std::move(db), world.dense_models(), rp);
 
   std::printf("[3/3] recognising %zu scenes of %zu objects, %.0f%% clutter, %.0f%% occlusion\n", opt.scenes,
               opt.per_scene, 100 * opt.clutter, 100 * opt.occlusion);
@@ -395,6 +393,11 @@ int main(int argc, char** argv) {
                    "weight of the RANSAC keypoint pairs in ICP (pins symmetric shapes; 0 = off)")
       ->check(CLI::NonNegativeNumber);
   recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
+  std::string index_kind = "brute_force";
+  recog
+      ->add_option("--index", index_kind,
+                   "descriptor index: brute_force (exact) or hnsw (approximate graph, for large databases)")
+      ->check(CLI::IsMember({"brute_force", "hnsw"}));
   auto* segm = app.add_subcommand("segment", "segment a scene: support plane, supervoxels, convexity");
   segm->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)");
   segm->add_option("--out", out_file, "the scene with a label per point (PCD)");
@@ -433,13 +436,13 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*recog && std::filesystem::is_directory(scene_file)) {
-      const wf::SceneRecognizer rec(db_file, rparams);
+      const wf::SceneRecognizer rec(db_file, rparams, index_kind);
       c2f::detail::require(!out_file.empty(), "recognize: --out FOLDER is required with a folder of scenes");
       recognize_folder(rec, scene_file, out_file, image_file, "");
       return 0;
     }
     if (*recog) {
-      const wf::SceneRecognizer rec(db_file, rparams);
+      const wf::SceneRecognizer rec(db_file, rparams, index_kind);
       const wf::Scene scene = wf::Scene::load(scene_file);
       const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log());
       const nlohmann::json out = detections_json(scene_file, r);
@@ -447,9 +450,11 @@ int main(int argc, char** argv) {
         const auto& t = r.timings;
         std::fprintf(
             stderr,
-            "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | segmentation %.0f | "
-            "recognition %.0f (of which coarse %.0f, fine %.0f in the segments with detections) | total %.0f\n",
-            t.load, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.recognition, t.coarse, t.fine, t.total);
+            "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | segmentation %.0f "
+            "(plane %.0f, supervoxels %.0f, merge %.0f) | recognition %.0f (of which coarse %.0f, fine %.0f in the "
+            "segments with detections) | total %.0f\n",
+            t.load, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.segmentation_plane,
+            t.segmentation_supervoxels, t.segmentation_merge, t.recognition, t.coarse, t.fine, t.total);
         std::fprintf(stderr, "%zu segments, %zu keypoints (%zu descriptors dropped), %zu detections\n", r.num_segments,
                      r.num_keypoints, r.dropped_descriptors, r.detections.size());
         for (const auto& d : r.detections)
@@ -511,14 +516,11 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*demo) {
-#ifdef C2F_HAVE_HNSWLIB
-      if (opt.index == "hnsw") return run_demo<c2f::HnswIndex>(opt, c2f::HnswParams{});
-#else
-      if (opt.index == "hnsw") std::printf("(hnswlib not found at build time: using the brute-force index)\n");
-#endif
-      c2f::BruteForceParams p;
-      p.num_threads = opt.threads;
-      return run_demo<c2f::BruteForceIndex>(opt, p);
+      if (opt.index == "hnsw" && !c2f::workflow::have_hnsw()) {
+        std::printf("(hnswlib not found at build time: using the brute-force index)\n");
+        opt.index = "brute_force";
+      }
+      return run_demo(opt);
     }
   } catch (const c2f::invalid_argument& e) {
     std::fprintf(stderr, "c2f: %s\n", e.what());

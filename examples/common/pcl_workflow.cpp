@@ -1,5 +1,6 @@
 // The PCL half of the c2f tool and of the PCL tests (see pcl_workflow.hpp).
 #include "pcl_workflow.hpp"
+#include "scene_cloud.hpp"
 
 #include <pcl/console/print.h>
 #include <pcl/io/pcd_io.h>
@@ -26,7 +27,6 @@ namespace c2f::workflow {
 namespace {
 using detail::Clock;
 using detail::ms_since;
-using PointT = pcl::PointXYZRGBA;
 struct Quiet {  // PCL prints its own warnings (e.g. about NaN points); c2f reports errors itself
   Quiet() { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); }
 } quiet;
@@ -307,10 +307,6 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
   return m;
 }
 
-struct Scene::Cloud {
-  pcl::PointCloud<PointT>::Ptr points;
-};
-
 Scene Scene::load(const std::string& file) {
   const auto t0 = Clock::now();
   const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(file);
@@ -335,24 +331,35 @@ RecognizerParams scene_recognizer_defaults() {
   return p;
 }
 
-SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params) {
-  const TrainedModels m = load_trained_models(file);
+SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params, const std::string& index)
+    : SceneRecognizer(load_trained_models(file), params, index) {}
+
+SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params, const std::string& index) {
   settings_ = FeatureSettings::from_json(m.metadata);
+  detail::require(index == "brute_force" || index == "hnsw", "unknown index '", index, "' (brute_force or hnsw)");
+  detail::require(index != "hnsw" || have_hnsw(),
+                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
   FeatureDatabaseBuilder b;
   m.add_to(b);
   RecognizerParams p = params;
   if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = 0.1;  // measured with SIFT (docs)
-  rec_ = std::make_unique<Recognizer<BruteForceIndex>>(b.build<BruteForceIndex>(), m.dense_models(), p);
+  rec_ = std::make_unique<Recognizer<AnyIndex>>(b.build([&](DescriptorView v) {
+    return make_descriptor_index(v, index, std::size_t(std::max(0, settings_.threads)));
+  }),
+                                                m.dense_models(), p);
   for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
-    detail::require(m.extra_types[t] == "sift", "database '", file, "' has descriptor type '", m.extra_types[t],
+    detail::require(m.extra_types[t] == "sift", "the database has descriptor type '", m.extra_types[t],
                     "', which this c2f cannot compute");
-    detail::require(have_sift(), "database '", file, "' holds SIFT features, but this build has no OpenCV adapter");
+    detail::require(have_sift(), "the database holds SIFT features, but this build has no OpenCV adapter");
     FeatureDatabaseBuilder e;
     m.add_extra_to(e, t);
     if (e.num_surfaces() == 0) continue;
     MatchParams mp;
     mp.max_sq_dist = 0.49f;  // unit SIFT: distance 0.7 (unrelated descriptors are ~1.0-1.2 apart)
-    rec_->add_descriptor_type(e.build<BruteForceIndex>(), mp);
+    rec_->add_descriptor_type(e.build([&](DescriptorView v) {
+      return make_descriptor_index(v, index, std::size_t(std::max(0, settings_.threads)));
+    }),
+                              mp);
     sift_ = true;
   }
 }
@@ -365,6 +372,9 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
   auto t0 = Clock::now();
   const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(scene);
   r.timings.segmentation = ms_since(t0);
+  r.timings.segmentation_plane = seg.plane_ms;
+  r.timings.segmentation_supervoxels = seg.supervoxel_ms;
+  r.timings.segmentation_merge = seg.merge_ms;
   r.labels = seg.labels;
   r.num_segments = seg.num_segments;
   if (log) log("segmentation: " + std::to_string(seg.num_segments) + " segments");

@@ -10,6 +10,8 @@
 
 #include "c2f/io/database_file.hpp"
 #include "c2f/pipeline/recognizer.hpp"
+#include "c2f/search/any_index.hpp"
+#include "index_factory.hpp"
 
 namespace c2f::workflow {
 
@@ -88,7 +90,8 @@ class Scene {
 /// Per-stage timings of SceneRecognizer::recognize [ms].
 struct SceneTimings {
   double load = 0, normals = 0, keypoints = 0, shot = 0, sift = 0, segmentation = 0, coarse = 0, fine = 0,
-         recognition = 0,
+         segmentation_plane = 0, segmentation_supervoxels = 0, segmentation_merge = 0,  ///< parts of segmentation
+      recognition = 0,
          total = 0;  ///< coarse / fine: summed over the segments that gave detections; recognition: all of it
 };
 
@@ -106,11 +109,17 @@ RecognizerParams scene_recognizer_defaults();
 /// A loaded database ready to recognise.
 class SceneRecognizer {
  public:
-  /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file
+  /// @param index the merged descriptor index: "brute_force" (exact; right up to some 10^5 rows) or
+  ///        "hnsw" (approximate graph, for large databases; see have_hnsw() and make_descriptor_index())
+  /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file, or an unknown index
   explicit SceneRecognizer(const std::string& database_file,
-                           const RecognizerParams& params = scene_recognizer_defaults());
+                           const RecognizerParams& params = scene_recognizer_defaults(),
+                           const std::string& index = "brute_force");
+  /// From trained models in memory (e.g. just trained).
+  explicit SceneRecognizer(const TrainedModels& models, const RecognizerParams& params = scene_recognizer_defaults(),
+                           const std::string& index = "brute_force");
   const FeatureSettings& settings() const { return settings_; }
-  const Recognizer<BruteForceIndex>& recognizer() const { return *rec_; }
+  const Recognizer<AnyIndex>& recognizer() const { return *rec_; }
   /// @throws c2f::invalid_argument on a scene with only NaNs
   SceneResult recognize(const Scene& scene, const Log& log = {}) const;
   /// Draws every detection's posed model onto the (organized) scene's colours and writes a PNG.
@@ -119,7 +128,7 @@ class SceneRecognizer {
 
  private:
   FeatureSettings settings_;
-  std::unique_ptr<Recognizer<BruteForceIndex>> rec_;
+  std::unique_ptr<Recognizer<AnyIndex>> rec_;
   bool sift_ = false;  ///< the database has SIFT features: scenes get them too
 };
 

@@ -1,13 +1,16 @@
 // The PCL adapter and the tool's workflow on real data: the milk carton in a cluttered Kinect scene,
 // segmentation against the mOSD ground truth, and refusal of bad input. Tests that need
 // ../shared/data skip (with a message) when it is absent.
+#include <pcl/features/integral_image_normal.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
 #include <catch2/catch.hpp>
 
 #include <unistd.h>
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include "c2f/c2f.hpp"
 #include "c2f/pcl/cloud.hpp"
@@ -186,6 +189,7 @@ TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors d
   REQUIRE_DATA(data);
   const auto model = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(data + "/milk/milk_model.pcd");
   pcl_adapter::FeatureParams p;
+  p.dense_radius = -2.0f;  // in cloud resolutions: the resolution is measured
   const pcl_adapter::CloudFeatures shot = pcl_adapter::extract_features(*model, p);
   CHECK(shot.descriptors.cols() == 352);
   CHECK(shot.descriptors.allFinite());
@@ -204,6 +208,65 @@ TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors d
   const pcl_adapter::CloudFeatures r = pcl_adapter::extract_features(*model, rel);
   CHECK(r.keypoints.size() > shot.keypoints.size() / 4);
   CHECK(r.keypoints.size() < shot.keypoints.size() * 4);
+}
+
+TEST_CASE("integral-image normals equal PCL's IntegralImageNormalEstimation on the milk scene", "[pcl][features]") {
+  REQUIRE_DATA(data);
+  const auto scene = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(data + "/milk/milk_scene.pcd");
+  REQUIRE(scene->isOrganized());
+  pcl::IntegralImageNormalEstimation<pcl::PointXYZRGBA, pcl::Normal> ne;
+  ne.setNormalEstimationMethod(ne.AVERAGE_3D_GRADIENT);
+  ne.setMaxDepthChangeFactor(0.02f);
+  ne.setNormalSmoothingSize(10.0f);
+  ne.setInputCloud(scene);
+  pcl::PointCloud<pcl::Normal> ref;
+  ne.compute(ref);
+  const std::vector<Eigen::Vector3f> ours = pcl_adapter::integral_image_normals(*scene, 0.02f, 10.0f, 2);
+  REQUIRE(ours.size() == ref.size());
+  std::size_t both = 0, differ = 0;
+  float worst = 0.0f;
+  for (std::size_t i = 0; i < ours.size(); ++i) {
+    const Eigen::Vector3f r = ref[i].getNormalVector3fMap();
+    if (r.allFinite() != ours[i].allFinite()) {
+      ++differ;
+      continue;
+    }
+    if (!r.allFinite()) continue;
+    ++both;
+    worst = std::max(worst, std::min((r - ours[i]).norm(), (r + ours[i]).norm()));  // PCL turns them to the viewpoint
+  }
+  CHECK(differ == 0);
+  CHECK(both > 200000);
+  CHECK(worst < 1e-4f);
+  CHECK_THROWS_AS(pcl_adapter::integral_image_normals(*scene, 0.02f, 0.0f), c2f::invalid_argument);
+  pcl::PointCloud<pcl::PointXYZRGBA> flat = *scene;
+  flat.width = std::uint32_t(flat.size());
+  flat.height = 1;
+  CHECK_THROWS_AS(pcl_adapter::integral_image_normals(flat, 0.02f, 10.0f), c2f::invalid_argument);
+}
+
+TEST_CASE("the SHOT search surface keeps every point within the radius of a keypoint", "[pcl][features]") {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(-0.3f, 0.3f);
+  Eigen::Matrix3Xf pts(3, 4000);
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) pts.col(i) = Eigen::Vector3f(u(rng), u(rng), 1.0f + u(rng));
+  const std::vector<std::size_t> centres = {3, 10, 500, 2222, 3999};
+  const float r = 0.05f;
+  const std::vector<std::size_t> near = pcl_adapter::pcl_detail::points_near(pts, centres, r);
+  CHECK(std::is_sorted(near.begin(), near.end()));
+  std::size_t within = 0;
+  for (Eigen::Index i = 0; i < pts.cols(); ++i) {
+    bool close = false;
+    for (std::size_t c : centres) close = close || (pts.col(i) - pts.col(Eigen::Index(c))).norm() <= r;
+    if (!close) continue;
+    ++within;
+    CHECK(std::binary_search(near.begin(), near.end(), std::size_t(i)));
+  }
+  CHECK(within > 20);
+  // a superset, but a small one: the 27 cells of edge r around a centre hold 27 r^3 of the 0.6^3 box
+  // (expected 62 points per centre); twice that bounds it
+  CHECK(float(near.size()) < 2.0f * float(centres.size()) * 27.0f * 4000.0f * r * r * r / (0.6f * 0.6f * 0.6f));
+  CHECK(pcl_adapter::pcl_detail::points_near(pts, {}, r).empty());
 }
 
 TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl][segmentation]") {

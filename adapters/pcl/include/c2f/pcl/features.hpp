@@ -3,13 +3,12 @@
 /// Normals, keypoints and SHOT descriptors of a PCL cloud (Section 3.1: the same keypoints and
 /// descriptors for training and recognition), and the c2f inputs made from them: a dense surface
 /// with normals, keypoints, and one descriptor per keypoint.
-///   normals:   integral images for organized clouds (PCL IntegralImageNormalEstimation), a KD
+///   normals:   integral images for organized clouds (PCL's AVERAGE_3D_GRADIENT method, rows in parallel), a KD
 ///              neighbourhood otherwise (NormalEstimationOMP); oriented towards the sensor origin
 ///   keypoints: uniform sampling, radius in metres or in multiples of the measured cloud resolution
 ///   SHOT:      pcl::SHOTEstimationOMP (352-D) or SHOTColorEstimationOMP (1344-D), computed on the whole
 ///              surface; descriptors with NaN (an invalid local reference frame) are dropped and counted
 
-#include <pcl/features/integral_image_normal.h>
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/features/shot_lrf_omp.h>
 #include <pcl/features/shot_omp.h>
@@ -26,6 +25,7 @@
 #include <memory>
 #include <vector>
 
+#include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/sampling.hpp"
@@ -35,6 +35,113 @@
 #include "c2f/search/indexed_cloud.hpp"
 
 namespace c2f::pcl_adapter {
+
+/// Normals of an organized cloud by integral images of 3D gradients: PCL's
+/// IntegralImageNormalEstimation with AVERAGE_3D_GRADIENT, a depth-change map (factor
+/// `max_depth_change`), the chamfer distance to the nearest depth change, and a window of
+/// min(distance, smoothing) pixels, the border of `smoothing` pixels left NaN (PCL's
+/// BORDER_POLICY_IGNORE) -- the same arithmetic, so the same normals up to rounding, but with the
+/// rows in parallel and without PCL's per-call allocations. Normals are not oriented (the caller
+/// turns them towards the sensor); NaN where there is none. One per pixel, row-major.
+/// @throws c2f::invalid_argument when the cloud is not organized or smoothing is not positive
+template <class PointT>
+std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<PointT>& cloud, float max_depth_change,
+                                                    float smoothing, int num_threads = 0) {
+  ::c2f::detail::require(cloud.isOrganized() && cloud.height > 2 && cloud.width > 2,
+                         "integral_image_normals: the cloud must be organized (width x height, both > 2)");
+  ::c2f::detail::require(smoothing > 0.0f && std::isfinite(smoothing),
+                         "integral_image_normals: smoothing must be > 0 pixels, got ", smoothing);
+  const std::size_t w = cloud.width, h = cloud.height, n = w * h;
+  const std::size_t threads = num_threads > 0 ? std::size_t(num_threads) : 0;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<Eigen::Vector3f> out(n, Eigen::Vector3f::Constant(nan));
+  // central differences (zero on the image border, as PCL leaves them)
+  std::vector<Eigen::Vector3f> dx(n, Eigen::Vector3f::Zero()), dy(n, Eigen::Vector3f::Zero());
+  ::c2f::detail::parallel_for(h - 2, threads, [&](std::size_t t) {
+    const std::size_t r = t + 1;
+    for (std::size_t c = 1; c + 1 < w; ++c) {
+      dx[r * w + c] = cloud[r * w + c + 1].getVector3fMap() - cloud[r * w + c - 1].getVector3fMap();
+      dy[r * w + c] = cloud[(r + 1) * w + c].getVector3fMap() - cloud[(r - 1) * w + c].getVector3fMap();
+    }
+  });
+  // integral images (w+1) x (h+1) of the finite differences and of their count, in double as PCL's
+  const std::size_t W = w + 1;
+  std::vector<Eigen::Vector3d> ix(W * (h + 1), Eigen::Vector3d::Zero()), iy(ix.size(), Eigen::Vector3d::Zero());
+  std::vector<std::uint32_t> cx(ix.size(), 0), cy(ix.size(), 0);
+  ::c2f::detail::parallel_for(h, threads, [&](std::size_t r) {  // prefix sums along each row
+    Eigen::Vector3d sx = Eigen::Vector3d::Zero(), sy = Eigen::Vector3d::Zero();
+    std::uint32_t nx = 0, ny = 0;
+    for (std::size_t c = 0; c < w; ++c) {
+      const Eigen::Vector3f& a = dx[r * w + c];
+      const Eigen::Vector3f& b = dy[r * w + c];
+      if (std::isfinite(a.sum())) sx += a.cast<double>(), ++nx;
+      if (std::isfinite(b.sum())) sy += b.cast<double>(), ++ny;
+      const std::size_t o = (r + 1) * W + c + 1;
+      ix[o] = sx, iy[o] = sy, cx[o] = nx, cy[o] = ny;
+    }
+  });
+  const std::size_t col_blocks = (W + 63) / 64;
+  ::c2f::detail::parallel_for(col_blocks, threads, [&](std::size_t b) {  // ... then down each column
+    const std::size_t c1 = std::min(W, (b + 1) * 64);
+    for (std::size_t r = 2; r <= h; ++r)
+      for (std::size_t c = b * 64; c < c1; ++c) {
+        ix[r * W + c] += ix[(r - 1) * W + c], iy[r * W + c] += iy[(r - 1) * W + c];
+        cx[r * W + c] += cx[(r - 1) * W + c], cy[r * W + c] += cy[(r - 1) * W + c];
+      }
+  });
+  // depth-change map and its chamfer distance (1 and 1.4), as PCL's
+  std::vector<float> dist(n, float(w + h));
+  for (std::size_t r = 0; r + 1 < h; ++r)
+    for (std::size_t c = 0; c + 1 < w; ++c) {
+      const std::size_t i = r * w + c;
+      const float z = cloud[i].z, zr = cloud[i + 1].z, zd = cloud[i + w].z;
+      const float limit = max_depth_change * (std::abs(z) + 1.0f) * 2.0f;
+      if (std::fabs(z - zr) > limit || !std::isfinite(z) || !std::isfinite(zr)) dist[i] = dist[i + 1] = 0.0f;
+      if (std::fabs(z - zd) > limit || !std::isfinite(z) || !std::isfinite(zd)) dist[i] = dist[i + w] = 0.0f;
+    }
+  for (std::size_t r = 1; r < h; ++r)
+    for (std::size_t c = 1; c < w; ++c) {
+      float& d = dist[r * w + c];
+      const float* up = &dist[(r - 1) * w];
+      // PCL reads one past the row's end here (the next row's first pixel); so do we, for the same result
+      const float m =
+          std::min(std::min(up[c - 1] + 1.4f, up[c] + 1.0f), std::min(dist[r * w + c - 1] + 1.0f, up[c + 1] + 1.4f));
+      if (m < d) d = m;
+    }
+  for (std::size_t r = h - 1; r-- > 0;)
+    for (std::size_t c = w - 1; c-- > 0;) {
+      float& d = dist[r * w + c];
+      const float* down = &dist[(r + 1) * w];
+      // at c == 0 the lower-left neighbour is the last pixel of row r (PCL's read), still inside the image
+      const float m = std::min(std::min(dist[(r + 1) * w + c - 1] + 1.4f, down[c] + 1.0f),
+                               std::min(dist[r * w + c + 1] + 1.0f, down[c + 1] + 1.4f));
+      if (m < d) d = m;
+    }
+  // normals: the window's summed gradients, n = sum(dy) x sum(dx)
+  const std::size_t border = std::size_t(int(smoothing));
+  if (h <= 2 * border || w <= 2 * border) return out;
+  ::c2f::detail::parallel_for(h - 2 * border, threads, [&](std::size_t t) {
+    const std::size_t r = t + border;
+    for (std::size_t c = border; c < w - border; ++c) {
+      const std::size_t i = r * w + c;
+      if (!std::isfinite(cloud[i].z)) continue;
+      const float s = std::min(dist[i], smoothing);
+      if (!(s > 2.0f)) continue;
+      const std::size_t size = std::size_t(int(s)), half = size / 2;
+      const std::size_t x0 = c - half, y0 = r - half;
+      const std::size_t ul = y0 * W + x0, ur = ul + size, ll = (y0 + size) * W + x0, lr = ll + size;
+      if (cx[lr] + cx[ul] - cx[ur] - cx[ll] == 0 || cy[lr] + cy[ul] - cy[ur] - cy[ll] == 0) continue;
+      const Eigen::Vector3d gx = ix[lr] + ix[ul] - ix[ur] - ix[ll];
+      const Eigen::Vector3d gy = iy[lr] + iy[ul] - iy[ur] - iy[ll];
+      Eigen::Vector3d nv = gy.cross(gx);
+      const double len = nv.squaredNorm();
+      if (len == 0.0) continue;
+      nv /= std::sqrt(len);
+      out[i] = nv.cast<float>();
+    }
+  });
+  return out;
+}
 
 /// Parameters of extract_features(). A radius given as a negative number -k means k times the
 /// measured cloud resolution (mean distance of a point to its nearest neighbour).
@@ -64,7 +171,7 @@ struct CloudFeatures {
   std::vector<std::size_t> keypoints;      ///< surface points that have a descriptor
   DescriptorMatrix descriptors;            ///< one row per keypoint
   std::size_t dropped_descriptors = 0;     ///< keypoints whose descriptor had NaN (invalid LRF), dropped
-  float resolution = 0.0f;                 ///< measured resolution of the input [m]
+  float resolution = 0.0f;  ///< measured resolution of the input [m]; measured only when a radius is negative
   double normals_ms = 0, keypoints_ms = 0, descriptors_ms = 0;  ///< time per step
 };
 
@@ -93,6 +200,44 @@ inline float resolve_radius(float r, float resolution, const char* what) {
                          ", resolution ", resolution, " m)");
   return out;
 }
+
+/// Indices of the points that lie within `radius` of one of points[centres] (and some a little farther:
+/// every point of a grid cell of edge `radius` next to a centre's cell), in ascending order.
+inline std::vector<std::size_t> points_near(const Eigen::Matrix3Xf& points, const std::vector<std::size_t>& centres,
+                                            float radius) {
+  std::vector<std::size_t> out;
+  if (centres.empty()) return out;
+  Eigen::Vector3f lo = points.col(Eigen::Index(centres.front())), hi = lo;
+  for (std::size_t c : centres) {
+    lo = lo.cwiseMin(points.col(Eigen::Index(c)));
+    hi = hi.cwiseMax(points.col(Eigen::Index(c)));
+  }
+  lo.array() -= radius;  // one cell of margin on every side
+  const Eigen::Array3f extent = ((hi - lo).array() / radius).floor() + 2.0f;
+  if (!extent.allFinite() || double(extent.x()) * extent.y() * extent.z() > 6.4e7) {  // a grid too large: all
+    out.resize(std::size_t(points.cols()));
+    for (std::size_t i = 0; i < out.size(); ++i) out[i] = i;
+    return out;
+  }
+  const Eigen::Array3i dims = extent.cast<int>().cwiseMax(1);
+  std::vector<std::uint8_t> cell(std::size_t(dims.prod()), 0);
+  for (std::size_t c : centres) {
+    const Eigen::Array3i g = ((points.col(Eigen::Index(c)) - lo).array() / radius).floor().cast<int>();
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const Eigen::Array3i q = g + Eigen::Array3i(dx, dy, dz);
+          if ((q >= 0).all() && (q < dims).all()) cell[std::size_t((q.z() * dims.y() + q.y()) * dims.x() + q.x())] = 1;
+        }
+  }
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const Eigen::Array3f g = (points.col(i) - lo).array() / radius;
+    if ((g < 0.0f).any() || (g >= dims.cast<float>()).any()) continue;
+    const Eigen::Array3i q = g.floor().cast<int>();
+    if (cell[std::size_t((q.z() * dims.y() + q.y()) * dims.x() + q.x())]) out.push_back(std::size_t(i));
+  }
+  return out;
+}
 }  // namespace pcl_detail
 
 /// Normals, keypoints and SHOT descriptors of a cloud of PointT (x, y, z, and RGB for `color`).
@@ -110,17 +255,17 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   CloudFeatures out;
   auto t0 = ::c2f::detail::Clock::now();
   const FinitePoints finite = finite_points(cloud, "the cloud");
-  out.resolution = cloud_resolution(finite.points);
+  // the resolution costs a KD tree over the whole cloud: measured only when a radius is given in it
+  if (params.normal_radius < 0 || params.keypoint_radius < 0 || params.shot_radius < 0 || params.dense_radius < 0)
+    out.resolution = cloud_resolution(finite.points);
 
   // normals over the input (organized: integral images need the grid)
   ::pcl::PointCloud<::pcl::Normal> normals;
   if (params.organized_normals && cloud.isOrganized() && cloud.height > 1) {
-    ::pcl::IntegralImageNormalEstimation<PointT, ::pcl::Normal> ne;
-    ne.setNormalEstimationMethod(ne.AVERAGE_3D_GRADIENT);
-    ne.setMaxDepthChangeFactor(params.max_depth_change);
-    ne.setNormalSmoothingSize(params.normal_smoothing);
-    ne.setInputCloud(typename Cloud::ConstPtr(&cloud, [](const Cloud*) {}));
-    ne.compute(normals);
+    const std::vector<Eigen::Vector3f> nv =
+        integral_image_normals(cloud, params.max_depth_change, params.normal_smoothing, params.num_threads);
+    normals.resize(cloud.size());
+    for (std::size_t i = 0; i < nv.size(); ++i) normals[i].getNormalVector3fMap() = nv[i];
   } else {
     typename Cloud::Ptr dense(new Cloud);
     dense->reserve(finite.index.size());
@@ -162,26 +307,36 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   const float kr = pcl_detail::resolve_radius(params.keypoint_radius, out.resolution, "keypoint_radius");
   const float sr = pcl_detail::resolve_radius(params.shot_radius, out.resolution, "shot_radius");
   const float dr = pcl_detail::resolve_radius(params.dense_radius, out.resolution, "dense_radius");
-  out.dense = uniform_sample(out.surface.points, dr);
-  std::vector<std::size_t> candidates = uniform_sample(out.surface.points, kr);
-  if (keypoint_mask) {
+  std::vector<std::size_t> candidates;
+  if (keypoint_mask) {  // keypoints and the dense points among the masked points only
     std::vector<std::size_t> masked;
-    for (std::size_t k : candidates)
+    for (std::size_t k = 0; k < out.surface_index.size(); ++k)
       if ((*keypoint_mask)[out.surface_index[k]] != 0) masked.push_back(k);
-    candidates.swap(masked);
+    const Eigen::Matrix3Xf mp = select_points(out.surface, masked).points;
+    for (std::size_t j : uniform_sample(mp, dr)) out.dense.push_back(masked[j]);
+    for (std::size_t j : uniform_sample(mp, kr)) candidates.push_back(masked[j]);
+  } else {
+    out.dense = uniform_sample(out.surface.points, dr);
+    candidates = uniform_sample(out.surface.points, kr);
   }
   out.keypoints_ms = ::c2f::detail::ms_since(t0);
 
   t0 = ::c2f::detail::Clock::now();
+  // the search surface: the surface points near a keypoint (a superset of every point within the SHOT
+  // radius of one, so each descriptor sees the same neighbours as on the whole surface, and the search
+  // tree is built over a fraction of a scene)
+  const std::vector<std::size_t> support = pcl_detail::points_near(out.surface.points, candidates, sr);
   typename Cloud::Ptr surface(new Cloud);
   ::pcl::PointCloud<::pcl::Normal>::Ptr surface_normals(new ::pcl::PointCloud<::pcl::Normal>);
-  surface->reserve(out.surface_index.size());
-  for (std::size_t i : out.surface_index) {
-    surface->push_back(cloud[i]);
-    surface_normals->push_back(normals[i]);
+  surface->reserve(support.size());
+  surface_normals->reserve(support.size());
+  for (std::size_t k : support) {
+    surface->push_back(cloud[out.surface_index[k]]);
+    surface_normals->push_back(normals[out.surface_index[k]]);
   }
   typename Cloud::Ptr keys(new Cloud);
-  for (std::size_t k : candidates) keys->push_back((*surface)[k]);
+  keys->reserve(candidates.size());
+  for (std::size_t k : candidates) keys->push_back(cloud[out.surface_index[k]]);
   auto tree = std::make_shared<::pcl::search::KdTree<PointT>>();
   ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames;
   if (params.orient_lrf_by_normal) {
@@ -196,7 +351,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     for (std::size_t k = 0; k < frames->size() && k < candidates.size(); ++k) {
       float* y = (*frames)[k].y_axis;
       float* z = (*frames)[k].z_axis;
-      const auto& n = (*surface_normals)[candidates[k]];
+      const auto& n = normals[out.surface_index[candidates[k]]];
       if (z[0] * n.normal_x + z[1] * n.normal_y + z[2] * n.normal_z < 0.0f)
         for (int c = 0; c < 3; ++c) {  // a half turn about x: z and y flip, the frame stays right-handed
           z[c] = -z[c];

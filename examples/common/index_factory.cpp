@@ -1,0 +1,37 @@
+#include "index_factory.hpp"
+
+#include "c2f/core/error.hpp"
+#include "c2f/search/brute_force_index.hpp"
+#ifdef C2F_HAVE_HNSWLIB
+#include "c2f/hnswlib/hnsw_index.hpp"
+#endif
+
+namespace c2f::workflow {
+
+bool have_hnsw() {
+#ifdef C2F_HAVE_HNSWLIB
+  return true;
+#else
+  return false;
+#endif
+}
+
+AnyIndex make_descriptor_index(DescriptorView rows, const std::string& kind, std::size_t threads) {
+  if (kind == "brute_force") {
+    BruteForceParams p;
+    p.num_threads = threads;
+    return AnyIndex(BruteForceIndex(rows, p), kind);
+  }
+  if (kind == "hnsw") {
+#ifdef C2F_HAVE_HNSWLIB
+    HnswParams p;
+    p.build_threads = 0;  // all cores: the graph then depends on scheduling (its recall, not correctness)
+    return AnyIndex(HnswIndex(rows, p), kind);
+#else
+    detail::throw_invalid("index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+#endif
+  }
+  detail::throw_invalid("unknown index '", kind, "' (brute_force or hnsw)");
+}
+
+}  // namespace c2f::workflow
