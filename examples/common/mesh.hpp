@@ -296,7 +296,9 @@ inline Mesh make_blob(const std::string& name, float r, std::uint64_t seed) {
   return m;
 }
 
-/// The project's own household-like objects: boxes, cans, bottles and mugs of different sizes and prints.
+/// The project's own household-like objects: boxes, cans, bottles and mugs of different sizes and prints. The
+/// first twelve are named (cereal_box, soup_can, ...); from the 13th on (up to 200) boxes, cans, bottles and mugs
+/// of seeded sizes follow in turn (box_13, can_14, ...), so sets of 20 or 50 objects can be rendered.
 inline std::vector<Mesh> generated_objects(std::size_t n, std::uint64_t seed = 1) {
   std::vector<Mesh> all;
   all.push_back(make_box("cereal_box", 0.19f, 0.07f, 0.26f, seed * 101 + 1));
@@ -311,7 +313,20 @@ inline std::vector<Mesh> generated_objects(std::size_t n, std::uint64_t seed = 1
   all.push_back(make_box("cracker_box", 0.16f, 0.05f, 0.20f, seed * 101 + 10));
   all.push_back(make_can("tuna_can", 0.045f, 0.045f, seed * 101 + 11));
   all.push_back(make_box("soap_box", 0.09f, 0.055f, 0.035f, seed * 101 + 12));
-  detail::require(n >= 1 && n <= all.size(), "generated_objects: between 1 and ", all.size(), " objects, got ", n);
+  // beyond the twelve: boxes, cans, bottles and mugs of seeded sizes, each with its own print
+  detail::require(n >= 1 && n <= 200, "generated_objects: between 1 and 200 objects, got ", n);
+  for (std::size_t i = all.size(); i < n; ++i) {
+    ::c2f::detail::SplitMix64 rng(seed, 0x0b1ec7ull + i);
+    auto in = [&](double lo, double hi) { return float(lo + (hi - lo) * rng.uniform()); };
+    const std::uint64_t tex = seed * 101 + i + 1;
+    const std::string id = std::to_string(i + 1);
+    switch (i % 4) {
+      case 0: all.push_back(make_box("box_" + id, in(0.06, 0.20), in(0.04, 0.10), in(0.05, 0.25), tex)); break;
+      case 1: all.push_back(make_can("can_" + id, in(0.03, 0.05), in(0.06, 0.16), tex)); break;
+      case 2: all.push_back(make_bottle("bottle_" + id, in(0.025, 0.04), in(0.15, 0.26), tex)); break;
+      default: all.push_back(make_mug("mug_" + id, in(0.038, 0.05), in(0.08, 0.11), tex)); break;
+    }
+  }
   all.resize(n);
   return all;
 }

@@ -2,6 +2,7 @@
 // batch == single, the same result whatever the thread count, clear errors on bad input.
 #include <catch2/catch.hpp>
 
+#include "c2f/search/any_index.hpp"
 #include "c2f/search/brute_force_index.hpp"
 #include "c2f/search/index_traits.hpp"
 #include "c2f/search/kdtree_index.hpp"
@@ -147,4 +148,34 @@ TEST_CASE("an empty index finds nothing", "[search]") {
   float sq[3] = {};
   CHECK(bf.knn_search(q, 3, idx, sq) == 0);
   CHECK(kd.knn_search(q, 3, idx, sq) == 0);
+}
+
+TEST_CASE("AnyIndex forwards to the index it holds: single, batch, and the held type", "[search][any]") {
+  const c2f::DescriptorMatrix data = c2f::test::random_rows(300, 24, 11);
+  const c2f::DescriptorMatrix queries = c2f::test::random_rows(20, 24, 12);
+  const c2f::BruteForceIndex exact(c2f::make_view(data));
+  const c2f::AnyIndex any(c2f::BruteForceIndex(c2f::make_view(data)), "brute_force");
+  const c2f::AnyIndex user(TestOnlyScan{data});  // a type with traits only, no batch search of its own
+  STATIC_REQUIRE(c2f::traits::is_index_v<c2f::AnyIndex>);
+  CHECK(any.size() == 300);
+  CHECK(any.dim() == 24);
+  CHECK(any.name() == "brute_force");
+  REQUIRE(any.get<c2f::BruteForceIndex>() != nullptr);
+  CHECK(any.get<TestOnlyScan>() == nullptr);
+  const c2f::KnnResults a = c2f::traits::knn_search_batch(any, c2f::make_view(queries), 5);
+  const c2f::KnnResults b = c2f::traits::knn_search_batch(exact, c2f::make_view(queries), 5);
+  const c2f::KnnResults u = c2f::traits::knn_search_batch(user, c2f::make_view(queries), 5);
+  CHECK(a.indices == b.indices);
+  CHECK(a.sq_dists == b.sq_dists);
+  CHECK(u.indices == b.indices);
+  std::size_t idx[5];
+  float sq[5];
+  REQUIRE(c2f::traits::knn_search(any, queries.row(3).data(), 5, idx, sq) == 5);
+  for (int i = 0; i < 5; ++i) CHECK(idx[i] == b.indices_of(3)[i]);
+  const c2f::AnyIndex copy = any;  // copies share the index
+  CHECK(copy.get<c2f::BruteForceIndex>() == any.get<c2f::BruteForceIndex>());
+  const c2f::AnyIndex none;
+  CHECK(none.empty());
+  CHECK(none.size() == 0);
+  CHECK_THROWS_AS(none.knn_search(queries.row(0).data(), 1, idx, sq), c2f::invalid_argument);
 }
