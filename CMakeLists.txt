@@ -4,6 +4,7 @@ project(c2f VERSION 0.1.0 DESCRIPTION "Coarse-to-fine 3D object recognition and 
 option(C2F_BUILD_TESTS "Build the Catch2 tests" ${PROJECT_IS_TOP_LEVEL})
 option(C2F_BUILD_EXAMPLES "Build the examples, the c2f tool and the benchmarks" ${PROJECT_IS_TOP_LEVEL})
 option(C2F_BUILD_BENCHMARKS "Build examples/bench (needs C2F_BUILD_EXAMPLES)" ON)
+option(C2F_BUILD_PCL_BENCHMARKS "Build examples/bench/end_to_end, c2f against PCL's recognition pipeline (PCL's recognition and registration headers compile slowly, so the test workflow leaves it out)" OFF)
 option(C2F_CONSUMER_TEST "Test an installed copy with the find_package(c2f) consumer" ON)
 option(C2F_HNSWLIB_NO_SIMD "Build hnswlib without its hand-written SIMD (its prefetches read past list ends, which ASan reports)" OFF)
 option(C2F_NATIVE_ARCH "Compile the project's own programs (never the library target) with -march=native" ON)

@@ -91,6 +91,28 @@ c2f::eval::DetScene as_det(const std::string& scene, const std::vector<std::pair
   return s;
 }
 
+/// A PNG of time per scene against the number of models, from the end_to_end lines of `results_file`.
+void write_plot(const std::string& results_file, const std::string& plot_file) {
+  c2f::detail::require(!results_file.empty(), "--plot needs --append FILE (the lines to plot)");
+  std::ifstream in(results_file);
+  std::vector<std::pair<double, std::pair<double, double>>> pts;
+  std::string l;
+  while (std::getline(in, l)) {
+    auto field = [&](const std::string& key) {
+      const auto p = l.find(" " + key + "=");
+      return p == std::string::npos ? std::nan("") : std::stod(l.substr(p + key.size() + 2));
+    };
+    pts.push_back({field("models"), {field("c2f_ms"), field("pcl_ms")}});
+  }
+  std::sort(pts.begin(), pts.end());
+  c2f::plot::Series a{"c2f", {}, {}}, b{"PCL baseline", {}, {}};
+  for (const auto& [m, t] : pts) a.x.push_back(m), a.y.push_back(t.first), b.x.push_back(m), b.y.push_back(t.second);
+  const c2f::plot::Image img =
+      c2f::plot::line_chart({a, b}, "time per scene view (median of runs)", "models in the database", "ms");
+  wf::write_png(plot_file, img.rgb, img.width, img.height);
+  std::printf("wrote %s\n", plot_file.c_str());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -114,10 +136,15 @@ int main(int argc, char** argv) {
                  "gives hundreds of instances, each ICP'd onto the scene: minutes per scene)");
   app.add_option("--append", results_file, "append the set's line to this file (for --plot)");
   app.add_option("--plot", plot_file, "write a PNG of time per scene against models from the --append file");
-  bool skip_pcl = false;
+  bool skip_pcl = false, plot_only = false;
+  app.add_flag("--plot-only", plot_only, "only write --plot from the --append file");
   app.add_flag("--skip-pcl", skip_pcl, "c2f only (profiling)");
   CLI11_PARSE(app, argc, argv);
   try {
+    if (plot_only) {
+      write_plot(results_file, plot_file);
+      return 0;
+    }
     // models, scenes and ground truth
     std::vector<wf::ModelSource> sources;
     std::vector<std::string> scene_files;
@@ -254,27 +281,7 @@ int main(int argc, char** argv) {
                   set_name.c_str(), sources.size(), cm, pm, cm > 0 ? pm / cm : 0.0, ec.f1, ep.f1);
     std::printf("%s\n", line);
     if (!results_file.empty()) std::ofstream(results_file, std::ios::app) << line << "\n";
-    if (!plot_file.empty()) {
-      c2f::detail::require(!results_file.empty(), "--plot needs --append FILE (the lines to plot)");
-      std::ifstream in(results_file);
-      std::vector<std::pair<double, std::pair<double, double>>> pts;
-      std::string l;
-      while (std::getline(in, l)) {
-        auto field = [&](const std::string& key) {
-          const auto p = l.find(" " + key + "=");
-          return p == std::string::npos ? std::nan("") : std::stod(l.substr(p + key.size() + 2));
-        };
-        pts.push_back({field("models"), {field("c2f_ms"), field("pcl_ms")}});
-      }
-      std::sort(pts.begin(), pts.end());
-      c2f::plot::Series a{"c2f", {}, {}}, b{"PCL baseline", {}, {}};
-      for (const auto& [m, t] : pts)
-        a.x.push_back(m), a.y.push_back(t.first), b.x.push_back(m), b.y.push_back(t.second);
-      const c2f::plot::Image img =
-          c2f::plot::line_chart({a, b}, "time per scene view (median of runs)", "models in the database", "ms");
-      wf::write_png(plot_file, img.rgb, img.width, img.height);
-      std::printf("wrote %s\n", plot_file.c_str());
-    }
+    if (!plot_file.empty()) write_plot(results_file, plot_file);
     return 0;
   } catch (const c2f::invalid_argument& e) {
     std::fprintf(stderr, "end_to_end: %s\n", e.what());
