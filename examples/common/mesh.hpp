@@ -321,10 +321,18 @@ inline std::vector<Mesh> generated_objects(std::size_t n, std::uint64_t seed = 1
     const std::uint64_t tex = seed * 101 + i + 1;
     const std::string id = std::to_string(i + 1);
     switch (i % 4) {
-      case 0: all.push_back(make_box("box_" + id, in(0.06, 0.20), in(0.04, 0.10), in(0.05, 0.25), tex)); break;
-      case 1: all.push_back(make_can("can_" + id, in(0.03, 0.05), in(0.06, 0.16), tex)); break;
-      case 2: all.push_back(make_bottle("bottle_" + id, in(0.025, 0.04), in(0.15, 0.26), tex)); break;
-      default: all.push_back(make_mug("mug_" + id, in(0.038, 0.05), in(0.08, 0.11), tex)); break;
+      case 0:
+        all.push_back(make_box("box_" + id, in(0.06, 0.20), in(0.04, 0.10), in(0.05, 0.25), tex));
+        break;
+      case 1:
+        all.push_back(make_can("can_" + id, in(0.03, 0.05), in(0.06, 0.16), tex));
+        break;
+      case 2:
+        all.push_back(make_bottle("bottle_" + id, in(0.025, 0.04), in(0.15, 0.26), tex));
+        break;
+      default:
+        all.push_back(make_mug("mug_" + id, in(0.038, 0.05), in(0.08, 0.11), tex));
+        break;
     }
   }
   all.resize(n);
