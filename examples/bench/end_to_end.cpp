@@ -37,28 +37,23 @@ double median(std::vector<double> v) {
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
-/// Peak resident memory since the last reset_peak() [MB] (Linux: VmHWM; 0 elsewhere).
-double peak_mb() {
+/// A memory figure of /proc/self/status [MB]: "VmRSS" (resident now) or "VmHWM" (peak since the last
+/// reset_peak()); 0 where there is none (not Linux).
+double status_mb(const std::string& field) {
   std::ifstream in("/proc/self/status");
   std::string line;
   while (std::getline(in, line))
-    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) / 1024.0;
   return 0;
 }
-double current_mb() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
-  return 0;
-}
+double current_mb() { return status_mb("VmRSS"); }
+double peak_mb() { return status_mb("VmHWM"); }
 void reset_peak() { std::ofstream("/proc/self/clear_refs") << "5"; }
 
 /// Per-stage times of one pipeline, one vector of runs per stage and scene.
 struct StageTimes {
   std::vector<std::string> names;
-  std::vector<std::vector<double>> runs;  ///< [stage] -> this scene's runs
-  std::vector<double> scene_medians_total;
+  std::vector<std::vector<double>> runs;                     ///< [stage] -> this scene's runs
   std::map<std::string, std::vector<double>> scene_medians;  ///< stage -> one median per scene
   void start(const std::vector<std::string>& stage_names) {
     names = stage_names;
@@ -84,10 +79,12 @@ struct StageTimes {
   }
 };
 
-c2f::eval::DetScene as_det(const std::string& scene, const std::vector<std::pair<std::string, Eigen::Matrix4f>>& d) {
+/// Detections (anything with `name` and `T_scene_model`) as c2f evaluate reads them.
+template <class Detections>
+c2f::eval::DetScene as_det(const std::string& scene, const Detections& detections) {
   c2f::eval::DetScene s;
   s.scene = scene;
-  for (const auto& [name, T] : d) s.detections.push_back({name, T.cast<double>(), 1.0});
+  for (const auto& d : detections) s.detections.push_back({d.name, d.T_scene_model.template cast<double>(), 1.0});
   return s;
 }
 
@@ -211,9 +208,7 @@ int main(int argc, char** argv) {
         c2f_t.add({t.normals, t.keypoints, t.shot, t.segmentation, t.recognition, t.total - t.load});
       }
       c2f_t.finish_scene();
-      std::vector<std::pair<std::string, Eigen::Matrix4f>> d;
-      for (const auto& det : last.detections) d.push_back({det.name, det.T_scene_model});
-      c2f_det.push_back(as_det(truth[s].scene, d));
+      c2f_det.push_back(as_det(truth[s].scene, last.detections));
       std::fprintf(stderr, "  c2f  scene %zu/%zu %s: %.0f ms, %zu detections\n", s + 1, scene_files.size(),
                    truth[s].scene.c_str(), c2f_t.scene_medians["total"].back(), last.detections.size());
     }
@@ -245,12 +240,8 @@ int main(int argc, char** argv) {
         pcl_t.add({t.normals, t.keypoints, t.shot, t.matching, t.grouping, t.icp, t.verification, t.total});
       }
       pcl_t.finish_scene();
-      std::vector<std::pair<std::string, Eigen::Matrix4f>> d;
-      for (const auto& det : last.detections) d.push_back({det.name, det.T_scene_model});
-      pcl_det.push_back(as_det(truth[s].scene, d));
-      d.clear();
-      for (const auto& det : last.before_verification) d.push_back({det.name, det.T_scene_model});
-      pcl_hyp.push_back(as_det(truth[s].scene, d));
+      pcl_det.push_back(as_det(truth[s].scene, last.detections));
+      pcl_hyp.push_back(as_det(truth[s].scene, last.before_verification));
       std::fprintf(stderr, "  PCL  scene %zu/%zu %s: %.0f ms, %zu keypoints, %zu hypotheses, %zu detections\n", s + 1,
                    scene_files.size(), truth[s].scene.c_str(), pcl_t.scene_medians["total"].back(),
                    last.scene_keypoints, last.hypotheses, last.detections.size());
@@ -270,10 +261,10 @@ int main(int argc, char** argv) {
     std::printf("pcl accuracy: %s\n", acc(ep).c_str());
     std::printf("pcl accuracy before verification (every ICP'd instance): %s\n",
                 acc(c2f::eval::evaluate(truth, pcl_hyp)).c_str());
+    const std::size_t dim = std::size_t(trained.objects.front().surfaces.front().descriptors.cols());
     std::printf(
         "memory: c2f database %.0f MB (%zu descriptors x %zu floats = %.0f MB of rows), c2f per-scene peak %.0f MB\n",
-        db_mb, rows, std::size_t(trained.objects.front().surfaces.front().descriptors.cols()),
-        double(rows) * double(trained.objects.front().surfaces.front().descriptors.cols()) * 4 / 1e6, scene_peak_mb);
+        db_mb, rows, dim, double(rows) * double(dim) * 4 / 1e6, scene_peak_mb);
     const double cm = c2f_t.mean_of("total"), pm = pcl_t.mean_of("total");
     char line[512];
     std::snprintf(line, sizeof line,

@@ -67,37 +67,13 @@ Features tutorial_features(const Cloud& input, float keypoint_radius, const Base
   return f;
 }
 
-/// Pinhole intrinsics of an organized cloud, by least squares over its finite points (u = fx x / z + cx).
-struct Pinhole {
-  double fx = 525, cx = 319.5, fy = 525, cy = 239.5;
-};
-Pinhole fit_pinhole(const Cloud& c) {
-  double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};
-  for (unsigned v = 0; v < c.height; v += 4)
-    for (unsigned u = 0; u < c.width; u += 4) {
-      const PointT& p = c(u, v);
-      if (!std::isfinite(p.z) || p.z <= 0) continue;
-      const double a = p.x / p.z, b = p.y / p.z;
-      su[0] += a * a, su[1] += a, su[2] += 1, su[3] += a * u, su[4] += u;
-      sv[0] += b * b, sv[1] += b, sv[2] += 1, sv[3] += b * v, sv[4] += v;
-    }
-  Pinhole k;
-  auto fit = [](const double* s, double& f, double& c0) {
-    const double det = s[0] * s[2] - s[1] * s[1];
-    if (det != 0) f = (s[3] * s[2] - s[1] * s[4]) / det, c0 = (s[0] * s[4] - s[1] * s[3]) / det;
-  };
-  fit(su, k.fx, k.cx);
-  fit(sv, k.fy, k.cy);
-  return k;
-}
-
 /// The visible part of a posed model, as GlobalHypothesesVerification's occlusion reasoning means it
 /// (addModels(models, true)): its self-occlusion on a 75 x 75 z-buffer (5 mm), then the scene's
-/// occlusion on the organized scene (`threshold`). PCL 1.13's ZBuffering initialises only a quarter
+/// occlusion on the scene's depth image (`threshold`). PCL 1.13's ZBuffering initialises only a quarter
 /// of its depth map (fill_n over cx * cy, the image centre, instead of the size; valgrind: reads of
 /// uninitialised memory), so its result depends on the heap's history: a process's first verify()
 /// works, the second throws std::length_error here. This is the same reasoning, initialised.
-Cloud::ConstPtr visible_part(const Cloud& model, const Cloud& organized_scene, const Pinhole& k, float threshold) {
+Cloud::ConstPtr visible_part(const Cloud& model, const DepthImage& scene, float threshold) {
   Cloud::Ptr out(new Cloud);
   const int res = 75;
   const float c = float(res) / 2.f - 0.5f;
@@ -114,9 +90,9 @@ Cloud::ConstPtr visible_part(const Cloud& model, const Cloud& organized_scene, c
     if (cell(p, u, v)) depth[std::size_t(u * res + v)] = std::min(depth[std::size_t(u * res + v)], p.z);
   for (const PointT& p : model) {
     if (!cell(p, u, v) || p.z - 0.005f > depth[std::size_t(u * res + v)]) continue;  // behind the model itself
-    const long su = std::lround(k.fx * p.x / p.z + k.cx), sv = std::lround(k.fy * p.y / p.z + k.cy);
-    if (su < 0 || sv < 0 || su >= long(organized_scene.width) || sv >= long(organized_scene.height)) continue;
-    const float z = organized_scene(unsigned(su), unsigned(sv)).z;
+    const long su = std::lround(scene.fx * p.x / p.z + scene.cx), sv = std::lround(scene.fy * p.y / p.z + scene.cy);
+    if (su < 0 || sv < 0 || su >= scene.width || sv >= scene.height) continue;
+    const float z = scene.at(int(su), int(sv));
     if (!std::isfinite(z) || p.z - threshold > z) continue;  // behind the scene's surface
     out->push_back(p);
   }
@@ -251,17 +227,8 @@ BaselineResult PclBaseline::recognize(const workflow::Scene& sc) const {
   if (!registered.empty()) {
     const auto t0 = Clock::now();
     pcl::GlobalHypothesesVerification<PointT, PointT> hv;
-    hv.setSceneCloud(scene.cloud);
-    const Cloud& organized = *sc.cloud().points;
-    std::vector<Cloud::ConstPtr> visible;
-    if (organized.isOrganized() && organized.height > 1) {
-      const Pinhole k = fit_pinhole(organized);
-      for (const auto& m : registered) visible.push_back(visible_part(*m, organized, k, p.hv_occlusion));
-      hv.addModels(visible, false);      // the visible parts, reasoned here (see visible_part) ...
-      hv.addCompleteModels(registered);  // ... and the complete models, as addModels(registered, true) sets them
-    } else {
-      hv.addModels(registered, true);  // unorganized scene: PCL's own reasoning
-    }
+    // parameters first: setSceneCloud() downsamples at the resolution, addModels() reasons at the
+    // occlusion threshold, each with the value set at the time
     hv.setResolution(p.hv_resolution);
     hv.setResolutionOccupancyGrid(p.hv_occupancy_grid);
     hv.setInlierThreshold(p.hv_inlier);
@@ -271,6 +238,16 @@ BaselineResult PclBaseline::recognize(const workflow::Scene& sc) const {
     hv.setClutterRegularizer(p.hv_clutter_regularizer);
     hv.setDetectClutter(p.hv_detect_clutter);
     hv.setRadiusNormals(p.hv_normals_radius);
+    hv.setSceneCloud(scene.cloud);
+    const DepthImage depth = workflow::depth_image(sc);
+    if (!depth.empty()) {
+      std::vector<Cloud::ConstPtr> visible;
+      for (const auto& m : registered) visible.push_back(visible_part(*m, depth, p.hv_occlusion));
+      hv.addModels(visible, false);      // the visible parts, reasoned here (see visible_part) ...
+      hv.addCompleteModels(registered);  // ... and the complete models, as addModels(registered, true) sets them
+    } else {
+      hv.addModels(registered, true);  // unorganized scene: PCL's own reasoning
+    }
     hv.verify();
     std::vector<bool> mask;
     hv.getMask(mask);

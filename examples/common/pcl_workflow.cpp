@@ -364,6 +364,18 @@ SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams&
   }
 }
 
+DepthImage depth_image(const Scene& sc) {
+  const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
+  if (scene.height <= 1) return {};
+  Eigen::Matrix3Xf xyz(3, Eigen::Index(scene.size()));
+  for (std::size_t i = 0; i < scene.size(); ++i) xyz.col(Eigen::Index(i)) = scene[i].getVector3fMap();
+  try {
+    return DepthImage::from_organized(xyz, int(scene.width), int(scene.height));
+  } catch (const c2f::invalid_argument&) {
+    return {};  // too few points to fix the intrinsics, or not a camera frame
+  }
+}
+
 SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
   SceneResult r;
   const auto t_all = Clock::now();
@@ -418,17 +430,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
     }
     r.timings.sift = ms_since(t_sift);
   }
-  // organized scenes: the depth image for the free-space check
-  DepthImage depth;
-  if (scene.height > 1) {
-    Eigen::Matrix3Xf xyz(3, Eigen::Index(scene.size()));
-    for (std::size_t i = 0; i < scene.size(); ++i) xyz.col(Eigen::Index(i)) = scene[i].getVector3fMap();
-    try {
-      depth = DepthImage::from_organized(xyz, int(scene.width), int(scene.height));
-    } catch (const c2f::invalid_argument&) {
-      depth = DepthImage{};  // too few points to fix the intrinsics: no free-space check
-    }
-  }
+  const DepthImage depth = depth_image(sc);  // organized scenes: for the free-space check
   r.detections = rec_->recognize(segments, {}, &depth);
   r.timings.recognition = ms_since(t0);
   // stage times of the segments that gave detections, each segment once
@@ -448,24 +450,11 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
 void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result, const std::string& png) const {
   const pcl::PointCloud<PointT>::Ptr& scene = sc.cloud().points;
   detail::require(scene->isOrganized() && scene->height > 1, "--image needs an organized scene (width x height)");
-  // the camera's intrinsics from the organized cloud: u = fx x / z + cx (least squares per axis)
-  double su[5] = {0, 0, 0, 0, 0}, sv[5] = {0, 0, 0, 0, 0};
-  for (unsigned v = 0; v < scene->height; v += 4)
-    for (unsigned u = 0; u < scene->width; u += 4) {
-      const auto& p = (*scene)(u, v);
-      if (!std::isfinite(p.z) || p.z <= 0) continue;
-      const double a = p.x / p.z, b = p.y / p.z;
-      su[0] += a * a, su[1] += a, su[2] += 1, su[3] += a * u, su[4] += u;
-      sv[0] += b * b, sv[1] += b, sv[2] += 1, sv[3] += b * v, sv[4] += v;
-    }
-  auto fit = [](const double* s, double& f, double& c) {
-    const double det = s[0] * s[2] - s[1] * s[1];
-    f = det != 0 ? (s[3] * s[2] - s[1] * s[4]) / det : 525.0;
-    c = det != 0 ? (s[0] * s[4] - s[1] * s[3]) / det : 0.0;
-  };
-  double fx, cx, fy, cy;
-  fit(su, fx, cx);
-  fit(sv, fy, cy);
+  const DepthImage camera = depth_image(sc);
+  detail::require(!camera.empty(),
+                  "--image: the scene's points fix no pinhole camera (too few, or not in a camera "
+                  "frame)");
+  const double fx = camera.fx, cx = camera.cx, fy = camera.fy, cy = camera.cy;
   std::vector<unsigned char> rgb(std::size_t(scene->width) * scene->height * 3);
   for (unsigned v = 0; v < scene->height; ++v)
     for (unsigned u = 0; u < scene->width; ++u) {

@@ -87,6 +87,10 @@ class Scene {
   double load_ms_ = 0;
 };
 
+/// The depth image of an organized scene with its fitted pinhole intrinsics (DepthImage::from_organized);
+/// empty for an unorganized scene or one whose points fix no pinhole (too few, or not in a camera frame).
+DepthImage depth_image(const Scene& scene);
+
 /// Per-stage timings of SceneRecognizer::recognize [ms].
 struct SceneTimings {
   double load = 0, normals = 0, keypoints = 0, shot = 0, sift = 0, segmentation = 0, coarse = 0, fine = 0,

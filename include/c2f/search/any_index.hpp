@@ -4,7 +4,6 @@
 /// user pick brute force or a graph index, a database whose index type is read from a file). The
 /// cost is one virtual call per query or per batch; the held index is shared, not copied, by copies.
 
-#include <algorithm>
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -67,11 +66,7 @@ class AnyIndex {
     }
     void batch(DescriptorView queries, std::size_t k, std::size_t* idx, float* sq, std::size_t* found,
                std::size_t threads) const override {
-      // the held type's batch search (or c2f's parallel loop), written into the caller's arrays
-      const KnnResults r = traits::knn_search_batch(index, queries, k, threads);
-      std::copy(r.indices.begin(), r.indices.end(), idx);
-      std::copy(r.sq_dists.begin(), r.sq_dists.end(), sq);
-      std::copy(r.found.begin(), r.found.end(), found);
+      traits::knn_search_batch_into(index, queries, k, idx, sq, found, threads);  // its own, or c2f's loop
     }
     I index;
   };

@@ -126,6 +126,27 @@ std::size_t knn_search(const Index& index, const float* query, std::size_t k, st
   return index_traits<Index>::knn_search(index, query, k, out_indices, out_sq_dists);
 }
 
+/// The batch search into the caller's arrays (queries x k, padded by the caller; `found` one per query),
+/// with the index's own batch search when it has one and a parallel loop over single searches
+/// otherwise. Arguments are not checked: knn_search_batch() checks them.
+template <class Index>
+void knn_search_batch_into(const Index& index, DescriptorView queries, std::size_t k, std::size_t* out_indices,
+                           float* out_sq_dists, std::size_t* out_found, std::size_t num_threads) {
+  if constexpr (traits_have_batch<Index>::value) {
+    index_traits<Index>::knn_search_batch(index, queries, k, out_indices, out_sq_dists, out_found, num_threads);
+  } else if constexpr (detail::has_member_batch<Index>::value) {
+    index.knn_search_batch(queries, k, out_indices, out_sq_dists, out_found, num_threads);
+  } else {
+    const std::size_t n = static_cast<std::size_t>(queries.rows()), block = 16;
+    ::c2f::detail::parallel_for((n + block - 1) / block, num_threads, [&](std::size_t t) {
+      const std::size_t end = std::min(n, (t + 1) * block);
+      for (std::size_t q = t * block; q < end; ++q)
+        out_found[q] = index_traits<Index>::knn_search(index, queries.row(Eigen::Index(q)).data(), k,
+                                                       out_indices + q * k, out_sq_dists + q * k);
+    });
+  }
+}
+
 /// The k nearest rows to every row of `queries`, using the index's batch search when it has one
 /// and a parallel loop over single searches otherwise.
 /// @throws c2f::invalid_argument when k == 0 or the query dimension differs from the index's.
@@ -144,21 +165,7 @@ template <class Index>
   r.sq_dists.assign(r.num_queries * k, std::numeric_limits<float>::infinity());
   r.found.assign(r.num_queries, 0);
   if (r.num_queries == 0) return r;
-  if constexpr (traits_have_batch<Index>::value) {
-    index_traits<Index>::knn_search_batch(index, queries, k, r.indices.data(), r.sq_dists.data(), r.found.data(),
-                                          num_threads);
-  } else if constexpr (detail::has_member_batch<Index>::value) {
-    index.knn_search_batch(queries, k, r.indices.data(), r.sq_dists.data(), r.found.data(), num_threads);
-  } else {
-    const std::size_t block = 16;
-    const std::size_t tasks = (r.num_queries + block - 1) / block;
-    ::c2f::detail::parallel_for(tasks, num_threads, [&](std::size_t t) {
-      const std::size_t end = std::min(r.num_queries, (t + 1) * block);
-      for (std::size_t q = t * block; q < end; ++q)
-        r.found[q] = index_traits<Index>::knn_search(index, queries.row(Eigen::Index(q)).data(), k,
-                                                     r.indices.data() + q * k, r.sq_dists.data() + q * k);
-    });
-  }
+  knn_search_batch_into(index, queries, k, r.indices.data(), r.sq_dists.data(), r.found.data(), num_threads);
   return r;
 }
 
