@@ -4,6 +4,7 @@
 #include <pcl/features/integral_image_normal.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
 #include <catch2/catch.hpp>
 
 #include <unistd.h>
@@ -15,6 +16,7 @@
 #include "c2f/c2f.hpp"
 #include "c2f/pcl/cloud.hpp"
 #include "c2f/pcl/features.hpp"
+#include "c2f/pcl/grid_search.hpp"
 #include "c2f/pcl/io.hpp"
 #include "common/evaluate.hpp"
 #include "common/pcl_workflow.hpp"
@@ -267,6 +269,70 @@ TEST_CASE("the SHOT search surface keeps every point within the radius of a keyp
   // (expected 62 points per centre); twice that bounds it
   CHECK(float(near.size()) < 2.0f * float(centres.size()) * 27.0f * 4000.0f * r * r * r / (0.6f * 0.6f * 0.6f));
   CHECK(pcl_adapter::pcl_detail::points_near(pts, {}, r).empty());
+}
+
+TEST_CASE("the grid radius search returns what PCL's KD tree returns, in the same order", "[pcl][features]") {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-0.2f, 0.2f);
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (int i = 0; i < 6000; ++i) {  // a wavy sheet, as a depth image sees a surface, with a few NaN points
+    const float x = u(rng), y = u(rng);
+    cloud->push_back({x, y, 1.0f + 0.05f * std::sin(20.0f * x) + 0.002f * u(rng)});
+    if (i % 500 == 0) cloud->push_back({NAN, NAN, NAN});
+  }
+  for (int i = 0; i < 30; ++i) cloud->push_back((*cloud)[std::size_t(i)]);  // duplicates: ties in distance
+  pcl::PointCloud<pcl::PointXYZ> queries;
+  for (int i = 0; i < 200; ++i) queries.push_back((*cloud)[std::size_t(i * 29)]);
+  queries.push_back({0.5f, 0.5f, 0.5f});  // far from every point: no neighbour
+  const float r = 0.03f;
+  pcl::search::KdTree<pcl::PointXYZ> kd;
+  kd.setInputCloud(cloud);
+  pcl_adapter::GridRadiusSearch<pcl::PointXYZ> grid(r);
+  grid.setInputCloud(cloud);
+  grid.cache(queries, r, 2);
+  CHECK(grid.size() == cloud->size() - 13);  // the NaN points are not in the grid
+  std::size_t compared = 0;
+  for (std::size_t q = 0; q < queries.size(); ++q) {
+    if (!std::isfinite(queries[q].x)) continue;
+    for (const double radius : {double(r), 0.5 * r, 2.5 * r}) {  // the grid's radius (cached), and others
+      pcl::Indices ki, gi;
+      std::vector<float> kd2, gd2;
+      const int nk = kd.radiusSearch(queries[q], radius, ki, kd2);
+      const int ng = grid.radiusSearch(queries, pcl::index_t(q), radius, gi, gd2);
+      REQUIRE(ng == nk);
+      CHECK(gi == ki);
+      CHECK(gd2 == kd2);
+      compared += std::size_t(nk);
+    }
+  }
+  CHECK(compared > 20000);
+  pcl::Indices ki, gi;
+  std::vector<float> kd2, gd2;
+  CHECK(grid.radiusSearch(queries, pcl::index_t(queries.size() - 1), r, gi, gd2) == 0);
+  CHECK(grid.radiusSearch(queries[3], r, gi, gd2, 5) == 5);  // max_nn: the nearest five
+  kd.radiusSearch(queries[3], r, ki, kd2, 5);
+  CHECK(gi == ki);
+  CHECK(grid.nearestKSearch(queries[7], 9, gi, gd2) == 9);
+  kd.nearestKSearch(queries[7], 9, ki, kd2);
+  CHECK(gd2 == kd2);
+  CHECK_THROWS_AS(pcl_adapter::GridRadiusSearch<pcl::PointXYZ>(0.0f), c2f::invalid_argument);
+}
+
+TEST_CASE("SHOT on the milk scene is the same with the grid search as with PCL's KD tree", "[pcl][features]") {
+  REQUIRE_DATA(data);
+  const auto scene = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(data + "/milk/milk_scene.pcd");
+  pcl_adapter::FeatureParams p;
+  p.keypoint_radius = 0.02f;
+  std::vector<std::uint32_t> mask(scene->size(), 0);  // the left half of the image
+  for (std::size_t i = 0; i < mask.size(); ++i) mask[i] = (i % scene->width) < scene->width / 2;
+  const pcl_adapter::CloudFeatures grid = pcl_adapter::extract_features(*scene, p, &mask);
+  p.grid_search = false;
+  const pcl_adapter::CloudFeatures kd = pcl_adapter::extract_features(*scene, p, &mask);
+  REQUIRE(grid.keypoints == kd.keypoints);
+  REQUIRE(grid.descriptors.rows() == kd.descriptors.rows());
+  CHECK(grid.descriptors.rows() > 500);
+  const float worst = (grid.descriptors - kd.descriptors).cwiseAbs().maxCoeff();
+  CHECK(worst < 1e-5f);
 }
 
 TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl][segmentation]") {

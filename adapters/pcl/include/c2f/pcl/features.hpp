@@ -7,7 +7,8 @@
 ///              neighbourhood otherwise (NormalEstimationOMP); oriented towards the sensor origin
 ///   keypoints: uniform sampling, radius in metres or in multiples of the measured cloud resolution
 ///   SHOT:      pcl::SHOTEstimationOMP (352-D) or SHOTColorEstimationOMP (1344-D), computed on the whole
-///              surface; descriptors with NaN (an invalid local reference frame) are dropped and counted
+///              surface, each keypoint's neighbourhood searched once on a voxel grid (GridRadiusSearch);
+///              descriptors with NaN (an invalid local reference frame) are dropped and counted
 
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/features/shot_lrf_omp.h>
@@ -31,6 +32,7 @@
 #include "c2f/core/sampling.hpp"
 #include "c2f/core/types.hpp"
 #include "c2f/pcl/cloud.hpp"
+#include "c2f/pcl/grid_search.hpp"
 #include "c2f/search/index_traits.hpp"
 #include "c2f/search/indexed_cloud.hpp"
 
@@ -159,6 +161,10 @@ struct FeatureParams {
   /// rendered boxes and cans: without it a scene keypoint's SHOT is farther from the model's SHOT at the
   /// same place than from a random one (mean squared distance 1.2).
   bool orient_lrf_by_normal = true;
+  /// Search each keypoint's SHOT neighbourhood once on a voxel grid (GridRadiusSearch) and give the same
+  /// neighbours to the local frame and to the histogram; false: PCL's KD tree, which the two estimators
+  /// query three times per keypoint. The neighbours and their order are the same either way.
+  bool grid_search = true;
   float dense_radius = 0.003f;  ///< the dense surface kept for ICP and verification is sampled at this edge [m]
   int num_threads = 0;          ///< OpenMP threads of PCL's estimators (0 = all cores)
 };
@@ -337,7 +343,15 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   typename Cloud::Ptr keys(new Cloud);
   keys->reserve(candidates.size());
   for (std::size_t k : candidates) keys->push_back(cloud[out.surface_index[k]]);
-  auto tree = std::make_shared<::pcl::search::KdTree<PointT>>();
+  typename ::pcl::search::Search<PointT>::Ptr tree;
+  if (params.grid_search) {
+    auto grid = std::make_shared<GridRadiusSearch<PointT>>(sr);
+    grid->setInputCloud(surface);
+    grid->cache(*keys, sr, std::size_t(std::max(0, params.num_threads)));
+    tree = grid;
+  } else {
+    tree = std::make_shared<::pcl::search::KdTree<PointT>>();
+  }
   ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames;
   if (params.orient_lrf_by_normal) {
     frames.reset(new ::pcl::PointCloud<::pcl::ReferenceFrame>);

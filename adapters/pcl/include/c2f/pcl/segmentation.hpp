@@ -47,6 +47,7 @@ struct SegmentationParams {
   std::uint32_t k_factor = 0;                 ///< LCCP k-convexity (0 = plain convexity)
   std::uint32_t min_segment_supervoxels = 3;  ///< LCCP: smaller segments merge into their largest neighbour
   std::size_t min_segment_points = 150;       ///< segments with fewer points go to the background
+  int num_threads = 0;  ///< OpenMP threads of the plane RANSAC (0 = all cores; 1 when something runs beside it)
 };
 
 /// Result of segment_scene().
@@ -83,6 +84,7 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   sac.setMethodType(::pcl::SAC_RANSAC);
   sac.setDistanceThreshold(params.plane_distance);
   sac.setMaxIterations(params.plane_iterations);
+  sac.setNumberOfThreads(params.num_threads > 0 ? params.num_threads : -1);
   sac.setInputCloud(pts);
   ::pcl::PointIndices inliers;
   ::pcl::ModelCoefficients coef;
