@@ -139,6 +139,42 @@ TEST_CASE("KD tree over 3-D points from an Eigen::Matrix3Xf", "[search]") {
   CHECK(sq == Approx(1e-8f).margin(1e-9));
 }
 
+TEST_CASE("nearest_within: the KD tree's bounded search finds what the unbounded one finds, within the bound",
+          "[search]") {
+  Eigen::Matrix3Xf pts = Eigen::Matrix3Xf::Random(3, 3000);
+  pts.rightCols(500) = pts.leftCols(500);  // duplicates: ties in distance
+  const c2f::KdTreeIndex tree(c2f::make_view(pts));
+  const c2f::BruteForceIndex scan(c2f::make_view(pts));
+  const Eigen::Matrix3Xf queries = 1.3f * Eigen::Matrix3Xf::Random(3, 2000);  // some outside the cloud
+  std::size_t found = 0, missed = 0;
+  for (const float bound : {1e-4f, 4e-3f, 0.05f}) {
+    for (Eigen::Index q = 0; q < queries.cols(); ++q) {
+      std::size_t i_all = 0, i_kd = 7, i_scan = 7;
+      float d_all = 0, d_kd = -1, d_scan = -1;
+      REQUIRE(tree.knn_search(queries.col(q).data(), 1, &i_all, &d_all) == 1);
+      const std::size_t n_kd = c2f::traits::nearest_within(tree, queries.col(q).data(), bound, &i_kd, &d_kd);
+      const std::size_t n_scan = c2f::traits::nearest_within(scan, queries.col(q).data(), bound, &i_scan, &d_scan);
+      CHECK(n_scan == n_kd);  // the generic path (nearest row, kept when within) agrees
+      if (d_all < bound) {
+        REQUIRE(n_kd == 1);
+        CHECK(i_kd == i_all);
+        CHECK(d_kd == d_all);
+        CHECK(d_scan == Approx(d_kd).margin(1e-6));
+        ++found;
+      } else {
+        CHECK(n_kd == 0);
+        CHECK(i_kd == 7);  // nothing written
+        ++missed;
+      }
+    }
+  }
+  CHECK(found > 500);
+  CHECK(missed > 500);
+  std::size_t idx = 0;
+  float sq = 0;
+  CHECK(tree.nearest_within(pts.col(0).data(), 0.0f, &idx, &sq) == 0);  // an empty bound finds nothing
+}
+
 TEST_CASE("an empty index finds nothing", "[search]") {
   const c2f::DescriptorMatrix empty(0, 8);
   const c2f::BruteForceIndex bf(c2f::make_view(empty));

@@ -116,7 +116,8 @@ template <class Index>
       for (std::size_t i = b * block; i < std::min(n, (b + 1) * block); ++i) {
         std::size_t idx = invalid_index;
         float sq = std::numeric_limits<float>::infinity();
-        if (traits::knn_search(target.index(), moved.col(Eigen::Index(i)).data(), 1, &idx, &sq) == 0) {
+        // only pairs within max_correspondence_distance are used: the bounded search skips the rest early
+        if (traits::nearest_within(target.index(), moved.col(Eigen::Index(i)).data(), max_sq, &idx, &sq) == 0) {
           idx = invalid_index;
           sq = std::numeric_limits<float>::infinity();
         }

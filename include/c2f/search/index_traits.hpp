@@ -61,6 +61,14 @@ struct has_member_batch<I, std::void_t<decltype(std::declval<const I&>().knn_sea
                                std::declval<DescriptorView>(), std::size_t{}, std::declval<std::size_t*>(),
                                std::declval<float*>(), std::declval<std::size_t*>(), std::size_t{}))>>
     : std::true_type {};
+
+template <class I, class = void>
+struct has_member_nearest_within : std::false_type {};
+template <class I>
+struct has_member_nearest_within<
+    I, std::void_t<decltype(std::declval<const I&>().nearest_within(
+           std::declval<const float*>(), float{}, std::declval<std::size_t*>(), std::declval<float*>()))>>
+    : std::true_type {};
 }  // namespace detail
 
 /// Primary template: forwards to members when the type has them; specialise it otherwise.
@@ -124,6 +132,28 @@ std::size_t knn_search(const Index& index, const float* query, std::size_t k, st
                        float* out_sq_dists) {
   C2F_STATIC_ASSERT_INDEX(Index);
   return index_traits<Index>::knn_search(index, query, k, out_indices, out_sq_dists);
+}
+
+/// The nearest row to `query` when its squared distance is below `max_sq` (ICP's pairs, the verifier's
+/// inliers). An index with a member nearest_within(query, max_sq, out_index, out_sq_dist) -> std::size_t
+/// (KdTreeIndex) prunes with the bound, so that a query with nothing near returns early; any other
+/// index gives its nearest row, kept only when it is within the bound. The row found is the same
+/// either way.
+/// @return 1 when a row within the bound was written to out_index / out_sq_dist, 0 otherwise
+template <class Index>
+std::size_t nearest_within(const Index& index, const float* query, float max_sq, std::size_t* out_index,
+                           float* out_sq_dist) {
+  C2F_STATIC_ASSERT_INDEX(Index);
+  if constexpr (detail::has_member_nearest_within<Index>::value) {
+    return index.nearest_within(query, max_sq, out_index, out_sq_dist);
+  } else {
+    std::size_t idx = 0;
+    float sq = 0.0f;
+    if (index_traits<Index>::knn_search(index, query, 1, &idx, &sq) == 0 || !(sq < max_sq)) return 0;
+    *out_index = idx;
+    *out_sq_dist = sq;
+    return 1;
+  }
 }
 
 /// The batch search into the caller's arrays (queries x k, padded by the caller; `found` one per query),

@@ -45,6 +45,24 @@ class KdTreeIndex {
     return impl_->tree->knnSearch(query, k, out_indices, out_sq_dists);
   }
 
+  /// The nearest row if its squared distance is below max_sq: the search starts with that bound, so
+  /// branches farther away are never visited (a query with nothing near costs a few nodes). The row is
+  /// the one knn_search(query, 1, ...) finds whenever that one is within the bound. Thread-safe.
+  /// @return 1 when found (written to out_index / out_sq_dist), 0 otherwise
+  std::size_t nearest_within(const float* query, float max_sq, std::size_t* out_index, float* out_sq_dist) const {
+    if (!impl_ || !impl_->tree || !(max_sq > 0.0f)) return 0;
+    std::size_t idx = 0;
+    float sq = 0.0f;
+    nanoflann::KNNResultSet<float, std::size_t> result(1);
+    result.init(&idx, &sq);
+    sq = max_sq;  // the result set's worst distance: the search prunes with it, and adds only closer rows
+    impl_->tree->findNeighbors(result, query, nanoflann::SearchParams());
+    if (result.size() == 0) return 0;
+    *out_index = idx;
+    *out_sq_dist = sq;
+    return 1;
+  }
+
  private:
   struct Adaptor {
     const float* data;

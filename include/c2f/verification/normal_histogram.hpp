@@ -160,8 +160,10 @@ template <class ModelIndex, class SegmentIndex>
   const float support_sq = params.support_distance * params.support_distance;
   std::vector<char> supported(std::size_t(VP.cols()), params.support_distance > 0.0f ? 0 : 1);
   std::size_t num_supported = params.support_distance > 0.0f ? 0 : std::size_t(VP.cols());
+  // both counts need a neighbour within the larger distance only: the bounded search skips the rest early
+  const float bound_sq = std::max(max_sq, params.support_distance > 0.0f ? support_sq : 0.0f);
   for (Eigen::Index k = 0; k < VP.cols(); ++k) {
-    if (traits::knn_search(segment.index(), VP.col(k).data(), 1, &idx, &sq) == 0) continue;
+    if (traits::nearest_within(segment.index(), VP.col(k).data(), bound_sq, &idx, &sq) == 0) continue;
     if (sq < max_sq) ++explained;
     if (params.support_distance > 0.0f && sq < support_sq) {
       supported[std::size_t(k)] = 1;
@@ -190,7 +192,7 @@ template <class ModelIndex, class SegmentIndex>
   const Eigen::Matrix3Xf S = transform_points(T_model_scene, segment.points());
   explained = 0;
   for (Eigen::Index k = 0; k < S.cols(); ++k)
-    if (traits::knn_search(model.index(), S.col(k).data(), 1, &idx, &sq) > 0 && sq < max_sq) ++explained;
+    if (traits::nearest_within(model.index(), S.col(k).data(), max_sq, &idx, &sq) > 0) ++explained;
   r.scene_inlier_ratio = double(explained) / double(S.cols());
   r.score = r.histogram_intersection * r.scene_inlier_ratio;
   return r;
