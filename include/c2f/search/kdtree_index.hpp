@@ -46,8 +46,9 @@ class KdTreeIndex {
   }
 
   /// The nearest row if its squared distance is below max_sq: the search starts with that bound, so
-  /// branches farther away are never visited (a query with nothing near costs a few nodes). The row is
-  /// the one knn_search(query, 1, ...) finds whenever that one is within the bound. Thread-safe.
+  /// branches farther away are never visited (a query with nothing near costs one descent and little
+  /// backtracking). The row is the one knn_search(query, 1, ...) finds whenever that one is within the
+  /// bound (up to float rounding right at the bound). Thread-safe.
   /// @return 1 when found (written to out_index / out_sq_dist), 0 otherwise
   std::size_t nearest_within(const float* query, float max_sq, std::size_t* out_index, float* out_sq_dist) const {
     if (!impl_ || !impl_->tree || !(max_sq > 0.0f)) return 0;

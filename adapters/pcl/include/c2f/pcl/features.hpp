@@ -162,8 +162,9 @@ struct FeatureParams {
   /// same place than from a random one (mean squared distance 1.2).
   bool orient_lrf_by_normal = true;
   /// Search each keypoint's SHOT neighbourhood once on a voxel grid (GridRadiusSearch) and give the same
-  /// neighbours to the local frame and to the histogram; false: PCL's KD tree, which the two estimators
-  /// query three times per keypoint. The neighbours and their order are the same either way.
+  /// neighbours to the local frame (with orient_lrf_by_normal) and to the histogram; false: PCL's KD tree,
+  /// which the two estimators query three times per keypoint. The neighbours and their order are the same
+  /// either way.
   bool grid_search = true;
   float dense_radius = 0.003f;  ///< the dense surface kept for ICP and verification is sampled at this edge [m]
   int num_threads = 0;          ///< OpenMP threads of PCL's estimators (0 = all cores)

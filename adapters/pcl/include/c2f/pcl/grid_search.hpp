@@ -40,6 +40,7 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
   using PointCloud = typename Base::PointCloud;
   using PointCloudConstPtr = typename Base::PointCloudConstPtr;
   using IndicesConstPtr = typename Base::IndicesConstPtr;
+  using Base::nearestKSearch;
   using Base::radiusSearch;
 
   /// @param cell the grid's cell edge [m]: the radius the estimators will ask for
@@ -49,8 +50,11 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
                            cell);
   }
 
-  /// Sets the searched points; a second call with the same cloud and indices keeps the grid (and the cache).
+  /// Sets the searched points; a second call with the same cloud and indices keeps the grid (and the cache):
+  /// PCL's estimators call it on every compute(). Unlike pcl::search::KdTree, points changed in place since
+  /// are not seen: make a new GridRadiusSearch for a new cloud.
   void setInputCloud(const PointCloudConstPtr& cloud, const IndicesConstPtr& indices = IndicesConstPtr()) override {
+    ::c2f::detail::require(cloud != nullptr, "GridRadiusSearch::setInputCloud: no cloud");
     if (cloud == this->input_ && indices == this->indices_ && !cloud_pts_.empty()) return;
     this->input_ = cloud;
     this->indices_ = indices;
@@ -62,6 +66,7 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
   /// later radiusSearch(queries, i, radius, ...) calls with this radius copy the stored result. The cloud
   /// must outlive the cache (it is recognised by its address).
   void cache(const PointCloud& queries, double radius, std::size_t threads = 0) {
+    cached_size_ = queries.size();
     ::c2f::detail::require(this->input_ != nullptr, "GridRadiusSearch::cache: call setInputCloud first");
     cached_queries_ = nullptr;
     offsets_.assign(queries.size() + 1, 0);
@@ -88,7 +93,8 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
 
   int radiusSearch(const PointCloud& cloud, ::pcl::index_t index, double radius, ::pcl::Indices& k_indices,
                    std::vector<float>& k_sqr_distances, unsigned int max_nn = 0) const override {
-    if (&cloud == cached_queries_ && radius == cached_radius_ && std::size_t(index) + 1 < offsets_.size()) {
+    if (&cloud == cached_queries_ && cloud.size() == cached_size_ && radius == cached_radius_ &&
+        std::size_t(index) + 1 < offsets_.size()) {
       const std::size_t a = offsets_[std::size_t(index)], b = offsets_[std::size_t(index) + 1];
       return emit(cached_.data() + a, b - a, k_indices, k_sqr_distances, max_nn);
     }
@@ -149,8 +155,8 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
     cloud_idx_.clear();
     cell_start_.clear();
     const PointCloud& c = *this->input_;
-    ::c2f::detail::require(c.size() < std::numeric_limits<std::uint32_t>::max(),
-                           "GridRadiusSearch: more than 2^32 points");
+    ::c2f::detail::require(c.size() < std::size_t(std::numeric_limits<::pcl::index_t>::max()),
+                           "GridRadiusSearch: more points than pcl::index_t counts");
     std::vector<std::uint32_t> ids;
     if (this->indices_) {
       for (auto i : *this->indices_) ids.push_back(std::uint32_t(i));
@@ -196,8 +202,8 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
     }
   }
 
-  Eigen::Array3i cell_coords(const Eigen::Vector3f& p) const {
-    return ((p - lo_).array() / edge_).floor().cast<int>().max(0).min(dims_ - 1);
+  Eigen::Array3i cell_coords(const Eigen::Vector3f& p) const {  // clamped in float: no overflowing cast
+    return ((p - lo_).array() / edge_).floor().max(0.0f).min((dims_ - 1).cast<float>()).cast<int>();
   }
   std::size_t cell_index(const Eigen::Array3i& g) const {
     return (std::size_t(g.z()) * std::size_t(dims_.y()) + std::size_t(g.y())) * std::size_t(dims_.x()) +
@@ -234,6 +240,7 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
   std::vector<std::uint32_t> cloud_idx_;
   const PointCloud* cached_queries_ = nullptr;
   double cached_radius_ = 0.0;
+  std::size_t cached_size_ = 0;
   std::vector<std::size_t> offsets_;
   std::vector<std::uint64_t> cached_;
 };

@@ -47,7 +47,9 @@ struct SegmentationParams {
   std::uint32_t k_factor = 0;                 ///< LCCP k-convexity (0 = plain convexity)
   std::uint32_t min_segment_supervoxels = 3;  ///< LCCP: smaller segments merge into their largest neighbour
   std::size_t min_segment_points = 150;       ///< segments with fewer points go to the background
-  int num_threads = 0;  ///< OpenMP threads of the plane RANSAC (0 = all cores; 1 when something runs beside it)
+  /// OpenMP threads of the plane RANSAC: 1 (PCL's default) runs it serially, so the plane is the same on
+  /// every run; 0 = all cores, n = n (PCL's parallel RANSAC, whose result depends on the threads' timing)
+  int num_threads = 1;
 };
 
 /// Result of segment_scene().
@@ -84,7 +86,7 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   sac.setMethodType(::pcl::SAC_RANSAC);
   sac.setDistanceThreshold(params.plane_distance);
   sac.setMaxIterations(params.plane_iterations);
-  sac.setNumberOfThreads(params.num_threads > 0 ? params.num_threads : -1);
+  sac.setNumberOfThreads(params.num_threads == 1 ? -1 : std::max(0, params.num_threads));  // PCL: -1 serial, 0 auto
   sac.setInputCloud(pts);
   ::pcl::PointIndices inliers;
   ::pcl::ModelCoefficients coef;
