@@ -20,6 +20,7 @@
 #include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
 #include "common/evaluate.hpp"
+#include "common/keep_memory.hpp"
 #include "common/pcl_workflow.hpp"
 #include "common/plot.hpp"
 
@@ -113,6 +114,7 @@ void write_plot(const std::string& results_file, const std::string& plot_file) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  c2f::workflow::keep_freed_memory();  // scene after scene: no fresh pages for every scene
   CLI::App app{"end_to_end: c2f against the PCL correspondence-grouping pipeline on the same scenes"};
   std::string set = "milk", data = "../shared/data", index = "brute_force", results_file, plot_file;
   std::size_t runs = 5, max_scenes = 0;
@@ -214,8 +216,16 @@ int main(int argc, char** argv) {
     }
     const double scene_peak_mb = peak_mb() - before_scenes;
 
+    auto acc = [](const c2f::eval::EvalResult& e) {
+      char b[256];
+      std::snprintf(b, sizeof b, "TP=%zu FP=%zu FN=%zu precision=%.3f recall=%.3f t_mean_mm=%.2f r_mean_deg=%.2f", e.tp,
+                    e.fp, e.fn, e.precision, e.recall, 1000 * e.mean(&c2f::eval::PoseErrors::translation),
+                    e.mean(&c2f::eval::PoseErrors::rotation_deg));
+      return std::string(b);
+    };
     if (skip_pcl) {
       std::printf("c2f stages [ms]:%s\n", c2f_t.line().c_str());
+      std::printf("c2f accuracy: %s\n", acc(c2f::eval::evaluate(truth, c2f_det)).c_str());
       return 0;
     }
     // the PCL baseline on the same scenes
@@ -248,13 +258,6 @@ int main(int argc, char** argv) {
     }
 
     const c2f::eval::EvalResult ec = c2f::eval::evaluate(truth, c2f_det), ep = c2f::eval::evaluate(truth, pcl_det);
-    auto acc = [](const c2f::eval::EvalResult& e) {
-      char b[256];
-      std::snprintf(b, sizeof b, "TP=%zu FP=%zu FN=%zu precision=%.3f recall=%.3f t_mean_mm=%.2f r_mean_deg=%.2f", e.tp,
-                    e.fp, e.fn, e.precision, e.recall, 1000 * e.mean(&c2f::eval::PoseErrors::translation),
-                    e.mean(&c2f::eval::PoseErrors::rotation_deg));
-      return std::string(b);
-    };
     std::printf("c2f stages [ms]:%s\n", c2f_t.line().c_str());
     std::printf("pcl stages [ms]:%s\n", pcl_t.line().c_str());
     std::printf("c2f accuracy: %s\n", acc(ec).c_str());

@@ -19,6 +19,7 @@
 #include "c2f/c2f.hpp"
 #include "common/evaluate.hpp"
 #include "common/index_factory.hpp"
+#include "common/keep_memory.hpp"
 #include "common/plot.hpp"
 #include "common/synth.hpp"
 #include "common/synthetic_scene.hpp"
@@ -303,6 +304,7 @@ int run_synth_demo(const SynthDemoOptions& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  c2f::workflow::keep_freed_memory();  // scene after scene: no fresh pages for every scene
   CLI::App app{"c2f: coarse-to-fine recognition of known objects in RGB-D scenes"};
   app.require_subcommand(1);
   DemoOptions opt;
