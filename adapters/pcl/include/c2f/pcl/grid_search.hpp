@@ -10,6 +10,7 @@
 /// SHOT stage. The results are PCL's: every point with squared distance below the float square of the
 /// radius, sorted by (squared distance, index) as FLANN sorts them.
 
+#include <pcl/common/point_tests.h>
 #include <pcl/point_cloud.h>
 #include <pcl/search/search.h>
 
@@ -59,6 +60,7 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
     this->input_ = cloud;
     this->indices_ = indices;
     cached_queries_ = nullptr;
+    cached_.clear();
     build();
   }
 
@@ -66,19 +68,10 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
   /// later radiusSearch(queries, i, radius, ...) calls with this radius copy the stored result. The cloud
   /// must outlive the cache (it is recognised by its address).
   void cache(const PointCloud& queries, double radius, std::size_t threads = 0) {
-    cached_size_ = queries.size();
     ::c2f::detail::require(this->input_ != nullptr, "GridRadiusSearch::cache: call setInputCloud first");
-    cached_queries_ = nullptr;
-    offsets_.assign(queries.size() + 1, 0);
-    std::vector<std::vector<std::uint64_t>> found(queries.size());
+    cached_.assign(queries.size(), {});
     ::c2f::detail::parallel_for(queries.size(), threads, [&](std::size_t q) {
-      if (std::isfinite(queries[q].x) && std::isfinite(queries[q].y) && std::isfinite(queries[q].z))
-        search(queries[q], radius, found[q]);
-    });
-    for (std::size_t q = 0; q < queries.size(); ++q) offsets_[q + 1] = offsets_[q] + found[q].size();
-    cached_.resize(offsets_.back());
-    ::c2f::detail::parallel_for(queries.size(), threads, [&](std::size_t q) {
-      std::copy(found[q].begin(), found[q].end(), cached_.begin() + std::ptrdiff_t(offsets_[q]));
+      if (::pcl::isXYZFinite(queries[q])) search(queries[q], radius, cached_[q]);
     });
     cached_queries_ = &queries;
     cached_radius_ = radius;
@@ -93,10 +86,10 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
 
   int radiusSearch(const PointCloud& cloud, ::pcl::index_t index, double radius, ::pcl::Indices& k_indices,
                    std::vector<float>& k_sqr_distances, unsigned int max_nn = 0) const override {
-    if (&cloud == cached_queries_ && cloud.size() == cached_size_ && radius == cached_radius_ &&
-        std::size_t(index) + 1 < offsets_.size()) {
-      const std::size_t a = offsets_[std::size_t(index)], b = offsets_[std::size_t(index) + 1];
-      return emit(cached_.data() + a, b - a, k_indices, k_sqr_distances, max_nn);
+    if (&cloud == cached_queries_ && cloud.size() == cached_.size() && radius == cached_radius_ &&
+        std::size_t(index) < cached_.size()) {
+      const std::vector<std::uint64_t>& found = cached_[std::size_t(index)];
+      return emit(found.data(), found.size(), k_indices, k_sqr_distances, max_nn);
     }
     return radiusSearch(cloud[std::size_t(index)], radius, k_indices, k_sqr_distances, max_nn);
   }
@@ -157,17 +150,15 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
     const PointCloud& c = *this->input_;
     ::c2f::detail::require(c.size() < std::size_t(std::numeric_limits<::pcl::index_t>::max()),
                            "GridRadiusSearch: more points than pcl::index_t counts");
-    std::vector<std::uint32_t> ids;
+    std::vector<std::uint32_t> finite;  // the searched points: the finite ones of the cloud or its indices
+    auto take = [&](std::size_t i) {
+      if (::pcl::isXYZFinite(c[i])) finite.push_back(std::uint32_t(i));
+    };
     if (this->indices_) {
-      for (auto i : *this->indices_) ids.push_back(std::uint32_t(i));
+      for (const auto i : *this->indices_) take(std::size_t(i));
     } else {
-      ids.resize(c.size());
-      for (std::size_t i = 0; i < c.size(); ++i) ids[i] = std::uint32_t(i);
+      for (std::size_t i = 0; i < c.size(); ++i) take(i);
     }
-    std::vector<std::uint32_t> finite;
-    finite.reserve(ids.size());
-    for (std::uint32_t i : ids)
-      if (std::isfinite(c[i].x) && std::isfinite(c[i].y) && std::isfinite(c[i].z)) finite.push_back(i);
     if (finite.empty()) return;
     lo_ = hi_ = c[finite.front()].getVector3fMap();
     for (std::uint32_t i : finite) {
@@ -240,9 +231,7 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
   std::vector<std::uint32_t> cloud_idx_;
   const PointCloud* cached_queries_ = nullptr;
   double cached_radius_ = 0.0;
-  std::size_t cached_size_ = 0;
-  std::vector<std::size_t> offsets_;
-  std::vector<std::uint64_t> cached_;
+  std::vector<std::vector<std::uint64_t>> cached_;  // each query's neighbours, sorted keys
 };
 
 }  // namespace c2f::pcl_adapter
