@@ -463,11 +463,12 @@ int main(int argc, char** argv) {
           std::fprintf(
               stderr,
               "  %s score %.3f | segment %zu: %zu matches, group %zu, RANSAC %zu inliers, ICP %s (rmse %.2f mm), "
-              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f\n",
+              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f%s\n",
               d.name.c_str(), d.score, d.segments.front(), d.stats.matches, d.stats.group_size, d.stats.ransac_inliers,
               d.stats.icp_converged ? "converged" : "not converged", 1000 * d.stats.icp_rmse,
               d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio,
-              d.stats.free_space_violation);
+              d.stats.free_space_violation,
+              d.stats.turn ? (", turned " + std::to_string(d.stats.turn) + " steps about its axis").c_str() : "");
       }
       if (out_file.empty())
         std::printf("%s\n", out.dump(2).c_str());

@@ -13,6 +13,7 @@
 #include "c2f/recognition/voting.hpp"
 #include "c2f/registration/icp.hpp"
 #include "c2f/registration/ransac.hpp"
+#include "c2f/registration/revolution.hpp"
 #include "c2f/registration/umeyama.hpp"
 #include "c2f/search/brute_force_index.hpp"
 #include "c2f/search/feature_database.hpp"

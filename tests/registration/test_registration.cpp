@@ -1,5 +1,6 @@
 // Umeyama, RANSAC and ICP against synthetic ground-truth poses across noise and outlier levels.
 #include <catch2/catch.hpp>
+#include <limits>
 #include <random>
 
 #include "../examples/common/synthetic_scene.hpp"
@@ -280,4 +281,206 @@ TEST_CASE("icp and IndexedCloud reject bad input", "[registration][icp][errors]"
   nan(0, 0) = std::numeric_limits<float>::infinity();
   CHECK_THROWS_AS(icp(nan, no_normals, Eigen::Matrix4f::Identity(), p2p), c2f::invalid_argument);
   CHECK_THROWS_AS(IndexedCloud<>(nan), c2f::invalid_argument);
+}
+
+namespace {
+
+// A mug in its own frame: a cylinder of radius 4 cm from z = 0 to 10 cm about the z axis (outer wall and
+// bottom), and a handle, the outer half of a torus (major radius 2.5 cm, minor 6 mm) centred on the wall at
+// x = 4 cm, z = 5 cm, in the xz plane. Outward normals; about 3 mm between points.
+PointNormalCloud mug_cloud(bool handle = true) {
+  std::vector<Eigen::Vector3f> p, n;
+  const float pi = 3.14159265f, r = 0.04f, h = 0.10f, step = 0.003f;
+  const int around = int(2 * pi * r / step), up = int(h / step);
+  for (int i = 0; i < around; ++i)
+    for (int j = 0; j <= up; ++j) {
+      const float a = 2 * pi * float(i) / float(around);
+      p.emplace_back(r * std::cos(a), r * std::sin(a), h * float(j) / float(up));
+      n.emplace_back(std::cos(a), std::sin(a), 0.f);
+    }
+  for (float x = -r; x <= r; x += step)
+    for (float y = -r; y <= r; y += step)
+      if (x * x + y * y < r * r) p.emplace_back(x, y, 0.f), n.emplace_back(0.f, 0.f, -1.f);
+  if (handle) {
+    const float R = 0.025f, t = 0.006f;
+    for (int i = 0; i <= 40; ++i)
+      for (int j = 0; j < 13; ++j) {
+        const float phi = -pi / 2 + pi * float(i) / 40.f, psi = 2 * pi * float(j) / 13.f;
+        const Eigen::Vector3f radial(std::cos(phi), 0.f, std::sin(phi));  // in the xz plane
+        const Eigen::Vector3f normal = std::cos(psi) * radial + std::sin(psi) * Eigen::Vector3f::UnitY();
+        p.push_back(Eigen::Vector3f(r, 0.f, 0.05f) + R * radial + t * normal);
+        n.push_back(normal);
+      }
+  }
+  PointNormalCloud c;
+  c.points.resize(3, Eigen::Index(p.size()));
+  c.normals.resize(3, Eigen::Index(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i)
+    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
+  return c;
+}
+
+PointNormalCloud transformed(const PointNormalCloud& c, const Eigen::Matrix4f& T) {
+  return {transform_points(T, c.points), transform_normals(T, c.normals)};
+}
+
+// What a 640 x 480 camera (fx = fy = 525) at the origin sees of a posed cloud in front of a wall: its depth
+// image, each camera-facing point splatted over 5 x 5 pixels nearest first (a z-buffer), the wall 20 cm behind
+// the cloud's origin elsewhere, and the cloud's points it sees (within 5 mm of the depth at their pixel).
+struct CameraView {
+  DepthImage depth;
+  PointNormalCloud seen;
+};
+CameraView look_at(const PointNormalCloud& model, const Eigen::Matrix4f& T) {
+  const PointNormalCloud s = transformed(model, T);
+  CameraView v;
+  v.depth.width = 640, v.depth.height = 480, v.depth.fx = v.depth.fy = 525.f, v.depth.cx = 320.f, v.depth.cy = 240.f;
+  v.depth.depth.assign(640 * 480, std::numeric_limits<float>::quiet_NaN());
+  auto pixel = [&](Eigen::Index i) {
+    const Eigen::Vector3f p = s.points.col(i);
+    return Eigen::Vector2i(int(std::lround(525.f * p.x() / p.z() + 320.f)),
+                           int(std::lround(525.f * p.y() / p.z() + 240.f)));
+  };
+  auto facing = [&](Eigen::Index i) { return s.normals.col(i).dot(-s.points.col(i)) > 0.2f * s.points.col(i).norm(); };
+  for (Eigen::Index i = 0; i < s.points.cols(); ++i) {
+    if (!facing(i)) continue;
+    const Eigen::Vector2i px = pixel(i);
+    for (int dv = -2; dv <= 2; ++dv)
+      for (int du = -2; du <= 2; ++du) {
+        float& z = v.depth.depth[std::size_t((px.y() + dv) * 640 + px.x() + du)];
+        if (!(z <= s.points(2, i))) z = s.points(2, i);
+      }
+  }
+  std::vector<Eigen::Index> idx;
+  for (Eigen::Index i = 0; i < s.points.cols(); ++i)
+    if (facing(i) && s.points(2, i) < v.depth.at(pixel(i).x(), pixel(i).y()) + 0.005f) idx.push_back(i);
+  for (float& z : v.depth.depth)  // a wall 20 cm behind the object
+    if (!std::isfinite(z)) z = T(2, 3) + 0.2f;
+  v.seen.points.resize(3, Eigen::Index(idx.size()));
+  v.seen.normals.resize(3, Eigen::Index(idx.size()));
+  for (std::size_t k = 0; k < idx.size(); ++k)
+    v.seen.points.col(Eigen::Index(k)) = s.points.col(idx[k]),
+    v.seen.normals.col(Eigen::Index(k)) = s.normals.col(idx[k]);
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("find_revolution_axis finds a mug's axis wherever its handle puts the centroid, and no axis on a box",
+          "[registration][revolution]") {
+  const Eigen::Matrix4f T = make_pose(Eigen::Vector3f(1.f, 2.f, 0.5f), 0.7f, Eigen::Vector3f(0.03f, -0.02f, 0.01f));
+  const IndexedCloud<KdTreeIndex> mug(transformed(mug_cloud(), T));
+  const RevolutionAxis a = find_revolution_axis(mug);
+  const Eigen::Vector3f true_dir = T.topLeftCorner<3, 3>() * Eigen::Vector3f::UnitZ();
+  const Eigen::Vector3f true_point = T.topRightCorner<3, 1>();
+  REQUIRE(a.found);
+  CHECK(std::abs(a.direction.dot(true_dir)) > std::cos(1.0f * 3.14159265f / 180.f));
+  const Eigen::Vector3f off = a.point - true_point;
+  CHECK((off - true_dir * true_dir.dot(off)).norm() < 0.001f);  // on the true axis within 1 mm
+  CHECK(a.min_overlap > 0.8);
+  CHECK(a.min_overlap < 0.99);  // the handle breaks the symmetry: not an exact surface of revolution
+  // a turn about the axis found maps the body onto itself
+  const Eigen::Matrix4f turn = a.turn(1.0f);
+  CHECK((transform_points(turn, a.point.replicate(1, 1)) - a.point).norm() < 1e-5f);
+
+  const RevolutionAxis cylinder = find_revolution_axis(IndexedCloud<KdTreeIndex>(transformed(mug_cloud(false), T)));
+  REQUIRE(cylinder.found);
+  CHECK(cylinder.min_overlap > 0.99);
+
+  // a 10 x 6 x 4 cm box's faces: no turn but the half and quarter turns keeps it on itself
+  std::vector<Eigen::Vector3f> p, n;
+  const Eigen::Vector3f half(0.05f, 0.03f, 0.02f);
+  for (int axis = 0; axis < 3; ++axis)
+    for (float sgn : {-1.f, 1.f})
+      for (float u = -1.f; u <= 1.f; u += 0.05f)
+        for (float v = -1.f; v <= 1.f; v += 0.05f) {
+          Eigen::Vector3f q;
+          q(axis) = sgn;
+          q((axis + 1) % 3) = u;
+          q((axis + 2) % 3) = v;
+          p.push_back(q.cwiseProduct(half));
+          Eigen::Vector3f nn = Eigen::Vector3f::Zero();
+          nn(axis) = sgn;
+          n.push_back(nn);
+        }
+  PointNormalCloud box;
+  box.points.resize(3, Eigen::Index(p.size()));
+  box.normals.resize(3, Eigen::Index(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i)
+    box.points.col(Eigen::Index(i)) = p[i], box.normals.col(Eigen::Index(i)) = n[i];
+  const RevolutionAxis b = find_revolution_axis(IndexedCloud<KdTreeIndex>(transformed(box, T)));
+  CHECK_FALSE(b.found);
+  CHECK(b.min_overlap < 0.8);
+
+  RevolutionParams bad;
+  bad.turns = 1;
+  CHECK_THROWS_AS(find_revolution_axis(mug, bad), c2f::invalid_argument);
+  CHECK_THROWS_AS(find_revolution_axis(IndexedCloud<KdTreeIndex>(mug.points())), c2f::invalid_argument);
+}
+
+TEST_CASE(
+    "resolve_turn turns a mug back to its handle, and where the handle is hidden to the turn the "
+    "correspondences agree with",
+    "[registration][revolution]") {
+  const PointNormalCloud model = mug_cloud();
+  const IndexedCloud<KdTreeIndex> model_cloud(model);
+  const RevolutionAxis axis = find_revolution_axis(model_cloud);
+  REQUIRE(axis.found);
+  const float pi = 3.14159265f, deg = 180.f / pi;
+  auto handle_away = [](const Eigen::Matrix4f& T) {  // the handle's direction points away from the camera
+    return (T.topLeftCorner<3, 3>() * Eigen::Vector3f::UnitX()).z() > 0.5f;
+  };
+
+  SECTION("the handle in view: the turn that explains its points wins, with or without the depth image") {
+    // 60 cm in front of the camera, seen from above at 45 degrees, the handle to the right
+    const Eigen::Matrix4f T_true = make_pose(Eigen::Vector3f::UnitX(), -2.3f, Eigen::Vector3f(0.f, 0.f, 0.6f)) *
+                                   make_pose(Eigen::Vector3f::UnitZ(), 0.3f, Eigen::Vector3f::Zero());
+    const CameraView view = look_at(model, T_true);
+    const IndexedCloud<KdTreeIndex> segment(view.seen);
+    TurnEvidence with_depth;
+    with_depth.depth = &view.depth;
+    for (const TurnEvidence& ev : {TurnEvidence{}, with_depth}) {
+      const TurnResult r = resolve_turn(model_cloud, axis, view.seen.points, segment,
+                                        Eigen::Matrix4f(T_true * axis.turn(pi / 2)), {}, {}, {}, ev);
+      REQUIRE(r.changed);
+      const PoseError e = pose_error(r.T_scene_model, T_true);
+      CHECK(e.rotation * deg < 3.0);
+      CHECK(e.translation < 0.002);
+      CHECK(r.verification.scene_inlier_ratio > 0.95);
+      CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_true, {}, {}, {}, ev).changed);
+    }
+  }
+  SECTION("the handle hidden behind the body: a turn that hides it, the one the correspondences agree with") {
+    // seen from the side, the handle straight behind the body
+    const Eigen::Matrix4f T_true = make_pose(Eigen::Vector3f::UnitX(), -pi / 2, Eigen::Vector3f(0.f, 0.f, 0.6f)) *
+                                   make_pose(Eigen::Vector3f::UnitZ(), -pi / 2, Eigen::Vector3f::Zero());
+    REQUIRE(handle_away(T_true));
+    const CameraView view = look_at(model, T_true);
+    const IndexedCloud<KdTreeIndex> segment(view.seen);
+    TurnEvidence ev;
+    ev.depth = &view.depth;
+    const Eigen::Matrix4f T_front = T_true * axis.turn(pi);  // the handle in front of the body, where the
+                                                             // sensor saw the body behind it
+    const TurnResult hidden = resolve_turn(model_cloud, axis, view.seen.points, segment, T_front, {}, {}, {}, ev);
+    REQUIRE(hidden.changed);
+    CHECK(handle_away(hidden.T_scene_model));
+    CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_true, {}, {}, {}, ev).changed);
+
+    // keypoint pairs on the body that agree with the true pose
+    Eigen::Matrix3Xf model_kp(3, 40);
+    for (Eigen::Index i = 0; i < 40; ++i) {
+      const float a = 2 * pi * float(i) / 40.f;
+      model_kp.col(i) = Eigen::Vector3f(0.04f * std::cos(a), 0.04f * std::sin(a), 0.02f + 0.0015f * float(i));
+    }
+    const Eigen::Matrix3Xf scene_kp = transform_points(T_true, model_kp);
+    ev.scene_keypoints = &scene_kp;
+    ev.model_keypoints = &model_kp;
+    const TurnResult agreed = resolve_turn(model_cloud, axis, view.seen.points, segment, T_front, {}, {}, {}, ev);
+    REQUIRE(agreed.changed);
+    CHECK(pose_error(agreed.T_scene_model, T_true).rotation * deg < 3.0);
+    const Eigen::Matrix3Xf wrong_kp(3, 2);
+    ev.model_keypoints = &wrong_kp;
+    CHECK_THROWS_AS(resolve_turn(model_cloud, axis, view.seen.points, segment, T_front, {}, {}, {}, ev),
+                    c2f::invalid_argument);
+  }
 }

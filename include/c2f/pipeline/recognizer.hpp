@@ -30,6 +30,7 @@
 #include "c2f/recognition/voting.hpp"
 #include "c2f/registration/icp.hpp"
 #include "c2f/registration/ransac.hpp"
+#include "c2f/registration/revolution.hpp"
 #include "c2f/search/brute_force_index.hpp"
 #include "c2f/search/feature_database.hpp"
 #include "c2f/search/indexed_cloud.hpp"
@@ -97,6 +98,9 @@ struct DetectionStats {
   double scene_inlier_ratio = 0.0;      ///< segment points explained by the posed model
   double model_inlier_ratio = 0.0;      ///< visible model points explained by the segment
   double free_space_violation = 0.0;    ///< tested model points the depth image sees through (0 without one)
+  /// The turn about the model's near-symmetry axis that replaced the fine stage's pose, in units of
+  /// 360 / RevolutionParams::turns degrees (0: the pose RANSAC and ICP found; see RecognizerParams::revolution)
+  std::size_t turn = 0;
 };
 
 /// Wall time of each stage for the segment a detection came from [ms].
@@ -118,7 +122,7 @@ struct Detection {
   std::vector<std::size_t> segments;  ///< segments it explains (more than one after a merge)
   DetectionStats stats;
   StageTimings timings;
-  IcpAnchors anchors;  ///< the RANSAC inlier keypoint pairs (scene -> model) that anchored ICP
+  IcpAnchors anchors;  ///< the RANSAC inlier keypoint pairs (scene -> model) that anchored ICP (none after a turn)
 };
 
 /// A progress event of recognize(); callbacks are called one at a time, possibly from worker threads.
@@ -158,6 +162,13 @@ struct RecognizerParams {
   /// through (measured depth behind them) more often than this are dropped, in [0, 1].
   double max_free_space_violation = 0.1;
   FreeSpaceParams free_space;
+  /// Near surfaces of revolution (a mug): the recognizer finds each model's axis (find_revolution_axis) and
+  /// scores every turn of a valid hypothesis about it (resolve_turn: the verifier's inlier ratios less the
+  /// free-space violations where recognize() has a depth image); a turn that beats the hypothesis by more
+  /// than `margin` is refined by ICP and replaces it. RANSAC's rotation about such an axis rests on a few
+  /// keypoint pairs, and the verifier's score alone cannot tell a mug turned about its axis from the right
+  /// one; where its handle is seen, or where a wrong handle would hide the table, can. turns = 0: off.
+  RevolutionParams revolution;
   /// Competing poses of one instance: a hypothesis is dropped when another of the same object overlaps it
   /// (bounding boxes, consistency.min_overlap) in a pose that is not a duplicate (nms), scores at most
   /// support_margin below it, and has at least support_ratio times its RANSAC inliers. The verifier cannot
@@ -216,6 +227,14 @@ class Recognizer {
                              db_.normals().middleCols(Eigen::Index(first), Eigen::Index(count)));
       }
     }
+    axes_.resize(models_.size());
+    if (params.revolution.turns > 0) {
+      detail::require(params.revolution.margin >= 0.0 && params.revolution.exact_overlap > 0.0, fn,
+                      "revolution.margin must be >= 0 and revolution.exact_overlap > 0");
+      detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
+        if (models_[o].has_normals()) axes_[o] = find_revolution_axis(models_[o], params.revolution);
+      });
+    }
   }
 
   /// Adds a descriptor type with its own merged database (one index over all its surfaces) over the same
@@ -248,6 +267,9 @@ class Recognizer {
 
   const FeatureDatabase<DbIndex>& database() const { return db_; }
   const IndexedCloud<PointIndex>& model(std::size_t object) const { return models_.at(object); }
+  /// The axis of near rotational symmetry found for an object's model (`found == false`: none, or
+  /// RecognizerParams::revolution is off).
+  const RevolutionAxis& revolution_axis(std::size_t object) const { return axes_.at(object); }
   const Params& params() const { return params_; }
 
   /// Recognises the objects of one scene.
@@ -274,7 +296,7 @@ class Recognizer {
     detail::parallel_for(segments.size(), threads, [&](std::size_t s) {
       if (segments[s].points.cols() == 0) return;
       clouds[s] = std::make_unique<IndexedCloud<PointIndex>>(segments[s].points, segments[s].normals);
-      per_segment[s] = recognize_segment(segments[s], *clouds[s], s, inner, report);
+      per_segment[s] = recognize_segment(segments[s], *clouds[s], s, inner, report, depth);
       report(s, "done", per_segment[s].size());
     });
     // hypotheses that fail validation go first, so that they cannot suppress a valid one below
@@ -288,7 +310,7 @@ class Recognizer {
         SupportParams{params_.support_margin, params_.support_ratio}, params_.nms, params_.consistency.min_overlap);
     all = non_maximum_suppression(std::move(all), params_.nms);
     auto merge = [&](const Detection& kept, const Detection& weaker) {
-      return merge_detections(kept, weaker, segments, threads);
+      return merge_detections(kept, weaker, segments, threads, depth);
     };
     all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
     std::vector<Detection> out;
@@ -387,7 +409,8 @@ class Recognizer {
 
   template <class Report>
   std::vector<Detection> recognize_segment(const SceneSegment& seg, const IndexedCloud<PointIndex>& cloud,
-                                           std::size_t s, std::size_t threads, Report& report) const {
+                                           std::size_t s, std::size_t threads, Report& report,
+                                           const DepthImage* depth) const {
     std::vector<Detection> out;
     std::size_t num_keypoints = std::size_t(seg.keypoints.cols());
     for (const auto& f : seg.extra) num_keypoints += std::size_t(f.keypoints.cols());
@@ -467,7 +490,12 @@ class Recognizer {
           anchors.target.col(Eigen::Index(k)) = src.col(Eigen::Index(rr.inliers[k]));
         }
         d.anchors = std::move(anchors);
-        refine_and_verify(d, seg.points, cloud, threads, tm);
+        TurnEvidence evidence;
+        evidence.depth = depth;
+        evidence.free_space = params_.free_space;
+        evidence.scene_keypoints = &Q;
+        evidence.model_keypoints = &M;
+        refine_and_verify(d, seg.points, cloud, threads, tm, evidence);
         d.timings = tm;
         // Groups come largest first: a smaller group that lands on a pose already found is the same
         // instance with less evidence (its score differs by noise only), so the larger one stands.
@@ -498,7 +526,7 @@ class Recognizer {
   // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics.
   template <class SegmentIndex>
   void refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
-                         std::size_t threads, StageTimings& tm) const {
+                         std::size_t threads, StageTimings& tm, const TurnEvidence& evidence) const {
     const IndexedCloud<PointIndex>& model = models_[d.object];
     auto t0 = Clock::now();
     IcpParams ip = params_.icp;
@@ -519,12 +547,39 @@ class Recognizer {
     d.stats.scene_inlier_ratio = v.scene_inlier_ratio;
     d.stats.model_inlier_ratio = v.model_inlier_ratio;
     d.score = v.score;
+    if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence);
+  }
+
+  // A near surface of revolution: every turn about the model's axis (RecognizerParams::revolution); ICP from
+  // the winning turn runs without the anchors, which hold the turn that lost.
+  template <class SegmentIndex>
+  void try_turns(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
+                 std::size_t threads, StageTimings& tm, const TurnEvidence& evidence) const {
+    if (params_.revolution.turns == 0 || !axes_[d.object].found) return;
+    const auto t0 = Clock::now();
+    IcpParams ip = params_.icp;
+    ip.num_threads = threads;
+    const TurnResult r = c2f::resolve_turn(models_[d.object], axes_[d.object], points, cloud, d.T_scene_model,
+                                           params_.revolution, params_.verification, ip, evidence);
+    tm.verification_ms += detail::ms_since(t0);  // mostly the verifier, once per turn
+    if (!r.changed) return;
+    d.T_scene_model = r.T_scene_model;
+    d.stats.icp_converged = true;
+    d.stats.icp_iterations = r.icp.iterations;
+    d.stats.icp_rmse = r.icp.rmse;
+    d.stats.icp_inlier_ratio = r.icp.inlier_ratio;
+    d.stats.histogram_intersection = r.verification.histogram_intersection;
+    d.stats.scene_inlier_ratio = r.verification.scene_inlier_ratio;
+    d.stats.model_inlier_ratio = r.verification.model_inlier_ratio;
+    d.stats.turn = r.turn;
+    d.score = r.verification.score;
+    d.anchors = IcpAnchors{};  // they pinned the turn that lost
   }
 
   // Scene consistency: one instance seen in two segments. The pose is re-estimated on both segments'
   // points from the stronger pose; the merged result replaces the stronger one when it scores at least as well.
   Detection merge_detections(const Detection& kept, const Detection& weaker, const std::vector<SceneSegment>& segments,
-                             std::size_t threads) const {
+                             std::size_t threads, const DepthImage* depth) const {
     std::vector<std::size_t> segs = kept.segments;
     for (std::size_t s : weaker.segments)
       if (std::find(segs.begin(), segs.end(), s) == segs.end()) segs.push_back(s);
@@ -542,7 +597,10 @@ class Recognizer {
     Detection m = kept;
     m.segments = segs;
     StageTimings tm = kept.timings;
-    refine_and_verify(m, P, cloud, threads, tm);
+    TurnEvidence evidence;  // the pose's turn was settled in its segment; here it only has to stay plausible
+    evidence.depth = depth;
+    evidence.free_space = params_.free_space;
+    refine_and_verify(m, P, cloud, threads, tm, evidence);
     m.timings = tm;
     return m.score >= kept.score ? m : kept;
   }
@@ -555,6 +613,7 @@ class Recognizer {
   std::vector<ExtraType> extra_;
   Params params_;
   std::vector<IndexedCloud<PointIndex>> models_;
+  std::vector<RevolutionAxis> axes_;  // by object; found == false where none (or revolution is off)
 };
 
 }  // namespace c2f

@@ -1,0 +1,273 @@
+#pragma once
+/// @file
+/// Near surfaces of revolution: a model that turned about an axis still lies mostly on itself (a mug's
+/// body with its handle, a bottle with a label). Such a model fits a scene almost as well at any turn
+/// about that axis, so the fine stage, which takes its rotation from a few keypoint pairs, can land on a
+/// wrong turn; only the part that breaks the symmetry (the handle) tells the turns apart, and the
+/// recognizer then tries every turn (RecognizerParams::revolution, docs/concepts.md).
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+#include <vector>
+
+#include "c2f/core/error.hpp"
+#include "c2f/core/pose.hpp"
+#include "c2f/core/types.hpp"
+#include "c2f/registration/icp.hpp"
+#include "c2f/search/index_traits.hpp"
+#include "c2f/search/indexed_cloud.hpp"
+#include "c2f/verification/free_space.hpp"
+#include "c2f/verification/normal_histogram.hpp"
+
+namespace c2f {
+
+/// Parameters of find_revolution_axis() and of the recognizer's turn search.
+struct RevolutionParams {
+  /// Turns tested about the axis (one every 360 / turns degrees), >= 2; 0 = off (no axis is looked for).
+  std::size_t turns = 24;
+  float tolerance = 0.004f;  ///< a turned model point lies on the model when a model point is this close [m]
+  /// The model is near a surface of revolution when at every turn at least this share of its points lies on
+  /// it, in (0, 1]: a mug's handle is 5-10% of its points; a box at 45 degrees keeps far fewer.
+  double min_overlap = 0.8;
+  std::size_t max_points = 2000;  ///< model points tested (an even subsample when it has more), > 0
+  /// Turns whose fit (resolve_turn) is within this of the best are plausible, >= 0.
+  double margin = 0.02;
+  /// Weight of the free-space violation ratio in the fit with a depth image, >= 0: a mug's handle turned into
+  /// view where the sensor sees the table behind it makes 5% of its visible points violations.
+  double free_space_weight = 2.0;
+  /// A descriptor correspondence agrees with a turn when the turned model keypoint lies this close to its
+  /// scene keypoint [m], > 0 (the closer, the more: see TurnEvidence).
+  float keypoint_distance = 0.015f;
+  /// Models whose every turn keeps more than this share of points on the model are exact surfaces of
+  /// revolution (a can): the geometry cannot tell their turns apart, so the recognizer does not search them.
+  double exact_overlap = 0.99;
+};
+
+/// An axis of near rotational symmetry of a model, in the model frame.
+struct RevolutionAxis {
+  bool found = false;                                    ///< the model is near a surface of revolution
+  Eigen::Vector3f point = Eigen::Vector3f::Zero();       ///< a point on the axis [m]
+  Eigen::Vector3f direction = Eigen::Vector3f::UnitZ();  ///< unit direction
+  double min_overlap = 0.0;  ///< the lowest share of turned points lying on the model over the turns tested
+  /// The model -> model rotation by `angle` [rad] about the axis.
+  Eigen::Matrix4f turn(float angle) const { return turn_about(point, direction, angle); }
+  static Eigen::Matrix4f turn_about(const Eigen::Vector3f& p, const Eigen::Vector3f& d, float angle) {
+    Eigen::Matrix4f T = Eigen::Matrix4f::Identity();
+    const Eigen::Matrix3f R = Eigen::AngleAxisf(angle, d.normalized()).toRotationMatrix();
+    T.topLeftCorner<3, 3>() = R;
+    T.topRightCorner<3, 1>() = p - R * p;
+    return T;
+  }
+};
+
+/// Looks for an axis about which `model` (with normals) turns onto itself. The candidates are the principal
+/// axes of the points and of the normals, through the centroid; each is refined by ICP of the model turned by 90
+/// degrees onto itself (the rotation ICP settles on has the true axis, wherever a handle put the centroid), then the
+/// model is turned by every multiple of 360 / turns degrees and the share of its points within `tolerance` of the model
+/// counted. The best candidate is returned; `found` says whether its lowest share reaches min_overlap.
+/// @throws c2f::invalid_argument when the model is empty or has no normals, or parameters are out of range
+template <class Index>
+[[nodiscard]] RevolutionAxis find_revolution_axis(const IndexedCloud<Index>& model,
+                                                  const RevolutionParams& params = {}) {
+  const char* fn = "find_revolution_axis: ";
+  detail::require(model.size() > 0 && model.has_normals(), fn, "the model needs points with normals");
+  detail::require(params.turns >= 2, fn, "turns must be >= 2, got ", params.turns);
+  detail::require(params.tolerance > 0.0f, fn, "tolerance must be > 0 [m]");
+  detail::require(params.min_overlap > 0.0 && params.min_overlap <= 1.0, fn, "min_overlap must be in (0, 1]");
+  detail::require(params.max_points > 0, fn, "max_points must be > 0");
+  const Eigen::Matrix3Xf& all = model.points();
+  const Eigen::Index n = all.cols();
+  const Eigen::Index stride =
+      std::max<Eigen::Index>(1, (n + Eigen::Index(params.max_points) - 1) / Eigen::Index(params.max_points));
+  Eigen::Matrix3Xf pts(3, (n + stride - 1) / stride);
+  for (Eigen::Index i = 0, k = 0; i < n; i += stride, ++k) pts.col(k) = all.col(i);
+
+  const Eigen::Vector3d mean = all.cast<double>().rowwise().mean();
+  const Eigen::Matrix3Xd centred = all.cast<double>().colwise() - mean;
+  // candidate directions: the principal axes of the points and of the normals (a short, wide cylinder's axis
+  // is the normals' major axis, a tall one's their minor axis; a handle can tilt the points' axes when two of
+  // their spreads are close), each once
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(centred * centred.transpose());
+  const Eigen::Matrix3Xd normals = model.normals().template cast<double>();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_n(normals * normals.transpose());
+  std::vector<Eigen::Vector3f> candidates;
+  for (const Eigen::Matrix3d& axes : {eig.eigenvectors(), eig_n.eigenvectors()})
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3f d = axes.col(k).cast<float>().normalized();
+      if (std::none_of(candidates.begin(), candidates.end(),
+                       [&](const Eigen::Vector3f& c) { return std::abs(c.dot(d)) > 0.996f; }))  // 5 degrees
+        candidates.push_back(d);
+    }
+  const float tol_sq = params.tolerance * params.tolerance;
+  constexpr float two_pi = 6.28318530717958647692f;
+
+  // share of `pts` turned by `angle` about (p, d) that lies on the model
+  auto overlap = [&](const Eigen::Vector3f& p, const Eigen::Vector3f& d, float angle) {
+    const Eigen::Matrix3Xf moved = transform_points(RevolutionAxis::turn_about(p, d, angle), pts);
+    std::size_t on = 0;
+    for (Eigen::Index i = 0; i < moved.cols(); ++i) {
+      std::size_t idx = 0;
+      float sq = 0.0f;
+      on += traits::nearest_within(model.index(), moved.col(i).data(), tol_sq, &idx, &sq) > 0;
+    }
+    return double(on) / double(moved.cols());
+  };
+
+  RevolutionAxis best;
+  best.min_overlap = -1.0;
+  for (const Eigen::Vector3f& candidate : candidates) {
+    Eigen::Vector3f d = candidate;
+    Eigen::Vector3f p = mean.cast<float>();
+    // refine: ICP of the quarter-turned model onto itself leaves the turn (the surface does not constrain
+    // it) and corrects the axis' tilt and offset; the axis of the rotation it ends at is the refined axis
+    IcpParams ip;
+    ip.max_correspondence_distance = std::max(0.01f, 2.0f * params.tolerance);
+    ip.max_iterations = 30;
+    ip.num_threads = 1;
+    const IcpResult r = icp(pts, model, RevolutionAxis::turn_about(p, d, 0.25f * two_pi), ip);
+    if (r.converged) {
+      const Eigen::Matrix3f R = r.T_target_source.topLeftCorner<3, 3>();
+      const Eigen::AngleAxisf aa(R);
+      if (std::abs(aa.angle() - 0.25f * two_pi) < 0.35f) {  // still about a quarter turn (20 degrees)
+        Eigen::Vector3f axis = aa.axis().normalized();
+        if (axis.dot(d) < 0.0f) axis = -axis;
+        // a point c on the axis: (I - R) c = t without its component along the axis, solved in the plane
+        // normal to the axis (where I - R is invertible), so c is the axis point nearest the centroid
+        const Eigen::Vector3d a = axis.cast<double>();
+        const Eigen::Vector3d t = r.T_target_source.topRightCorner<3, 1>().cast<double>();
+        Eigen::Matrix<double, 3, 2> P;
+        P.col(0) = a.unitOrthogonal();
+        P.col(1) = a.cross(P.col(0));
+        const Eigen::Matrix3d A = Eigen::Matrix3d::Identity() - R.cast<double>();
+        const Eigen::Matrix2d B = P.transpose() * A * P;
+        const Eigen::Vector3d c = P * (B.inverse() * (P.transpose() * t)) + a * a.dot(p.cast<double>());
+        if (c.allFinite() && axis.allFinite()) {
+          d = axis;
+          p = c.cast<float>();
+        }
+      }
+    }
+    double lowest = 1.0;
+    for (std::size_t k = 1; k < params.turns && lowest > best.min_overlap; ++k)
+      lowest = std::min(lowest, overlap(p, d, two_pi * float(k) / float(params.turns)));
+    if (lowest > best.min_overlap) {
+      best.point = p;
+      best.direction = d;
+      best.min_overlap = lowest;
+    }
+  }
+  best.found = best.min_overlap >= params.min_overlap;
+  return best;
+}
+
+/// What resolve_turn() may use beyond the segment; every part is optional.
+struct TurnEvidence {
+  const DepthImage* depth = nullptr;  ///< the scene's depth image: free-space violations enter the fit
+  FreeSpaceParams free_space;         ///< how they are counted
+  /// Descriptor correspondences of the hypothesis, pair i is column i of both (scene frame, model frame): among
+  /// the turns that fit the surface equally well, the one they agree with best is taken (each pair within
+  /// RevolutionParams::keypoint_distance adds 1 - (distance / keypoint_distance)^2).
+  const Eigen::Matrix3Xf* scene_keypoints = nullptr;
+  const Eigen::Matrix3Xf* model_keypoints = nullptr;
+};
+
+/// What resolve_turn() chose.
+struct TurnResult {
+  bool changed = false;  ///< a turn replaced the given pose (the fields below describe it; else they are unset)
+  std::size_t turn = 0;  ///< the turn taken, in units of 360 / RevolutionParams::turns degrees
+  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< the turned pose, refined by ICP
+  IcpResult icp;                                                ///< ICP from the turn
+  VerificationResult verification;                              ///< the verifier on the refined pose
+};
+
+/// Tries every turn of a pose about the model's axis of near rotational symmetry (turn 0 is the pose itself).
+/// Each turn's fit is the verifier's scene inlier ratio (segment points the posed model explains) and, with
+/// evidence.depth, less free_space_weight times its free-space violation ratio (model points where the sensor
+/// saw farther: a handle turned into view), or without a depth image plus the model inlier ratio (visible model
+/// points the segment explains; it counts model points the model itself hides, such as a handle behind the
+/// body, which the depth image does not). The turns whose fit is within params.margin of the best are
+/// the plausible ones: where the part that breaks the symmetry (a handle) is hidden, several are. Among them
+/// the one the descriptor correspondences agree with best is taken (see TurnEvidence), the pose itself on a tie;
+/// without correspondences the best fit is taken, and the pose stays unless it is not plausible. The turn taken is
+/// refined by ICP of the segment onto the model and replaces the pose when it is still plausible. Exact surfaces of
+/// revolution (axis.min_overlap > params.exact_overlap) and models without an axis are left as they are.
+/// @param model   the model (model frame, with normals) and its axis from find_revolution_axis()
+/// @param points  the segment's points (scene frame), the ICP source
+/// @param segment the same points indexed, with normals
+/// @param T_scene_model the pose to question
+/// @throws c2f::invalid_argument as verify_pose() and icp() do, when params are out of range, or the
+///         correspondences differ in number
+template <class ModelIndex, class SegmentIndex>
+[[nodiscard]] TurnResult resolve_turn(const IndexedCloud<ModelIndex>& model, const RevolutionAxis& axis,
+                                      const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& segment,
+                                      const Eigen::Matrix4f& T_scene_model, const RevolutionParams& params = {},
+                                      const VerificationParams& verification = {}, IcpParams icp_params = {},
+                                      const TurnEvidence& evidence = {}) {
+  const char* fn = "resolve_turn: ";
+  detail::require(params.turns >= 2, fn, "turns must be >= 2, got ", params.turns);
+  detail::require(params.margin >= 0.0 && params.free_space_weight >= 0.0 && params.keypoint_distance > 0.0f, fn,
+                  "margin and free_space_weight must be >= 0, keypoint_distance > 0");
+  const bool pairs = evidence.scene_keypoints && evidence.model_keypoints;
+  detail::require(!pairs || evidence.scene_keypoints->cols() == evidence.model_keypoints->cols(), fn,
+                  evidence.scene_keypoints ? evidence.scene_keypoints->cols() : 0, " scene but ",
+                  evidence.model_keypoints ? evidence.model_keypoints->cols() : 0, " model keypoints");
+  TurnResult out;
+  if (!axis.found || axis.min_overlap > params.exact_overlap) return out;
+  const bool use_depth = evidence.depth && !evidence.depth->empty() && model.has_normals();
+  auto fit = [&](const Eigen::Matrix4f& T) {
+    const VerificationResult v = verify_pose(model, segment, T, verification);
+    if (!use_depth) return v.scene_inlier_ratio + v.model_inlier_ratio;
+    return v.scene_inlier_ratio - params.free_space_weight * free_space_check(model.points(), model.normals(),
+                                                                              Eigen::Isometry3f(T), *evidence.depth,
+                                                                              evidence.free_space)
+                                                                 .violation_ratio();
+  };
+  // how well the correspondences agree with a pose: each pair within keypoint_distance adds 1 - (d / that)^2
+  auto agreeing = [&](const Eigen::Matrix4f& T) {
+    const Eigen::Matrix3Xf moved = transform_points(T, *evidence.model_keypoints);
+    const double tau_sq = double(params.keypoint_distance) * double(params.keypoint_distance);
+    double a = 0.0;
+    for (Eigen::Index i = 0; i < moved.cols(); ++i)
+      a += std::max(0.0, 1.0 - double((moved.col(i) - evidence.scene_keypoints->col(i)).squaredNorm()) / tau_sq);
+    return a;
+  };
+  auto turned = [&](std::size_t k) {
+    return Eigen::Matrix4f(T_scene_model * axis.turn(6.28318530717958647692f * float(k) / float(params.turns)));
+  };
+  std::vector<double> fits(params.turns);
+  for (std::size_t k = 0; k < params.turns; ++k) fits[k] = fit(turned(k));
+  const double best_fit = *std::max_element(fits.begin(), fits.end());
+  std::size_t chosen = 0;
+  if (pairs) {  // the plausible turn the correspondences agree with best; ties: the pose itself, then the better fit
+    double most = 0.0;
+    bool any = false;
+    for (std::size_t k = 0; k < params.turns; ++k) {
+      if (fits[k] < best_fit - params.margin) continue;
+      const double a = agreeing(turned(k));
+      if (!any || a > most || (a == most && chosen != 0 && fits[k] > fits[chosen])) most = a, chosen = k;
+      any = true;
+    }
+  } else if (fits[0] < best_fit - params.margin) {
+    chosen = std::size_t(std::max_element(fits.begin(), fits.end()) - fits.begin());
+  }
+  if (chosen == 0) return out;
+  if (!model.has_normals()) icp_params.method = IcpMethod::point_to_point;
+  const IcpResult ir = icp(points, model, inverse_pose(turned(chosen)), icp_params);
+  if (!ir.converged) return out;
+  const Eigen::Matrix4f T = inverse_pose(ir.T_target_source);
+  if (fit(T) < best_fit - params.margin) return out;
+  out.changed = true;
+  out.turn = chosen;
+  out.T_scene_model = T;
+  out.icp = ir;
+  out.verification = verify_pose(model, segment, T, verification);
+  return out;
+}
+
+}  // namespace c2f
