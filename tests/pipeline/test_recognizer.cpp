@@ -112,6 +112,12 @@ TEST_CASE("the recognizer handles degenerate scenes and rejects bad input", "[pi
   world.train(b2);
   models.pop_back();
   CHECK_THROWS_WITH(Recognizer<BruteForceIndex>(b2.build<BruteForceIndex>(), models), Catch::Contains("objects"));
+  RecognizerParams bad;
+  bad.revolution.keypoint_distance = 0.f;
+  FeatureDatabaseBuilder b4;
+  world.train(b4);
+  CHECK_THROWS_WITH(Recognizer<BruteForceIndex>(b4.build<BruteForceIndex>(), world.dense_models(), bad),
+                    Catch::Contains("keypoint_distance"));
   // without dense models the database keypoints (with normals) serve as models
   FeatureDatabaseBuilder b3;
   world.train(b3);

@@ -345,6 +345,7 @@ CameraView look_at(const PointNormalCloud& model, const Eigen::Matrix4f& T) {
   for (Eigen::Index i = 0; i < s.points.cols(); ++i) {
     if (!facing(i)) continue;
     const Eigen::Vector2i px = pixel(i);
+    REQUIRE((px.x() >= 2 && px.y() >= 2 && px.x() < 638 && px.y() < 478));
     for (int dv = -2; dv <= 2; ++dv)
       for (int du = -2; du <= 2; ++du) {
         float& z = v.depth.depth[std::size_t((px.y() + dv) * 640 + px.x() + du)];
@@ -379,15 +380,21 @@ TEST_CASE("find_revolution_axis finds a mug's axis wherever its handle puts the 
   CHECK((off - true_dir * true_dir.dot(off)).norm() < 0.001f);  // on the true axis within 1 mm
   CHECK(a.min_overlap > 0.8);
   CHECK(a.min_overlap < 0.99);  // the handle breaks the symmetry: not an exact surface of revolution
-  // a turn about the axis found maps the body onto itself
-  const Eigen::Matrix4f turn = a.turn(1.0f);
-  CHECK((transform_points(turn, a.point.replicate(1, 1)) - a.point).norm() < 1e-5f);
+  // a turn about the axis found (1 rad, between the tested turns) maps the body onto the model
+  const Eigen::Matrix3Xf body = transform_points(a.turn(1.0f), transformed(mug_cloud(false), T).points);
+  std::size_t on = 0;
+  for (Eigen::Index i = 0; i < body.cols(); ++i) {
+    std::size_t idx = 0;
+    float sq = 0.f;
+    on += traits::nearest_within(mug.index(), body.col(i).data(), 0.004f * 0.004f, &idx, &sq);
+  }
+  CHECK(double(on) > 0.99 * double(body.cols()));
 
   const RevolutionAxis cylinder = find_revolution_axis(IndexedCloud<KdTreeIndex>(transformed(mug_cloud(false), T)));
   REQUIRE(cylinder.found);
   CHECK(cylinder.min_overlap > 0.99);
 
-  // a 10 x 6 x 4 cm box's faces: no turn but the half and quarter turns keeps it on itself
+  // a 10 x 6 x 4 cm box's faces: no turn but the half turns keeps it on itself
   std::vector<Eigen::Vector3f> p, n;
   const Eigen::Vector3f half(0.05f, 0.03f, 0.02f);
   for (int axis = 0; axis < 3; ++axis)
@@ -443,6 +450,7 @@ TEST_CASE(
       const TurnResult r = resolve_turn(model_cloud, axis, view.seen.points, segment,
                                         Eigen::Matrix4f(T_true * axis.turn(pi / 2)), {}, {}, {}, ev);
       REQUIRE(r.changed);
+      CHECK(r.turn == 18);  // three quarters on: back to the truth
       const PoseError e = pose_error(r.T_scene_model, T_true);
       CHECK(e.rotation * deg < 3.0);
       CHECK(e.translation < 0.002);
@@ -477,8 +485,22 @@ TEST_CASE(
     ev.model_keypoints = &model_kp;
     const TurnResult agreed = resolve_turn(model_cloud, axis, view.seen.points, segment, T_front, {}, {}, {}, ev);
     REQUIRE(agreed.changed);
+    CHECK(agreed.turn == 12);
     CHECK(pose_error(agreed.T_scene_model, T_true).rotation * deg < 3.0);
-    const Eigen::Matrix3Xf wrong_kp(3, 2);
+    // pairs that agree with a plausible turn other than the pose (one step, 15 degrees, on): that turn is taken,
+    // and ICP, which the hidden handle leaves loose about the axis, keeps it
+    const Eigen::Matrix3Xf scene_kp_turned = transform_points(Eigen::Matrix4f(T_true * axis.turn(pi / 12)), model_kp);
+    ev.scene_keypoints = &scene_kp_turned;
+    const TurnResult step = resolve_turn(model_cloud, axis, view.seen.points, segment, T_true, {}, {}, {}, ev);
+    REQUIRE(step.changed);
+    CHECK(step.turn == 1);
+    CHECK(std::abs(pose_error(step.T_scene_model, T_true).rotation * deg - 15.0) < 3.0);
+    // pairs that agree with no turn: the plausible pose stays
+    const Eigen::Matrix3Xf scene_kp_far = scene_kp.colwise() + Eigen::Vector3f(0.f, 0.f, 0.1f);
+    ev.scene_keypoints = &scene_kp_far;
+    CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_true, {}, {}, {}, ev).changed);
+    ev.scene_keypoints = &scene_kp;
+    const Eigen::Matrix3Xf wrong_kp = Eigen::Matrix3Xf::Zero(3, 2);
     ev.model_keypoints = &wrong_kp;
     CHECK_THROWS_AS(resolve_turn(model_cloud, axis, view.seen.points, segment, T_front, {}, {}, {}, ev),
                     c2f::invalid_argument);

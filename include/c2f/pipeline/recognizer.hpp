@@ -163,11 +163,13 @@ struct RecognizerParams {
   double max_free_space_violation = 0.1;
   FreeSpaceParams free_space;
   /// Near surfaces of revolution (a mug): the recognizer finds each model's axis (find_revolution_axis) and
-  /// scores every turn of a valid hypothesis about it (resolve_turn: the verifier's inlier ratios less the
-  /// free-space violations where recognize() has a depth image); a turn that beats the hypothesis by more
-  /// than `margin` is refined by ICP and replaces it. RANSAC's rotation about such an axis rests on a few
-  /// keypoint pairs, and the verifier's score alone cannot tell a mug turned about its axis from the right
-  /// one; where its handle is seen, or where a wrong handle would hide the table, can. turns = 0: off.
+  /// tries every turn of a valid hypothesis about it (resolve_turn). A turn's fit is the scene inlier ratio
+  /// less the free-space violations where recognize() has a depth image (else plus the model inlier ratio);
+  /// of the turns within `margin` of the best fit, the one the candidate's descriptor correspondences agree
+  /// with best is refined by ICP and replaces the hypothesis if it is still plausible and still valid
+  /// (min_score, min_model_inlier_ratio). RANSAC's rotation about such an axis rests on a few keypoint pairs,
+  /// and the verifier's score alone cannot tell a mug turned about its axis from the right one; where its
+  /// handle is seen, or where a wrong handle would hide the table, can. turns = 0: off.
   RevolutionParams revolution;
   /// Competing poses of one instance: a hypothesis is dropped when another of the same object overlaps it
   /// (bounding boxes, consistency.min_overlap) in a pose that is not a duplicate (nms), scores at most
@@ -228,9 +230,8 @@ class Recognizer {
       }
     }
     axes_.resize(models_.size());
+    detail::check_revolution_params(params.revolution, fn);
     if (params.revolution.turns > 0) {
-      detail::require(params.revolution.margin >= 0.0 && params.revolution.exact_overlap > 0.0, fn,
-                      "revolution.margin must be >= 0 and revolution.exact_overlap > 0");
       detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
         if (models_[o].has_normals()) axes_[o] = find_revolution_axis(models_[o], params.revolution);
       });
@@ -563,17 +564,19 @@ class Recognizer {
                                            params_.revolution, params_.verification, ip, evidence);
     tm.verification_ms += detail::ms_since(t0);  // mostly the verifier, once per turn
     if (!r.changed) return;
-    d.T_scene_model = r.T_scene_model;
-    d.stats.icp_converged = true;
-    d.stats.icp_iterations = r.icp.iterations;
-    d.stats.icp_rmse = r.icp.rmse;
-    d.stats.icp_inlier_ratio = r.icp.inlier_ratio;
-    d.stats.histogram_intersection = r.verification.histogram_intersection;
-    d.stats.scene_inlier_ratio = r.verification.scene_inlier_ratio;
-    d.stats.model_inlier_ratio = r.verification.model_inlier_ratio;
-    d.stats.turn = r.turn;
-    d.score = r.verification.score;
-    d.anchors = IcpAnchors{};  // they pinned the turn that lost
+    Detection t = d;
+    t.T_scene_model = r.T_scene_model;
+    t.stats.icp_converged = true;
+    t.stats.icp_iterations = r.icp.iterations;
+    t.stats.icp_rmse = r.icp.rmse;
+    t.stats.icp_inlier_ratio = r.icp.inlier_ratio;
+    t.stats.histogram_intersection = r.verification.histogram_intersection;
+    t.stats.scene_inlier_ratio = r.verification.scene_inlier_ratio;
+    t.stats.model_inlier_ratio = r.verification.model_inlier_ratio;
+    t.stats.turn = (d.stats.turn + r.turn) % params_.revolution.turns;  // a merge turns an already turned pose
+    t.score = r.verification.score;
+    t.anchors = IcpAnchors{};        // they pinned the turn that lost
+    if (valid(t)) d = std::move(t);  // a turn never makes a valid detection invalid
   }
 
   // Scene consistency: one instance seen in two segments. The pose is re-estimated on both segments'

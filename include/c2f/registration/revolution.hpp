@@ -49,6 +49,19 @@ struct RevolutionParams {
   double exact_overlap = 0.99;
 };
 
+namespace detail {
+/// Throws c2f::invalid_argument unless every field of `p` is in range (turns = 0, off, passes).
+inline void check_revolution_params(const RevolutionParams& p, const char* fn) {
+  require(p.turns == 0 || p.turns >= 2, fn, "revolution turns must be 0 (off) or >= 2, got ", p.turns);
+  require(p.tolerance > 0.0f && p.keypoint_distance > 0.0f, fn,
+          "revolution tolerance and keypoint_distance must be > 0");
+  require(p.min_overlap > 0.0 && p.min_overlap <= 1.0 && p.exact_overlap > 0.0 && p.exact_overlap <= 1.0, fn,
+          "revolution min_overlap and exact_overlap must be in (0, 1]");
+  require(p.max_points > 0, fn, "revolution max_points must be > 0");
+  require(p.margin >= 0.0 && p.free_space_weight >= 0.0, fn, "revolution margin and free_space_weight must be >= 0");
+}
+}  // namespace detail
+
 /// An axis of near rotational symmetry of a model, in the model frame.
 struct RevolutionAxis {
   bool found = false;                                    ///< the model is near a surface of revolution
@@ -70,7 +83,9 @@ struct RevolutionAxis {
 /// axes of the points and of the normals, through the centroid; each is refined by ICP of the model turned by 90
 /// degrees onto itself (the rotation ICP settles on has the true axis, wherever a handle put the centroid), then the
 /// model is turned by every multiple of 360 / turns degrees and the share of its points within `tolerance` of the model
-/// counted. The best candidate is returned; `found` says whether its lowest share reaches min_overlap.
+/// counted (the ICP refinement is used only where ICP converged within 20 degrees of the quarter turn; the
+/// tolerance must exceed the model's point spacing, so sparse keypoint models rarely get an axis). The best
+/// candidate is returned; `found` says whether its lowest share reaches min_overlap.
 /// @throws c2f::invalid_argument when the model is empty or has no normals, or parameters are out of range
 template <class Index>
 [[nodiscard]] RevolutionAxis find_revolution_axis(const IndexedCloud<Index>& model,
@@ -78,9 +93,7 @@ template <class Index>
   const char* fn = "find_revolution_axis: ";
   detail::require(model.size() > 0 && model.has_normals(), fn, "the model needs points with normals");
   detail::require(params.turns >= 2, fn, "turns must be >= 2, got ", params.turns);
-  detail::require(params.tolerance > 0.0f, fn, "tolerance must be > 0 [m]");
-  detail::require(params.min_overlap > 0.0 && params.min_overlap <= 1.0, fn, "min_overlap must be in (0, 1]");
-  detail::require(params.max_points > 0, fn, "max_points must be > 0");
+  detail::check_revolution_params(params, fn);
   const Eigen::Matrix3Xf& all = model.points();
   const Eigen::Index n = all.cols();
   const Eigen::Index stride =
@@ -170,8 +183,9 @@ template <class Index>
 struct TurnEvidence {
   const DepthImage* depth = nullptr;  ///< the scene's depth image: free-space violations enter the fit
   FreeSpaceParams free_space;         ///< how they are counted
-  /// Descriptor correspondences of the hypothesis, pair i is column i of both (scene frame, model frame): among
-  /// the turns that fit the surface equally well, the one they agree with best is taken (each pair within
+  /// Descriptor correspondences of the candidate object (the recognizer passes all its matches, the hypothesis'
+  /// RANSAC inliers among them), pair i is column i of both (scene frame, model frame): among the turns that fit
+  /// the surface equally well, the one they agree with best is taken (each pair within
   /// RevolutionParams::keypoint_distance adds 1 - (distance / keypoint_distance)^2).
   const Eigen::Matrix3Xf* scene_keypoints = nullptr;
   const Eigen::Matrix3Xf* model_keypoints = nullptr;
@@ -193,10 +207,12 @@ struct TurnResult {
 /// points the segment explains; it counts model points the model itself hides, such as a handle behind the
 /// body, which the depth image does not). The turns whose fit is within params.margin of the best are
 /// the plausible ones: where the part that breaks the symmetry (a handle) is hidden, several are. Among them
-/// the one the descriptor correspondences agree with best is taken (see TurnEvidence), the pose itself on a tie;
+/// the one the descriptor correspondences agree with best is taken (see TurnEvidence); on a tie the pose itself
+/// when it is plausible, else the better fit;
 /// without correspondences the best fit is taken, and the pose stays unless it is not plausible. The turn taken is
-/// refined by ICP of the segment onto the model and replaces the pose when it is still plausible. Exact surfaces of
-/// revolution (axis.min_overlap > params.exact_overlap) and models without an axis are left as they are.
+/// refined by ICP of the segment onto the model and replaces the pose when it is still plausible after ICP (and ICP
+/// converged); otherwise the pose is left as it was, even when it was not plausible. Exact surfaces of revolution
+/// (axis.min_overlap > params.exact_overlap) and models without an axis are left as they are.
 /// @param model   the model (model frame, with normals) and its axis from find_revolution_axis()
 /// @param points  the segment's points (scene frame), the ICP source
 /// @param segment the same points indexed, with normals
@@ -211,8 +227,7 @@ template <class ModelIndex, class SegmentIndex>
                                       const TurnEvidence& evidence = {}) {
   const char* fn = "resolve_turn: ";
   detail::require(params.turns >= 2, fn, "turns must be >= 2, got ", params.turns);
-  detail::require(params.margin >= 0.0 && params.free_space_weight >= 0.0 && params.keypoint_distance > 0.0f, fn,
-                  "margin and free_space_weight must be >= 0, keypoint_distance > 0");
+  detail::check_revolution_params(params, fn);
   const bool pairs = evidence.scene_keypoints && evidence.model_keypoints;
   detail::require(!pairs || evidence.scene_keypoints->cols() == evidence.model_keypoints->cols(), fn,
                   evidence.scene_keypoints ? evidence.scene_keypoints->cols() : 0, " scene but ",
