@@ -285,6 +285,15 @@ TEST_CASE("icp and IndexedCloud reject bad input", "[registration][icp][errors]"
 
 namespace {
 
+PointNormalCloud cloud_of(const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>& n) {
+  PointNormalCloud c;
+  c.points.resize(3, Eigen::Index(p.size()));
+  c.normals.resize(3, Eigen::Index(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i)
+    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
+  return c;
+}
+
 // A mug in its own frame: a cylinder of radius 4 cm from z = 0 to 10 cm about the z axis (outer wall and
 // bottom), and a handle, the outer half of a torus (major radius 2.5 cm, minor 6 mm) centred on the wall at
 // x = 4 cm, z = 5 cm, in the xz plane. Outward normals; about 3 mm between points.
@@ -312,12 +321,7 @@ PointNormalCloud mug_cloud(bool handle = true) {
         n.push_back(normal);
       }
   }
-  PointNormalCloud c;
-  c.points.resize(3, Eigen::Index(p.size()));
-  c.normals.resize(3, Eigen::Index(p.size()));
-  for (std::size_t i = 0; i < p.size(); ++i)
-    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
-  return c;
+  return cloud_of(p, n);
 }
 
 PointNormalCloud transformed(const PointNormalCloud& c, const Eigen::Matrix4f& T) {
@@ -352,16 +356,13 @@ CameraView look_at(const PointNormalCloud& model, const Eigen::Matrix4f& T) {
         if (!(z <= s.points(2, i))) z = s.points(2, i);
       }
   }
-  std::vector<Eigen::Index> idx;
+  std::vector<Eigen::Vector3f> p, n;
   for (Eigen::Index i = 0; i < s.points.cols(); ++i)
-    if (facing(i) && s.points(2, i) < v.depth.at(pixel(i).x(), pixel(i).y()) + 0.005f) idx.push_back(i);
+    if (facing(i) && s.points(2, i) < v.depth.at(pixel(i).x(), pixel(i).y()) + 0.005f)
+      p.push_back(s.points.col(i)), n.push_back(s.normals.col(i));
   for (float& z : v.depth.depth)  // a wall 20 cm behind the object
     if (!std::isfinite(z)) z = T(2, 3) + 0.2f;
-  v.seen.points.resize(3, Eigen::Index(idx.size()));
-  v.seen.normals.resize(3, Eigen::Index(idx.size()));
-  for (std::size_t k = 0; k < idx.size(); ++k)
-    v.seen.points.col(Eigen::Index(k)) = s.points.col(idx[k]),
-    v.seen.normals.col(Eigen::Index(k)) = s.normals.col(idx[k]);
+  v.seen = cloud_of(p, n);
   return v;
 }
 
@@ -410,11 +411,7 @@ TEST_CASE("find_revolution_axis finds a mug's axis wherever its handle puts the 
           nn(axis) = sgn;
           n.push_back(nn);
         }
-  PointNormalCloud box;
-  box.points.resize(3, Eigen::Index(p.size()));
-  box.normals.resize(3, Eigen::Index(p.size()));
-  for (std::size_t i = 0; i < p.size(); ++i)
-    box.points.col(Eigen::Index(i)) = p[i], box.normals.col(Eigen::Index(i)) = n[i];
+  const PointNormalCloud box = cloud_of(p, n);
   const RevolutionAxis b = find_revolution_axis(IndexedCloud<KdTreeIndex>(transformed(box, T)));
   CHECK_FALSE(b.found);
   CHECK(b.min_overlap < 0.8);

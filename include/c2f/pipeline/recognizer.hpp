@@ -536,19 +536,25 @@ class Recognizer {
     const bool anchored = params_.icp_anchor_weight > 0.0 && d.anchors.source.cols() > 0;
     const IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
     tm.icp_ms = detail::ms_since(t0);
+    record(d, ir);
+    if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
+    t0 = Clock::now();
+    record(d, verify_pose(model, cloud, d.T_scene_model, params_.verification));
+    tm.verification_ms = detail::ms_since(t0);
+    if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence);
+  }
+
+  static void record(Detection& d, const IcpResult& ir) {
     d.stats.icp_converged = ir.converged;
     d.stats.icp_iterations = ir.iterations;
     d.stats.icp_rmse = ir.rmse;
     d.stats.icp_inlier_ratio = ir.inlier_ratio;
-    if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
-    t0 = Clock::now();
-    const VerificationResult v = verify_pose(model, cloud, d.T_scene_model, params_.verification);
-    tm.verification_ms = detail::ms_since(t0);
+  }
+  static void record(Detection& d, const VerificationResult& v) {
     d.stats.histogram_intersection = v.histogram_intersection;
     d.stats.scene_inlier_ratio = v.scene_inlier_ratio;
     d.stats.model_inlier_ratio = v.model_inlier_ratio;
     d.score = v.score;
-    if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence);
   }
 
   // A near surface of revolution: every turn about the model's axis (RecognizerParams::revolution); ICP from
@@ -556,7 +562,7 @@ class Recognizer {
   template <class SegmentIndex>
   void try_turns(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
                  std::size_t threads, StageTimings& tm, const TurnEvidence& evidence) const {
-    if (params_.revolution.turns == 0 || !axes_[d.object].found) return;
+    if (!axes_[d.object].found) return;  // also when revolution.turns == 0: no axis was looked for
     const auto t0 = Clock::now();
     IcpParams ip = params_.icp;
     ip.num_threads = threads;
@@ -566,17 +572,11 @@ class Recognizer {
     if (!r.changed) return;
     Detection t = d;
     t.T_scene_model = r.T_scene_model;
-    t.stats.icp_converged = true;
-    t.stats.icp_iterations = r.icp.iterations;
-    t.stats.icp_rmse = r.icp.rmse;
-    t.stats.icp_inlier_ratio = r.icp.inlier_ratio;
-    t.stats.histogram_intersection = r.verification.histogram_intersection;
-    t.stats.scene_inlier_ratio = r.verification.scene_inlier_ratio;
-    t.stats.model_inlier_ratio = r.verification.model_inlier_ratio;
+    record(t, r.icp);
+    record(t, r.verification);
     t.stats.turn = (d.stats.turn + r.turn) % params_.revolution.turns;  // a merge turns an already turned pose
-    t.score = r.verification.score;
-    t.anchors = IcpAnchors{};        // they pinned the turn that lost
-    if (valid(t)) d = std::move(t);  // a turn never makes a valid detection invalid
+    t.anchors = IcpAnchors{};                                           // they pinned the turn that lost
+    if (valid(t)) d = std::move(t);                                     // a turn never makes a valid detection invalid
   }
 
   // Scene consistency: one instance seen in two segments. The pose is re-estimated on both segments'

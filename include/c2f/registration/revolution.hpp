@@ -101,8 +101,9 @@ template <class Index>
   Eigen::Matrix3Xf pts(3, (n + stride - 1) / stride);
   for (Eigen::Index i = 0, k = 0; i < n; i += stride, ++k) pts.col(k) = all.col(i);
 
-  const Eigen::Vector3d mean = all.cast<double>().rowwise().mean();
-  const Eigen::Matrix3Xd centred = all.cast<double>().colwise() - mean;
+  const Eigen::Matrix3Xd all_d = all.cast<double>();
+  const Eigen::Vector3d mean = all_d.rowwise().mean();
+  const Eigen::Matrix3Xd centred = all_d.colwise() - mean;
   // candidate directions: the principal axes of the points and of the normals (a short, wide cylinder's axis
   // is the normals' major axis, a tall one's their minor axis; a handle can tilt the points' axes when two of
   // their spreads are close), each once
@@ -234,14 +235,21 @@ template <class ModelIndex, class SegmentIndex>
                   evidence.model_keypoints ? evidence.model_keypoints->cols() : 0, " model keypoints");
   TurnResult out;
   if (!axis.found || axis.min_overlap > params.exact_overlap) return out;
-  const bool use_depth = evidence.depth && !evidence.depth->empty() && model.has_normals();
-  auto fit = [&](const Eigen::Matrix4f& T) {
-    const VerificationResult v = verify_pose(model, segment, T, verification);
-    if (!use_depth) return v.scene_inlier_ratio + v.model_inlier_ratio;
-    return v.scene_inlier_ratio - params.free_space_weight * free_space_check(model.points(), model.normals(),
-                                                                              Eigen::Isometry3f(T), *evidence.depth,
-                                                                              evidence.free_space)
-                                                                 .violation_ratio();
+  const bool use_depth = evidence.depth && !evidence.depth->empty();
+  // the verifier on a pose and the fit taken from it (verify_pose requires the model's normals)
+  struct Scored {
+    VerificationResult v;
+    double fit = 0.0;
+  };
+  auto score = [&](const Eigen::Matrix4f& T) {
+    Scored r{verify_pose(model, segment, T, verification)};
+    r.fit = use_depth
+                ? r.v.scene_inlier_ratio -
+                      params.free_space_weight * free_space_check(model.points(), model.normals(), Eigen::Isometry3f(T),
+                                                                  *evidence.depth, evidence.free_space)
+                                                     .violation_ratio()
+                : r.v.scene_inlier_ratio + r.v.model_inlier_ratio;
+    return r;
   };
   // how well the correspondences agree with a pose: each pair within keypoint_distance adds 1 - (d / that)^2
   auto agreeing = [&](const Eigen::Matrix4f& T) {
@@ -256,7 +264,7 @@ template <class ModelIndex, class SegmentIndex>
     return Eigen::Matrix4f(T_scene_model * axis.turn(6.28318530717958647692f * float(k) / float(params.turns)));
   };
   std::vector<double> fits(params.turns);
-  for (std::size_t k = 0; k < params.turns; ++k) fits[k] = fit(turned(k));
+  for (std::size_t k = 0; k < params.turns; ++k) fits[k] = score(turned(k)).fit;
   const double best_fit = *std::max_element(fits.begin(), fits.end());
   std::size_t chosen = 0;
   if (pairs) {  // the plausible turn the correspondences agree with best; ties: the pose itself, then the better fit
@@ -272,16 +280,16 @@ template <class ModelIndex, class SegmentIndex>
     chosen = std::size_t(std::max_element(fits.begin(), fits.end()) - fits.begin());
   }
   if (chosen == 0) return out;
-  if (!model.has_normals()) icp_params.method = IcpMethod::point_to_point;
   const IcpResult ir = icp(points, model, inverse_pose(turned(chosen)), icp_params);
   if (!ir.converged) return out;
   const Eigen::Matrix4f T = inverse_pose(ir.T_target_source);
-  if (fit(T) < best_fit - params.margin) return out;
+  const Scored refined = score(T);
+  if (refined.fit < best_fit - params.margin) return out;
   out.changed = true;
   out.turn = chosen;
   out.T_scene_model = T;
   out.icp = ir;
-  out.verification = verify_pose(model, segment, T, verification);
+  out.verification = refined.v;
   return out;
 }
 
