@@ -463,11 +463,14 @@ int main(int argc, char** argv) {
           std::fprintf(
               stderr,
               "  %s score %.3f | segment %zu: %zu matches, group %zu, RANSAC %zu inliers, ICP %s (rmse %.2f mm), "
-              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f%s\n",
+              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f%s%s\n",
               d.name.c_str(), d.score, d.segments.front(), d.stats.matches, d.stats.group_size, d.stats.ransac_inliers,
               d.stats.icp_converged ? "converged" : "not converged", 1000 * d.stats.icp_rmse,
               d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio,
               d.stats.free_space_violation,
+              std::isfinite(d.stats.colour_correlation)
+                  ? (", colours " + std::to_string(d.stats.colour_correlation).substr(0, 5)).c_str()
+                  : "",
               d.stats.turn ? (", turned " + std::to_string(d.stats.turn) + " steps about its axis").c_str() : "");
       }
       if (out_file.empty())

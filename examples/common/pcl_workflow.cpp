@@ -105,6 +105,7 @@ static pcl_adapter::FeatureParams feature_params(const FeatureSettings& s, bool 
   p.shot_radius = s.shot_radius;
   p.color = s.color;
   p.num_threads = s.threads;
+  p.mask_support = scene;  // scene descriptors see the segments, not the table (the models have none)
   return p;
 }
 
@@ -233,6 +234,7 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
     TrainedObject o;
     o.name = src.name;
     std::vector<PointNormalCloud> dense;
+    std::vector<Eigen::Matrix3Xf> dense_rgb;  // per view, empty where the cloud has no colour
     std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0, sift_keypoints = 0, sift_views = 0;
     if (settings.sift) o.extra.resize(1);
     for (const ModelView& view : src.views) {
@@ -263,6 +265,9 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
       };
       o.surfaces.push_back({to_model(pcl_adapter::keypoint_cloud(f)), f.descriptors});
       dense.push_back(to_model(pcl_adapter::dense_surface(f)));
+      dense_rgb.emplace_back(3, f.colours.cols() > 0 ? Eigen::Index(f.dense.size()) : 0);
+      for (Eigen::Index k = 0; k < dense_rgb.back().cols(); ++k)
+        dense_rgb.back().col(k) = f.colours.col(Eigen::Index(f.dense[std::size_t(k)]));
       keypoints += f.keypoints.size();
       PointNormalCloud sk;
       DescriptorMatrix sd;
@@ -276,21 +281,33 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
     detail::require(!o.surfaces.empty(), "model '", src.name, "': no view gives descriptors");
     if (settings.sift && sift_views == 0 && log)
       log("  no SIFT features for '" + src.name + "': SIFT needs organized views (colour images)");
+    const bool coloured =
+        std::all_of(dense_rgb.begin(), dense_rgb.end(), [](const Eigen::Matrix3Xf& c) { return c.cols() > 0; });
     if (dense.size() == 1) {
       o.dense = std::move(dense.front());
+      if (coloured) o.dense_colours = std::move(dense_rgb.front());
     } else {  // the union of the views, thinned to the dense spacing
       Eigen::Index n = 0;
       for (const auto& d : dense) n += d.points.cols();
       PointNormalCloud all;
       all.points.resize(3, n);
       all.normals.resize(3, n);
+      Eigen::Matrix3Xf rgb(3, coloured ? n : 0);
       n = 0;
-      for (const auto& d : dense) {
+      for (std::size_t v = 0; v < dense.size(); ++v) {
+        const PointNormalCloud& d = dense[v];
         all.points.middleCols(n, d.points.cols()) = d.points;
         all.normals.middleCols(n, d.points.cols()) = d.normals;
+        if (coloured) rgb.middleCols(n, d.points.cols()) = dense_rgb[v];
         n += d.points.cols();
       }
-      o.dense = select_points(all, uniform_sample(all.points, pcl_adapter::FeatureParams{}.dense_radius));
+      const std::vector<std::size_t> kept = uniform_sample(all.points, pcl_adapter::FeatureParams{}.dense_radius);
+      o.dense = select_points(all, kept);
+      if (coloured) {
+        o.dense_colours.resize(3, Eigen::Index(kept.size()));
+        for (std::size_t k = 0; k < kept.size(); ++k)
+          o.dense_colours.col(Eigen::Index(k)) = rgb.col(Eigen::Index(kept[k]));
+      }
     }
     if (log)
       log("trained '" + o.name + "': " + std::to_string(o.surfaces.size()) + " surface(s) from " +
@@ -347,6 +364,8 @@ SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams&
     return make_descriptor_index(v, index, std::size_t(std::max(0, settings_.threads)));
   }),
                                                 m.dense_models(), p);
+  for (std::size_t o = 0; o < m.objects.size(); ++o)  // the print picks among a mug's turns (colours of the views)
+    if (m.objects[o].dense_colours.cols() > 0) rec_->set_model_colours(o, m.objects[o].dense_colours);
   for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
     detail::require(m.extra_types[t] == "sift", "the database has descriptor type '", m.extra_types[t],
                     "', which this c2f cannot compute");

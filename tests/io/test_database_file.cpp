@@ -56,6 +56,18 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
   CHECK(r.objects[1].surfaces[1].descriptors == m.objects[1].surfaces[1].descriptors);
   CHECK(r.objects[0].surfaces[0].keypoints.points == m.objects[0].surfaces[0].keypoints.points);
   CHECK(r.objects[0].dense.normals == m.objects[0].dense.normals);
+  CHECK(r.objects[0].dense_colours.cols() == 0);  // none given, none read
+  {  // the dense model's colours round-trip; a count other than the points' is refused
+    TrainedModels c = sample_models();
+    c.objects[1].dense_colours = (Eigen::Matrix3Xf::Random(3, 50).array() * 0.5f + 0.5f).matrix();
+    save_trained_models(file, c);
+    const TrainedModels y = load_trained_models(file);
+    CHECK(y.objects[0].dense_colours.cols() == 0);
+    CHECK(y.objects[1].dense_colours == c.objects[1].dense_colours);
+    c.objects[1].dense_colours.resize(3, 49);
+    CHECK_THROWS_WITH(save_trained_models(file, c), Catch::Contains("49 colours"));
+    save_trained_models(file, m);
+  }
   FeatureDatabaseBuilder b;
   r.add_to(b);
   CHECK(b.num_surfaces() == 4);

@@ -1,5 +1,7 @@
 // The whole Recognizer on synthetic scenes with exact ground truth: 3 objects, 50% clutter, 40% occlusion.
 #include <catch2/catch.hpp>
+
+#include <cmath>
 #include <thread>
 
 #include "../examples/common/synthetic_scene.hpp"
@@ -123,6 +125,66 @@ TEST_CASE("the recognizer handles degenerate scenes and rejects bad input", "[pi
   world.train(b3);
   const Recognizer<BruteForceIndex> sparse(b3.build<BruteForceIndex>());
   CHECK(sparse.model(0).size() == world.params().model_keypoints);
+}
+
+TEST_CASE("the colour check drops a detection whose print contradicts the segment's, and passes a plain one",
+          "[pipeline][colour]") {
+  const examples::SyntheticSceneWorld world;
+  auto rec = make_recognizer(world);
+  const examples::SyntheticScene sc = world.scene({0}, 3);
+  REQUIRE(sc.objects.front() == 0);
+  // stripes across the model (object frame): red where sin > 0, green elsewhere
+  auto print = [](const Eigen::Vector3f& q, bool inverted) -> Eigen::Vector3f {
+    const bool red = (std::sin(60.f * q.x()) > 0.f) != inverted;
+    return red ? Eigen::Vector3f(0.8f, 0.2f, 0.2f) : Eigen::Vector3f(0.2f, 0.8f, 0.2f);
+  };
+  const Eigen::Matrix3Xf& mp = rec.model(0).points();
+  Eigen::Matrix3Xf model_rgb(3, mp.cols());
+  for (Eigen::Index i = 0; i < mp.cols(); ++i) model_rgb.col(i) = print(mp.col(i), false);
+  rec.set_model_colours(0, model_rgb);
+  const Eigen::Matrix4f T_back = inverse_pose(sc.T_scene_model[0]);
+  auto coloured = [&](int how) {  // 0: the same print, 1: the print inverted, 2: plain
+    std::vector<SceneSegment> segs = sc.segments;
+    SceneSegment& s = segs[0];
+    s.colours.resize(3, s.points.cols());
+    for (Eigen::Index i = 0; i < s.points.cols(); ++i) {
+      const Eigen::Vector3f q = T_back.topLeftCorner<3, 3>() * s.points.col(i) + T_back.topRightCorner<3, 1>();
+      s.colours.col(i) = how == 2 ? Eigen::Vector3f(0.5f, 0.5f, 0.5f) : print(q, how == 1);
+    }
+    return segs;
+  };
+  auto found = [&](const std::vector<Detection>& ds) {
+    for (const Detection& d : ds)
+      if (d.object == 0) return &d;
+    return static_cast<const Detection*>(nullptr);
+  };
+  const auto same = rec.recognize(coloured(0));
+  REQUIRE(found(same));
+  CHECK(found(same)->stats.colour_correlation > 0.8);
+  const auto inverted = rec.recognize(coloured(1));
+  CHECK_FALSE(found(inverted));
+  const auto plain = rec.recognize(coloured(2));
+  REQUIRE(found(plain));
+  CHECK(std::isnan(found(plain)->stats.colour_correlation));
+  // the check off: the inverted print passes
+  RecognizerParams off;
+  off.colour_veto = -1.0;
+  auto rec_off = make_recognizer(world, off);
+  rec_off.set_model_colours(0, model_rgb);
+  REQUIRE(found(rec_off.recognize(coloured(1))));
+  CHECK(found(rec_off.recognize(coloured(1)))->stats.colour_correlation < -0.8);
+  // bad colours are refused
+  CHECK_THROWS_WITH(rec.set_model_colours(0, model_rgb.leftCols(3)), Catch::Contains("3 colours"));
+  CHECK_THROWS_WITH(rec.set_model_colours(7, model_rgb), Catch::Contains("object 7"));
+  CHECK_THROWS_WITH(rec.set_model_colours(0, Eigen::Matrix3Xf(model_rgb * 2.f)), Catch::Contains("[0, 1]"));
+  std::vector<SceneSegment> bad = coloured(0);
+  bad[0].colours.conservativeResize(3, 4);
+  CHECK_THROWS_WITH(rec.recognize(bad), Catch::Contains("4 colours"));
+  bad[0].colours = Eigen::Matrix3Xf::Constant(3, bad[0].points.cols(), 2.f);
+  CHECK_THROWS_WITH(rec.recognize(bad), Catch::Contains("outside [0, 1]"));
+  RecognizerParams wrong;
+  wrong.colour_veto = 2.0;
+  CHECK_THROWS_WITH(make_recognizer(world, wrong), Catch::Contains("colour_veto"));
 }
 
 TEST_CASE("recognize is const and gives the same detections when called from two threads at once",

@@ -502,4 +502,105 @@ TEST_CASE(
     CHECK_THROWS_AS(resolve_turn(model_cloud, axis, view.seen.points, segment, T_front, {}, {}, {}, ev),
                     c2f::invalid_argument);
   }
+  SECTION("the handle hidden: the print on the body picks the turn the shape cannot") {
+    const Eigen::Matrix4f T_true = make_pose(Eigen::Vector3f::UnitX(), -pi / 2, Eigen::Vector3f(0.f, 0.f, 0.6f)) *
+                                   make_pose(Eigen::Vector3f::UnitZ(), -pi / 2, Eigen::Vector3f::Zero());
+    const CameraView view = look_at(model, T_true);
+    const IndexedCloud<KdTreeIndex> segment(view.seen);
+    // a red block and a blue band on a white body, by the angle about the axis and the height (model frame),
+    // both on the side in view (about 180 degrees from the handle)
+    auto print = [&](const Eigen::Vector3f& q) -> Eigen::Vector3f {
+      const float a = std::atan2(q.y(), q.x());
+      if (q.z() > 0.03f && q.z() < 0.08f && a > 1.9f && a < 2.7f) return {0.8f, 0.1f, 0.1f};
+      if (q.z() > 0.085f && q.z() < 0.095f && a > -2.8f && a < -2.0f) return {0.1f, 0.2f, 0.8f};
+      return {0.9f, 0.9f, 0.9f};
+    };
+    Eigen::Matrix3Xf model_rgb(3, model.points.cols()), plain_model = model_rgb;
+    for (Eigen::Index i = 0; i < model.points.cols(); ++i) model_rgb.col(i) = print(model.points.col(i));
+    plain_model.setConstant(0.9f);
+    // the scene's colours under other light: a gain and an offset, and noise
+    const Eigen::Matrix4f T_back = inverse_pose(T_true);
+    Eigen::Matrix3Xf scene_rgb(3, view.seen.points.cols()), plain_scene = scene_rgb;
+    std::mt19937 rng(5);
+    std::normal_distribution<float> noise(0.f, 0.02f);
+    for (Eigen::Index i = 0; i < scene_rgb.cols(); ++i) {
+      const Eigen::Vector3f q = T_back.topLeftCorner<3, 3>() * view.seen.points.col(i) + T_back.topRightCorner<3, 1>();
+      scene_rgb.col(i) =
+          (0.7f * print(q) + Eigen::Vector3f::Constant(0.05f) + Eigen::Vector3f(noise(rng), noise(rng), noise(rng)))
+              .cwiseMax(0.f)
+              .cwiseMin(1.f);
+      plain_scene.col(i) = (Eigen::Vector3f::Constant(0.68f) + Eigen::Vector3f(noise(rng), noise(rng), noise(rng)))
+                               .cwiseMax(0.f)
+                               .cwiseMin(1.f);
+    }
+    TurnEvidence ev;
+    ev.depth = &view.depth;
+    const Eigen::Matrix4f T_off = T_true * axis.turn(pi / 6);  // two steps on: the handle still hidden
+    REQUIRE(handle_away(T_off));
+    CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev).changed);
+    ev.scene_colours = &scene_rgb;
+    ev.model_colours = &model_rgb;
+    const TurnResult back = resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev);
+    REQUIRE(back.changed);
+    CHECK(back.turn == 22);
+    CHECK(pose_error(back.T_scene_model, T_true).rotation * deg < 3.0);
+    // from the truth: at most a fine turn by the print (which ICP leaves loose), no step
+    const TurnResult stays = resolve_turn(model_cloud, axis, view.seen.points, segment, T_true, {}, {}, {}, ev);
+    CHECK((!stays.changed || stays.turn == 0));
+    if (stays.changed) CHECK(pose_error(stays.T_scene_model, T_true).rotation * deg < 3.0);
+    // between two steps (37 degrees off): the step, then the fine turn, back within 3 degrees
+    const TurnResult between = resolve_turn(model_cloud, axis, view.seen.points, segment,
+                                            Eigen::Matrix4f(T_true * axis.turn(37.f / deg)), {}, {}, {}, ev);
+    REQUIRE(between.changed);
+    CHECK(pose_error(between.T_scene_model, T_true).rotation * deg < 3.0);
+    // the print outvotes correspondences that agree with a turn it rules out (one step on)
+    Eigen::Matrix3Xf model_kp(3, 40);
+    for (Eigen::Index i = 0; i < 40; ++i) {
+      const float a = 2 * pi * float(i) / 40.f;
+      model_kp.col(i) = Eigen::Vector3f(0.04f * std::cos(a), 0.04f * std::sin(a), 0.02f + 0.0015f * float(i));
+    }
+    const Eigen::Matrix3Xf scene_kp = transform_points(Eigen::Matrix4f(T_true * axis.turn(pi / 12)), model_kp);
+    ev.scene_keypoints = &scene_kp;
+    ev.model_keypoints = &model_kp;
+    const TurnResult outvoted = resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev);
+    REQUIRE(outvoted.changed);
+    CHECK(outvoted.turn == 22);
+    // a plain body says nothing: as without colours, the plausible pose stays
+    ev.scene_keypoints = ev.model_keypoints = nullptr;
+    ev.scene_colours = &plain_scene;
+    ev.model_colours = &plain_model;
+    CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev).changed);
+    // an exact surface of revolution (the body without its handle): only the print tells its turns apart
+    const PointNormalCloud can = mug_cloud(false);
+    const IndexedCloud<KdTreeIndex> can_cloud(can);
+    const RevolutionAxis can_axis = find_revolution_axis(can_cloud);
+    REQUIRE(can_axis.found);
+    REQUIRE(can_axis.min_overlap > 0.99);
+    const CameraView can_view = look_at(can, T_true);
+    const IndexedCloud<KdTreeIndex> can_segment(can_view.seen);
+    Eigen::Matrix3Xf can_rgb(3, can.points.cols()), can_scene_rgb(3, can_view.seen.points.cols());
+    for (Eigen::Index i = 0; i < can_rgb.cols(); ++i) can_rgb.col(i) = print(can.points.col(i));
+    for (Eigen::Index i = 0; i < can_scene_rgb.cols(); ++i)
+      can_scene_rgb.col(i) =
+          0.7f * print(T_back.topLeftCorner<3, 3>() * can_view.seen.points.col(i) + T_back.topRightCorner<3, 1>());
+    TurnEvidence cev;
+    cev.depth = &can_view.depth;
+    const Eigen::Matrix4f can_off = T_true * can_axis.turn(pi / 6);
+    CHECK_FALSE(resolve_turn(can_cloud, can_axis, can_view.seen.points, can_segment, can_off, {}, {}, {}, cev).changed);
+    cev.scene_colours = &can_scene_rgb;
+    cev.model_colours = &can_rgb;
+    const TurnResult can_back =
+        resolve_turn(can_cloud, can_axis, can_view.seen.points, can_segment, can_off, {}, {}, {}, cev);
+    REQUIRE(can_back.changed);
+    CHECK(pose_error(can_back.T_scene_model, T_true).rotation * deg < 3.0);
+    // colours must come one per point, and for both sides
+    const Eigen::Matrix3Xf short_rgb = scene_rgb.leftCols(10);
+    ev.scene_colours = &short_rgb;
+    CHECK_THROWS_WITH(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev),
+                      Catch::Contains("colours for 10"));
+    ev.scene_colours = &scene_rgb;
+    ev.model_colours = nullptr;
+    CHECK_THROWS_WITH(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev),
+                      Catch::Contains("go together"));
+  }
 }

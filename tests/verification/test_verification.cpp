@@ -113,8 +113,20 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
   const c2f::FreeSpaceResult behind = c2f::free_space_check(patch, normals, at_depth(1.05f), img);
   CHECK(behind.violations == 0);
   CHECK(behind.explained == 0);
-  // turned away from the camera: not tested
-  CHECK(c2f::free_space_check(patch, -normals, at_depth(0.95f), img).tested == 0);
+  // turned away from the camera (the inner floor of an upside-down cup): the sensor would have seen it all
+  // the same, so it is tested; only when back faces are left out it is not
+  const c2f::FreeSpaceResult away = c2f::free_space_check(patch, -normals, at_depth(0.95f), img);
+  CHECK(away.tested == 121);
+  CHECK(away.violations == 121);
+  CHECK(c2f::free_space_check(patch, -normals, at_depth(1.05f), img).violations == 0);
+  c2f::FreeSpaceParams front_only;
+  front_only.back_faces = false;
+  CHECK(c2f::free_space_check(patch, -normals, at_depth(0.95f), img, front_only).tested == 0);
+  CHECK(c2f::free_space_check(patch, normals, at_depth(0.95f), img, front_only).violations == 121);
+  // grazing normals (in the image plane) are not tested either way
+  Eigen::Matrix3Xf sideways = Eigen::Matrix3Xf::Zero(3, 121);
+  sideways.row(0).setOnes();
+  CHECK(c2f::free_space_check(patch, sideways, at_depth(0.95f), img).tested == 0);
   CHECK_THROWS_AS(c2f::DepthImage::from_organized(xyz, w + 1, h), c2f::invalid_argument);
   // the same cloud moved out of the camera frame is refused
   Eigen::Matrix3Xf moved = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitX()).toRotationMatrix() * xyz;

@@ -12,7 +12,8 @@
 /// then u32 n, 3n floats points, 3n floats normals of its dense model. Version 2 adds, after the
 /// metadata, u32 extra descriptor types and their names (strings), and after each object's dense
 /// model, per extra type: u32 surfaces and their records; every surface record starts with an i64
-/// view number (-1: its position). Version 1 files (no extra types, no view numbers) still load.
+/// view number (-1: its position). Version 3 adds, after each object's dense model, u32 c (0 or n) and 3c
+/// floats: the RGB of its points in [0, 1]. Version 1 and 2 files still load (without colours).
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -44,6 +45,7 @@ struct TrainedObject {
   std::string name;                      ///< the model's file name without extension
   std::vector<TrainedSurface> surfaces;  ///< one per view
   PointNormalCloud dense;                ///< dense model for ICP and verification
+  Eigen::Matrix3Xf dense_colours;        ///< RGB in [0, 1] of each dense point, or empty (no colour)
   /// Surfaces of the extra descriptor types (TrainedModels::extra_types), one list per type; a view
   /// that gave no features of a type is left out of that list, so each surface names its view
   /// (TrainedSurface::view) to pair with the primary surfaces of the same view.
@@ -84,7 +86,7 @@ struct TrainedModels {
 
 namespace detail {
 inline constexpr char db_magic[8] = {'C', '2', 'F', 'D', 'B', '\r', '\n', '\x1a'};
-inline constexpr std::uint32_t db_version = 2;
+inline constexpr std::uint32_t db_version = 3;
 
 inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ull;
@@ -192,6 +194,11 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
     detail::require(o.dense.normals.cols() == o.dense.points.cols(), "save_trained_models: the dense model of '",
                     o.name, "' needs one normal per point");
     detail::write_cloud(w, o.dense);
+    detail::require(o.dense_colours.cols() == 0 || o.dense_colours.cols() == o.dense.points.cols(),
+                    "save_trained_models: the dense model of '", o.name, "' has ", o.dense.points.cols(),
+                    " points but ", o.dense_colours.cols(), " colours");
+    w.pod(std::uint32_t(o.dense_colours.cols()));
+    w.floats(o.dense_colours.data(), std::size_t(o.dense_colours.size()));
     detail::require(o.extra.size() <= models.extra_types.size(), "save_trained_models: '", o.name, "' has ",
                     o.extra.size(), " extra descriptor types but the models name ", models.extra_types.size());
     for (std::size_t t = 0; t < models.extra_types.size(); ++t)
@@ -236,7 +243,7 @@ inline TrainedModels load_trained_models(const std::string& path) {
   std::memcpy(&version, all.data() + 8, 4);
   std::memcpy(&size, all.data() + 12, 8);
   std::memcpy(&sum, all.data() + 20, 8);
-  detail::require(version == 1 || version == detail::db_version, "database '", path, "' has format version ", version,
+  detail::require(version >= 1 && version <= detail::db_version, "database '", path, "' has format version ", version,
                   "; this c2f reads versions 1 to ", detail::db_version, ": train it again");
   detail::require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header,
                   " of ", size, " payload bytes)");
@@ -274,6 +281,14 @@ inline TrainedModels load_trained_models(const std::string& path) {
     const std::uint32_t n = r.pod<std::uint32_t>();
     r.need(std::size_t(n) * 6 * sizeof(float));
     obj.dense = detail::read_cloud(r, n);
+    if (version >= 3) {
+      const std::uint32_t c = r.pod<std::uint32_t>();
+      detail::require(c == 0 || c == n, "corrupt database '", path, "': '", obj.name, "' has ", c, " colours for ", n,
+                      " dense points");
+      r.need(std::size_t(c) * 3 * sizeof(float));
+      obj.dense_colours.resize(3, Eigen::Index(c));
+      r.floats(obj.dense_colours.data(), 3 * std::size_t(c));
+    }
     for (std::size_t t = 0; t < m.extra_types.size(); ++t) obj.extra.push_back(read_surfaces());
     m.objects.push_back(std::move(obj));
   }

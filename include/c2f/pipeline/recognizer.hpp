@@ -8,9 +8,11 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -58,6 +60,9 @@ struct SceneSegment {
   /// Features of the extra descriptor types, in the order of Recognizer::add_descriptor_type (fewer
   /// entries than types, or empty ones: that type found nothing in this segment).
   std::vector<SegmentFeatures> extra;
+  /// Optional: 3 x N RGB in [0, 1] of the surface points. With the models' colours
+  /// (Recognizer::set_model_colours) the print picks among the turns of a near surface of revolution.
+  Eigen::Matrix3Xf colours;
 };
 
 /// Builds a SceneSegment from any cloud types (the surface cloud must have normals) and features.
@@ -98,6 +103,9 @@ struct DetectionStats {
   double scene_inlier_ratio = 0.0;      ///< segment points explained by the posed model
   double model_inlier_ratio = 0.0;      ///< visible model points explained by the segment
   double free_space_violation = 0.0;    ///< tested model points the depth image sees through (0 without one)
+  /// Chromaticity correlation of the segment's colours with the posed model's (resolve_turn's colour agreement);
+  /// NaN without colours on both sides or where the print hardly varies
+  double colour_correlation = std::numeric_limits<double>::quiet_NaN();
   /// The turn about the model's near-symmetry axis that replaced the fine stage's pose, in units of
   /// 360 / RevolutionParams::turns degrees (0: the pose RANSAC and ICP found; see RecognizerParams::revolution)
   std::size_t turn = 0;
@@ -161,6 +169,10 @@ struct RecognizerParams {
   /// With a depth image given to recognize(): hypotheses whose visible model points the sensor sees
   /// through (measured depth behind them) more often than this are dropped, in [0, 1].
   double max_free_space_violation = 0.1;
+  /// With colours on both sides: a detection whose print correlates less than this with the segment's colours
+  /// is dropped, in [-1, 1] (-1: off). Unrelated placements of a print measured -0.09 to 0.06 (docs/concepts.md);
+  /// below that the print contradicts the pose. A print that hardly varies passes.
+  double colour_veto = -0.1;
   FreeSpaceParams free_space;
   /// Near surfaces of revolution (a mug): the recognizer finds each model's axis (find_revolution_axis) and
   /// tries every turn of a valid hypothesis about it (resolve_turn). A turn's fit is the scene inlier ratio
@@ -214,6 +226,9 @@ class Recognizer {
                     "min_model_inlier_ratio must be in [0, 1]");
     detail::require(params.max_free_space_violation >= 0.0 && params.max_free_space_violation <= 1.0, fn,
                     "max_free_space_violation must be in [0, 1]");
+    detail::require(params.colour_veto >= -1.0 && params.colour_veto <= 1.0, fn, "colour_veto must be in [-1, 1]");
+    detail::require(params.free_space.tolerance > 0.0f && params.free_space.window >= 0, fn,
+                    "free_space tolerance must be > 0 and window >= 0");
     detail::require(params.support_margin >= 0.0 && params.support_ratio >= 1.0, fn,
                     "support_margin must be >= 0 and support_ratio >= 1");
     for (std::size_t o = 0; o < db_.num_objects(); ++o) {
@@ -271,6 +286,27 @@ class Recognizer {
   /// The axis of near rotational symmetry found for an object's model (`found == false`: none, or
   /// RecognizerParams::revolution is off).
   const RevolutionAxis& revolution_axis(std::size_t object) const { return axes_.at(object); }
+
+  /// Gives an object's model its colours: 3 x N RGB in [0, 1], one per point of model(object) (empty: none).
+  /// With SceneSegment::colours they decide among the turns about a near-symmetry axis that the shape cannot
+  /// tell apart (resolve_turn, TurnEvidence).
+  /// @throws c2f::invalid_argument on an unknown object, a count other than the model's, or a value outside [0, 1]
+  void set_model_colours(std::size_t object, Eigen::Matrix3Xf colours) {
+    const char* fn = "Recognizer::set_model_colours: ";
+    detail::require(object < models_.size(), fn, "object ", object, " of ", models_.size());
+    detail::require(colours.cols() == 0 || std::size_t(colours.cols()) == models_[object].size(), fn, "the model of '",
+                    db_.object_name(object), "' has ", models_[object].size(), " points but ", colours.cols(),
+                    " colours were given");
+    detail::require(colours.allFinite() && (colours.array() >= 0.0f).all() && (colours.array() <= 1.0f).all(), fn,
+                    "colours must be in [0, 1]");
+    if (model_colours_.size() < models_.size()) model_colours_.resize(models_.size());
+    model_colours_[object] = std::move(colours);
+  }
+  /// An object's model colours (empty: none).
+  const Eigen::Matrix3Xf& model_colours(std::size_t object) const {
+    static const Eigen::Matrix3Xf none;
+    return object < model_colours_.size() ? model_colours_[object] : none;
+  }
   const Params& params() const { return params_; }
 
   /// Recognises the objects of one scene.
@@ -304,7 +340,7 @@ class Recognizer {
     std::vector<Detection> all;
     for (auto& v : per_segment)
       for (auto& d : v)
-        if (valid(d) && free_space_ok(d, depth)) all.push_back(std::move(d));
+        if (valid(d) && free_space_ok(d, depth) && colour_ok(d, segments)) all.push_back(std::move(d));
     auto box_of = [&](std::size_t object) { return models_[object].box(); };
     all = drop_outsupported(
         std::move(all), box_of, [](const Detection& d) { return d.stats.ransac_inliers; },
@@ -333,6 +369,10 @@ class Recognizer {
     detail::require(s.points.allFinite() && s.normals.allFinite() && s.keypoints.allFinite(), fn, "segment ", i,
                     " has a NaN or infinite point or normal");
     detail::require(s.descriptors.allFinite(), fn, "segment ", i, " has a NaN or infinite descriptor");
+    detail::require(s.colours.cols() == 0 || s.colours.cols() == s.points.cols(), fn, "segment ", i, " has ",
+                    s.points.cols(), " points but ", s.colours.cols(), " colours");
+    detail::require(s.colours.allFinite() && (s.colours.array() >= 0.0f).all() && (s.colours.array() <= 1.0f).all(), fn,
+                    "segment ", i, " has a colour outside [0, 1]");
     detail::require(s.extra.size() <= extra_.size(), fn, "segment ", i, " has features of ", s.extra.size(),
                     " extra descriptor types but the recognizer has ", extra_.size());
     for (std::size_t t = 0; t < s.extra.size(); ++t) {
@@ -496,6 +536,7 @@ class Recognizer {
         evidence.free_space = params_.free_space;
         evidence.scene_keypoints = &Q;
         evidence.model_keypoints = &M;
+        with_colours(evidence, seg.colours, cand.object);
         refine_and_verify(d, seg.points, cloud, threads, tm, evidence);
         d.timings = tm;
         // Groups come largest first: a smaller group that lands on a pose already found is the same
@@ -509,6 +550,14 @@ class Recognizer {
     return out;
   }
 
+  // the segment's and the model's colours into the turn evidence, when both have them
+  void with_colours(TurnEvidence& evidence, const Eigen::Matrix3Xf& segment_colours, std::size_t object) const {
+    const Eigen::Matrix3Xf& mc = model_colours(object);
+    if (segment_colours.cols() == 0 || mc.cols() == 0) return;
+    evidence.scene_colours = &segment_colours;
+    evidence.model_colours = &mc;
+  }
+
   // the free-space check, recorded in the statistics; true without a depth image
   bool free_space_ok(Detection& d, const DepthImage* depth) const {
     if (!depth || depth->empty()) return true;
@@ -518,6 +567,28 @@ class Recognizer {
                                                *depth, params_.free_space);
     d.stats.free_space_violation = r.violation_ratio();
     return d.stats.free_space_violation <= params_.max_free_space_violation;
+  }
+
+  // the colour check, recorded in the statistics; true without colours or where the print says nothing
+  bool colour_ok(Detection& d, const std::vector<SceneSegment>& segments) const {
+    const Eigen::Matrix3Xf& mc = model_colours(d.object);
+    if (mc.cols() == 0) return true;
+    Eigen::Index n = 0;
+    for (std::size_t s : d.segments) {
+      if (segments[s].colours.cols() == 0) return true;
+      n += segments[s].points.cols();
+    }
+    Eigen::Matrix3Xf P(3, n), C(3, n);
+    n = 0;
+    for (std::size_t s : d.segments) {
+      P.middleCols(n, segments[s].points.cols()) = segments[s].points;
+      C.middleCols(n, segments[s].points.cols()) = segments[s].colours;
+      n += segments[s].points.cols();
+    }
+    d.stats.colour_correlation =
+        detail::colour_correlation(models_[d.object], mc, P, C, d.T_scene_model, params_.verification.inlier_distance,
+                                   params_.revolution.max_points);
+    return !(d.stats.colour_correlation < params_.colour_veto);  // NaN passes
   }
 
   bool valid(const Detection& d) const {
@@ -588,12 +659,17 @@ class Recognizer {
       if (std::find(segs.begin(), segs.end(), s) == segs.end()) segs.push_back(s);
     if (segs.size() == kept.segments.size()) return kept;  // same segment: a duplicate, nothing to merge
     Eigen::Index n = 0;
-    for (std::size_t s : segs) n += segments[s].points.cols();
-    Eigen::Matrix3Xf P(3, n), N(3, n);
+    bool coloured = true;
+    for (std::size_t s : segs) {
+      n += segments[s].points.cols();
+      coloured = coloured && segments[s].colours.cols() == segments[s].points.cols();
+    }
+    Eigen::Matrix3Xf P(3, n), N(3, n), C(3, coloured ? n : 0);
     n = 0;
     for (std::size_t s : segs) {
       P.middleCols(n, segments[s].points.cols()) = segments[s].points;
       N.middleCols(n, segments[s].points.cols()) = segments[s].normals;
+      if (coloured) C.middleCols(n, segments[s].points.cols()) = segments[s].colours;
       n += segments[s].points.cols();
     }
     const IndexedCloud<PointIndex> cloud(P, N);
@@ -603,6 +679,7 @@ class Recognizer {
     TurnEvidence evidence;  // the pose's turn was settled in its segment; here it only has to stay plausible
     evidence.depth = depth;
     evidence.free_space = params_.free_space;
+    with_colours(evidence, C, m.object);
     refine_and_verify(m, P, cloud, threads, tm, evidence);
     m.timings = tm;
     return m.score >= kept.score ? m : kept;
@@ -616,7 +693,8 @@ class Recognizer {
   std::vector<ExtraType> extra_;
   Params params_;
   std::vector<IndexedCloud<PointIndex>> models_;
-  std::vector<RevolutionAxis> axes_;  // by object; found == false where none (or revolution is off)
+  std::vector<RevolutionAxis> axes_;             // by object; found == false where none (or revolution is off)
+  std::vector<Eigen::Matrix3Xf> model_colours_;  // by object (or shorter); empty where none
 };
 
 }  // namespace c2f

@@ -47,6 +47,11 @@ struct RevolutionParams {
   /// Models whose every turn keeps more than this share of points on the model are exact surfaces of
   /// revolution (a can): the geometry cannot tell their turns apart, so the recognizer does not search them.
   double exact_overlap = 0.99;
+  /// With colours (TurnEvidence): the print decides among the plausible turns when the best of them
+  /// correlates at least this well with the segment's colours, in [-1, 1] (above 1: colours are not used) ...
+  double min_colour_correlation = 0.25;
+  /// ... and then the turns correlating more than this below the best are dropped, >= 0.
+  double colour_margin = 0.1;
 };
 
 namespace detail {
@@ -59,6 +64,8 @@ inline void check_revolution_params(const RevolutionParams& p, const char* fn) {
           "revolution min_overlap and exact_overlap must be in (0, 1]");
   require(p.max_points > 0, fn, "revolution max_points must be > 0");
   require(p.margin >= 0.0 && p.free_space_weight >= 0.0, fn, "revolution margin and free_space_weight must be >= 0");
+  require(p.min_colour_correlation >= -1.0 && p.colour_margin >= 0.0, fn,
+          "revolution min_colour_correlation must be >= -1 and colour_margin >= 0");
 }
 }  // namespace detail
 
@@ -190,7 +197,52 @@ struct TurnEvidence {
   /// RevolutionParams::keypoint_distance adds 1 - (distance / keypoint_distance)^2).
   const Eigen::Matrix3Xf* scene_keypoints = nullptr;
   const Eigen::Matrix3Xf* model_keypoints = nullptr;
+  /// RGB in [0, 1] of every segment point (one column per point of resolve_turn's `points`) and of every model
+  /// point: a turn's colour agreement is the correlation of the segment's chromaticities with those of the
+  /// model points nearest to them (within the verifier's inlier distance) under that turn, over the three
+  /// channels pooled. Shading (the training views and the scene are lit differently) divides out of a
+  /// chromaticity; the correlation leaves a global tint unchanged too. Both or neither.
+  const Eigen::Matrix3Xf* scene_colours = nullptr;
+  const Eigen::Matrix3Xf* model_colours = nullptr;
 };
+
+namespace detail {
+/// The colour agreement of TurnEvidence for one pose: the correlation of the chromaticities (r, g, b) / (r + g + b)
+/// of (at most max_points, evenly spaced) segment points with those of the nearest model points within
+/// max_distance, pairs too dark for a hue left out; NaN when fewer than 30 pairs are found or either side's
+/// chromaticities hardly vary (a plain or grey surface says nothing).
+template <class ModelIndex>
+double colour_correlation(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix3Xf& model_colours,
+                          const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& colours,
+                          const Eigen::Matrix4f& T_scene_model, float max_distance, std::size_t max_points) {
+  const Eigen::Matrix4f T = inverse_pose(T_scene_model);
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>();
+  const Eigen::Vector3f t = T.topRightCorner<3, 1>();
+  const Eigen::Index n = points.cols();
+  const Eigen::Index step = std::max<Eigen::Index>(1, n / Eigen::Index(std::max<std::size_t>(1, max_points)));
+  Eigen::Vector3d ss = Eigen::Vector3d::Zero(), sm = ss, sss = ss, smm = ss, ssm = ss;
+  double pairs = 0.0;
+  const float max_sq = max_distance * max_distance;
+  constexpr double min_brightness = 0.15;  // r + g + b
+  for (Eigen::Index i = 0; i < n; i += step) {
+    const Eigen::Vector3f q = R * points.col(i) + t;
+    std::size_t idx = 0;
+    float sq = 0.0f;
+    if (traits::nearest_within(model.index(), q.data(), max_sq, &idx, &sq) == 0) continue;
+    Eigen::Vector3d a = colours.col(i).cast<double>(), b = model_colours.col(Eigen::Index(idx)).cast<double>();
+    if (a.sum() < min_brightness || b.sum() < min_brightness) continue;  // too dark for a hue
+    a /= a.sum(), b /= b.sum();                                          // chromaticity: shading divides out
+    ss += a, sm += b, sss += a.cwiseProduct(a), smm += b.cwiseProduct(b), ssm += a.cwiseProduct(b);
+    pairs += 1.0;
+  }
+  if (pairs < 30.0) return std::numeric_limits<double>::quiet_NaN();
+  const double cov = (ssm - ss.cwiseProduct(sm) / pairs).sum();
+  const double vs = (sss - ss.cwiseProduct(ss) / pairs).sum(), vm = (smm - sm.cwiseProduct(sm) / pairs).sum();
+  constexpr double min_variance = 1e-3;  // per pair, over the channels: a plain or grey print is below
+  if (vs < min_variance * pairs || vm < min_variance * pairs) return std::numeric_limits<double>::quiet_NaN();
+  return cov / std::sqrt(vs * vm);
+}
+}  // namespace detail
 
 /// What resolve_turn() chose.
 struct TurnResult {
@@ -207,13 +259,18 @@ struct TurnResult {
 /// saw farther: a handle turned into view), or without a depth image plus the model inlier ratio (visible model
 /// points the segment explains; it counts model points the model itself hides, such as a handle behind the
 /// body, which the depth image does not). The turns whose fit is within params.margin of the best are
-/// the plausible ones: where the part that breaks the symmetry (a handle) is hidden, several are. Among them
-/// the one the descriptor correspondences agree with best is taken (see TurnEvidence); on a tie the pose itself
-/// when it is plausible, else the better fit;
-/// without correspondences the best fit is taken, and the pose stays unless it is not plausible. The turn taken is
-/// refined by ICP of the segment onto the model and replaces the pose when it is still plausible after ICP (and ICP
-/// converged); otherwise the pose is left as it was, even when it was not plausible. Exact surfaces of revolution
-/// (axis.min_overlap > params.exact_overlap) and models without an axis are left as they are.
+/// the plausible ones: where the part that breaks the symmetry (a handle) is hidden, several are. With colours
+/// (TurnEvidence), when the best plausible turn's colour agreement reaches params.min_colour_correlation, the
+/// plausible turns more than params.colour_margin below it are dropped: the print decides what the shape
+/// cannot. Among those left the one the descriptor correspondences agree with best is taken (see
+/// TurnEvidence); on a tie the pose itself when it is left, else the better fit; without correspondences the
+/// pose stays when it is left, else the turn of the best colour agreement (when colours decided) or of the
+/// best fit is taken. The turn taken is refined by ICP of the segment onto the model; when colours decided,
+/// ICP's result (which the shape leaves loose about the axis) is then turned to the best colour agreement within
+/// one step either way, in sixths of a step, and that happens even when the pose itself was taken. The result
+/// replaces the pose when it is still plausible (and ICP converged); otherwise the pose is left as it was, even
+/// when it was not plausible. Exact surfaces of revolution (axis.min_overlap > params.exact_overlap: a can) are
+/// searched only with colours, and only a colour decision turns them; models without an axis are left as they are.
 /// @param model   the model (model frame, with normals) and its axis from find_revolution_axis()
 /// @param points  the segment's points (scene frame), the ICP source
 /// @param segment the same points indexed, with normals
@@ -233,8 +290,16 @@ template <class ModelIndex, class SegmentIndex>
   detail::require(!pairs || evidence.scene_keypoints->cols() == evidence.model_keypoints->cols(), fn,
                   evidence.scene_keypoints ? evidence.scene_keypoints->cols() : 0, " scene but ",
                   evidence.model_keypoints ? evidence.model_keypoints->cols() : 0, " model keypoints");
+  const bool colours = evidence.scene_colours && evidence.model_colours;
+  detail::require(!colours || (evidence.scene_colours->cols() == points.cols() &&
+                               std::size_t(evidence.model_colours->cols()) == model.size()),
+                  fn, "colours for ", evidence.scene_colours ? evidence.scene_colours->cols() : 0, " of ",
+                  points.cols(), " segment points and ", evidence.model_colours ? evidence.model_colours->cols() : 0,
+                  " of ", model.size(), " model points");
+  detail::require(bool(evidence.scene_colours) == bool(evidence.model_colours), fn,
+                  "colours of the segment and of the model go together");
   TurnResult out;
-  if (!axis.found || axis.min_overlap > params.exact_overlap) return out;
+  if (!axis.found || (axis.min_overlap > params.exact_overlap && !colours)) return out;
   const bool use_depth = evidence.depth && !evidence.depth->empty();
   // the verifier on a pose and the fit taken from it (verify_pose requires the model's normals)
   struct Scored {
@@ -266,23 +331,57 @@ template <class ModelIndex, class SegmentIndex>
   std::vector<double> fits(params.turns);
   for (std::size_t k = 0; k < params.turns; ++k) fits[k] = score(turned(k)).fit;
   const double best_fit = *std::max_element(fits.begin(), fits.end());
+  std::vector<std::size_t> left;  // the plausible turns, ascending (turn 0 first when it is one)
+  for (std::size_t k = 0; k < params.turns; ++k)
+    if (fits[k] >= best_fit - params.margin) left.push_back(k);
+  std::size_t by_colour = params.turns;  // the best colour agreement, when colours decide
+  if (colours) {
+    std::vector<double> r(params.turns, std::numeric_limits<double>::quiet_NaN());
+    for (std::size_t k : left)
+      r[k] = detail::colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours, turned(k),
+                                        verification.inlier_distance, params.max_points);
+    for (std::size_t k : left)
+      if (std::isfinite(r[k]) && (by_colour == params.turns || r[k] > r[by_colour])) by_colour = k;
+    if (by_colour < params.turns && r[by_colour] >= params.min_colour_correlation) {
+      const double bar = r[by_colour] - params.colour_margin;
+      left.erase(std::remove_if(left.begin(), left.end(), [&](std::size_t k) { return !(r[k] >= bar); }), left.end());
+    } else {
+      by_colour = params.turns;
+    }
+  }
+  const bool exact = axis.min_overlap > params.exact_overlap;
+  if (exact && by_colour == params.turns) return out;  // only a print tells an exact surface's turns apart
+  const bool pose_left = !left.empty() && left.front() == 0;
   std::size_t chosen = 0;
-  if (pairs) {  // the plausible turn the correspondences agree with best; ties: the pose itself, then the better fit
+  if (pairs) {  // the turn left the correspondences agree with best; ties: the pose itself, then the better fit
     double most = 0.0;
     bool any = false;
-    for (std::size_t k = 0; k < params.turns; ++k) {
-      if (fits[k] < best_fit - params.margin) continue;
+    for (std::size_t k : left) {
       const double a = agreeing(turned(k));
       if (!any || a > most || (a == most && chosen != 0 && fits[k] > fits[chosen])) most = a, chosen = k;
       any = true;
     }
-  } else if (fits[0] < best_fit - params.margin) {
-    chosen = std::size_t(std::max_element(fits.begin(), fits.end()) - fits.begin());
+  } else if (!pose_left) {
+    chosen =
+        by_colour < params.turns ? by_colour : std::size_t(std::max_element(fits.begin(), fits.end()) - fits.begin());
   }
-  if (chosen == 0) return out;
+  const bool by_print = by_colour < params.turns;
+  if (chosen == 0 && !by_print) return out;
   const IcpResult ir = icp(points, model, inverse_pose(turned(chosen)), icp_params);
   if (!ir.converged) return out;
-  const Eigen::Matrix4f T = inverse_pose(ir.T_target_source);
+  Eigen::Matrix4f T = inverse_pose(ir.T_target_source);
+  if (by_print) {  // ICP leaves the turn loose where the shape cannot hold it: the print sets it, to a sixth of a step
+    const float step = 6.28318530717958647692f / float(params.turns);
+    double best_r = -2.0;
+    Eigen::Matrix4f best = T;
+    for (int j = -6; j <= 6; ++j) {
+      const Eigen::Matrix4f Tj = T * axis.turn(step * float(j) / 6.0f);
+      const double r = detail::colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours, Tj,
+                                                  verification.inlier_distance, params.max_points);
+      if (std::isfinite(r) && r > best_r) best_r = r, best = Tj;
+    }
+    T = best;
+  }
   const Scored refined = score(T);
   if (refined.fit < best_fit - params.margin) return out;
   out.changed = true;

@@ -1,8 +1,11 @@
 #pragma once
 /// @file
-/// Free-space check of a pose hypothesis against the scene's depth image: a model point that faces the
-/// camera and projects onto a pixel whose measured depth lies clearly *behind* it would have hidden
-/// what the sensor saw there, so the hypothesis puts matter where there is none. Occluded model points
+/// Free-space check of a pose hypothesis against the scene's depth image: a model point that projects
+/// onto a pixel whose measured depth lies clearly *behind* it would have hidden what the sensor saw
+/// there, so the hypothesis puts matter where there is none. That holds whichever way the point's surface
+/// faces: a ray meets a surface turned away from the camera as surely as one turned towards it, which
+/// matters for open models (trained on a turntable, a cup's model has no outer bottom, and upside down
+/// its inner floor faces away from a camera that looks into the real cup). Occluded model points
 /// (the measured depth is in front) and pixels without depth say nothing. This rejects a model that
 /// explains its segment but sticks out of it into empty space (a bottle laid over a can, a large box
 /// over a small one), which the segment-side checks cannot see.
@@ -73,11 +76,17 @@ struct DepthImage {
 
 struct FreeSpaceParams {
   float tolerance = 0.015f;      ///< measured depth this far behind a model point is a violation [m]
-  float min_view_cosine = 0.3f;  ///< model points facing the camera less are not tested
+  float min_view_cosine = 0.3f;  ///< model points whose normal is more grazing to the ray are not tested
+  bool back_faces = true;        ///< also test points whose normal faces away from the camera
+  /// The measured depth a point is tested against is the nearest over the (2 window + 1)^2 pixels around
+  /// its own, >= 0: a point on an object's outline (a rim, the edge of a blade) rounds onto a pixel just past
+  /// it half the time, where the sensor saw the table; the pixels beside it saw the object. Free space that
+  /// a wrong pose fills spans many pixels and stays.
+  int window = 1;
 };
 
 struct FreeSpaceResult {
-  std::size_t tested = 0;      ///< model points facing the camera inside the image with a measured depth
+  std::size_t tested = 0;      ///< model points tested (not grazing) inside the image with a measured depth
   std::size_t explained = 0;   ///< measured depth within the tolerance
   std::size_t violations = 0;  ///< measured depth behind the model point
   double violation_ratio() const { return tested ? double(violations) / double(tested) : 0.0; }
@@ -89,6 +98,7 @@ inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Ei
                                         const FreeSpaceParams& params = {}) {
   detail::require(normals.cols() == points.cols(), "free_space_check: ", points.cols(), " points but ", normals.cols(),
                   " normals");
+  detail::require(params.window >= 0, "free_space_check: window must be >= 0, got ", params.window);
   FreeSpaceResult r;
   if (image.empty()) return r;
   const Eigen::Matrix3f R = T_scene_model.linear();
@@ -96,11 +106,19 @@ inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Ei
     const Eigen::Vector3f q = T_scene_model * Eigen::Vector3f(points.col(i));
     if (!(q.z() > 0)) continue;
     const Eigen::Vector3f n = R * Eigen::Vector3f(normals.col(i));
-    if (-n.dot(q) < params.min_view_cosine * q.norm() * n.norm()) continue;  // faces away or grazing
+    const float facing = -n.dot(q), bound = params.min_view_cosine * q.norm() * n.norm();
+    if (params.back_faces ? std::abs(facing) < bound : facing < bound) continue;  // grazing (or facing away)
     const int u = int(std::lround(image.fx * q.x() / q.z() + image.cx));
     const int v = int(std::lround(image.fy * q.y() / q.z() + image.cy));
     if (u < 0 || v < 0 || u >= image.width || v >= image.height) continue;
-    const float z = image.at(u, v);
+    float z = std::numeric_limits<float>::infinity();
+    for (int dv = -params.window; dv <= params.window; ++dv)
+      for (int du = -params.window; du <= params.window; ++du) {
+        const int uu = u + du, vv = v + dv;
+        if (uu < 0 || vv < 0 || uu >= image.width || vv >= image.height) continue;
+        const float d = image.at(uu, vv);
+        if (std::isfinite(d) && d < z) z = d;
+      }
     if (!std::isfinite(z)) continue;
     ++r.tested;
     if (z > q.z() + params.tolerance)

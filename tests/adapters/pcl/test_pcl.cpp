@@ -9,8 +9,10 @@
 
 #include <unistd.h>
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 
 #include "c2f/c2f.hpp"
@@ -210,6 +212,53 @@ TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors d
   const pcl_adapter::CloudFeatures r = pcl_adapter::extract_features(*model, rel);
   CHECK(r.keypoints.size() > shot.keypoints.size() / 4);
   CHECK(r.keypoints.size() < shot.keypoints.size() * 4);
+}
+
+TEST_CASE("with mask_support a masked keypoint's SHOT sees the masked points only, as on the object alone",
+          "[pcl][features]") {
+  REQUIRE_DATA(data);
+  using P = pcl::PointXYZRGBA;
+  const auto model = pcl_adapter::load_cloud<P>(data + "/milk/milk_model.pcd");
+  // a sheet ("the table") 1.5 cm beside the carton's lowest x: farther than the normals' 1 cm radius, so
+  // no normal changes, but within the 4 cm SHOT support of the keypoints on that side
+  Eigen::Vector3f mn = Eigen::Vector3f::Constant(std::numeric_limits<float>::infinity()), mx = -mn;
+  for (const P& q : *model)
+    if (std::isfinite(q.x)) mn = mn.cwiseMin(q.getVector3fMap()), mx = mx.cwiseMax(q.getVector3fMap());
+  pcl::PointCloud<P> with_sheet = *model;
+  std::vector<std::uint32_t> mask(model->size(), 1);
+  for (float y = mn.y() - 0.05f; y <= mx.y() + 0.05f; y += 0.004f)
+    for (float z = mn.z() - 0.05f; z <= mx.z() + 0.05f; z += 0.004f) {
+      P q = model->front();
+      q.x = mn.x() - 0.015f, q.y = y, q.z = z;
+      with_sheet.push_back(q);
+      mask.push_back(0);
+    }
+  with_sheet.width = std::uint32_t(with_sheet.size());
+  with_sheet.height = 1;
+  pcl_adapter::FeatureParams p;
+  p.shot_radius = 0.04f;
+  p.organized_normals = false;  // the same normal estimator on all three clouds
+  const pcl_adapter::CloudFeatures alone = pcl_adapter::extract_features(*model, p);
+  p.mask_support = true;
+  const pcl_adapter::CloudFeatures masked = pcl_adapter::extract_features(with_sheet, p, &mask);
+  p.mask_support = false;
+  const pcl_adapter::CloudFeatures seen = pcl_adapter::extract_features(with_sheet, p, &mask);
+  REQUIRE(alone.keypoints.size() > 100);
+  REQUIRE(masked.keypoints.size() == alone.keypoints.size());
+  REQUIRE(seen.keypoints.size() == alone.keypoints.size());
+  float masked_diff = 0, seen_diff = 0;
+  for (std::size_t k = 0; k < alone.keypoints.size(); ++k) {
+    CHECK(masked.surface.points.col(Eigen::Index(masked.keypoints[k]))
+              .isApprox(alone.surface.points.col(Eigen::Index(alone.keypoints[k]))));
+    masked_diff = std::max(
+        masked_diff,
+        (masked.descriptors.row(Eigen::Index(k)) - alone.descriptors.row(Eigen::Index(k))).cwiseAbs().maxCoeff());
+    seen_diff = std::max(
+        seen_diff,
+        (seen.descriptors.row(Eigen::Index(k)) - alone.descriptors.row(Eigen::Index(k))).cwiseAbs().maxCoeff());
+  }
+  CHECK(masked_diff < 1e-4f);
+  CHECK(seen_diff > 0.05f);  // without it the sheet is in the supports near it
 }
 
 TEST_CASE("integral-image normals equal PCL's IntegralImageNormalEstimation on the milk scene", "[pcl][features]") {

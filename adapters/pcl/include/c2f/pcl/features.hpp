@@ -167,13 +167,19 @@ struct FeatureParams {
   /// either way.
   bool grid_search = true;
   float dense_radius = 0.003f;  ///< the dense surface kept for ICP and verification is sampled at this edge [m]
-  int num_threads = 0;          ///< OpenMP threads of PCL's estimators (0 = all cores)
+  /// With a keypoint mask: the descriptors see the masked points only (their support and local frames),
+  /// e.g. the segments without the table. Models trained on views of the object alone have no table in
+  /// their supports; a scene's table would fill the support of every keypoint near an object's base, and
+  /// of every keypoint of a flat object (scissors 2 cm tall), so that its descriptors match nothing.
+  bool mask_support = false;
+  int num_threads = 0;  ///< OpenMP threads of PCL's estimators (0 = all cores)
 };
 
 /// What extract_features() made.
 struct CloudFeatures {
   PointNormalCloud surface;                ///< finite points with valid normals (every one, for segmentation)
   std::vector<std::size_t> surface_index;  ///< index of each surface point in the input cloud
+  Eigen::Matrix3Xf colours;                ///< RGB in [0, 1] of each surface point (point types with RGB), or empty
   std::vector<std::size_t> dense;          ///< surface points kept for ICP / verification (dense_radius)
   std::vector<std::size_t> keypoints;      ///< surface points that have a descriptor
   DescriptorMatrix descriptors;            ///< one row per keypoint
@@ -249,8 +255,8 @@ inline std::vector<std::size_t> points_near(const Eigen::Matrix3Xf& points, cons
 
 /// Normals, keypoints and SHOT descriptors of a cloud of PointT (x, y, z, and RGB for `color`).
 /// @param keypoint_mask optional, one per input point: keypoints (and descriptors) only where it is non-zero,
-///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors still see
-///        the whole surface
+///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
+///        surface, or with FeatureParams::mask_support the masked points only
 /// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor,
 ///         or a radius is not positive
 template <class PointT>
@@ -308,6 +314,13 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     normals[i].normal_y = n.y();
     normals[i].normal_z = n.z();
   }
+  if constexpr (::pcl::traits::has_color_v<PointT>) {
+    out.colours.resize(3, Eigen::Index(out.surface_index.size()));
+    for (std::size_t k = 0; k < out.surface_index.size(); ++k) {
+      const PointT& q = cloud[out.surface_index[k]];
+      out.colours.col(Eigen::Index(k)) = Eigen::Vector3f(float(q.r), float(q.g), float(q.b)) / 255.0f;
+    }
+  }
   out.normals_ms = ::c2f::detail::ms_since(t0);
 
   t0 = ::c2f::detail::Clock::now();
@@ -332,7 +345,11 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   // the search surface: the surface points near a keypoint (a superset of every point within the SHOT
   // radius of one, so each descriptor sees the same neighbours as on the whole surface, and the search
   // tree is built over a fraction of a scene)
-  const std::vector<std::size_t> support = pcl_detail::points_near(out.surface.points, candidates, sr);
+  std::vector<std::size_t> support = pcl_detail::points_near(out.surface.points, candidates, sr);
+  if (keypoint_mask && params.mask_support)
+    support.erase(std::remove_if(support.begin(), support.end(),
+                                 [&](std::size_t k) { return (*keypoint_mask)[out.surface_index[k]] == 0; }),
+                  support.end());
   typename Cloud::Ptr surface(new Cloud);
   ::pcl::PointCloud<::pcl::Normal>::Ptr surface_normals(new ::pcl::PointCloud<::pcl::Normal>);
   surface->reserve(support.size());

@@ -18,7 +18,7 @@ namespace c2f::pcl_adapter {
 
 /// The SceneSegments of a scene: segment s holds the surface points labelled s and the keypoints
 /// among them (labels: one per input point, 0 = background, as segment_scene() gives). With empty
-/// labels, the whole surface is one segment.
+/// labels, the whole surface is one segment. Segments get the surface's colours when it has them.
 /// @throws c2f::invalid_argument when labels is not empty and not one per input point
 inline std::vector<SceneSegment> make_segments(const CloudFeatures& f, const std::vector<std::uint32_t>& labels,
                                                std::size_t num_input_points) {
@@ -40,6 +40,11 @@ inline std::vector<SceneSegment> make_segments(const CloudFeatures& f, const std
     PointNormalCloud surface = select_points(f.surface, dense[s]);
     seg.points = std::move(surface.points);
     seg.normals = std::move(surface.normals);
+    if (f.colours.cols() > 0) {
+      seg.colours.resize(3, Eigen::Index(dense[s].size()));
+      for (std::size_t j = 0; j < dense[s].size(); ++j)
+        seg.colours.col(Eigen::Index(j)) = f.colours.col(Eigen::Index(dense[s][j]));
+    }
     seg.keypoints.resize(3, Eigen::Index(keys[s].size()));
     seg.descriptors.resize(Eigen::Index(keys[s].size()), f.descriptors.cols());
     for (std::size_t j = 0; j < keys[s].size(); ++j) {
