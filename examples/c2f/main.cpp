@@ -391,6 +391,10 @@ int main(int argc, char** argv) {
                    "share of a hypothesis' visible model points the depth image may see through")
       ->check(CLI::Range(0.0, 1.0));
   recog
+      ->add_option("--colour-veto", rparams.colour_veto,
+                   "drop detections whose print correlates less with the scene's colours (-1 = off)")
+      ->check(CLI::Range(-1.0, 1.0));
+  recog
       ->add_option("--icp-anchor-weight", rparams.icp_anchor_weight,
                    "weight of the RANSAC keypoint pairs in ICP (pins symmetric shapes; 0 = off)")
       ->check(CLI::NonNegativeNumber);

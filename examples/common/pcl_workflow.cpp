@@ -409,7 +409,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
   r.labels = seg.labels;
   r.num_segments = seg.num_segments;
   if (log) log("segmentation: " + std::to_string(seg.num_segments) + " segments");
-  // descriptors at keypoints of the segments only (none on the support plane), on the whole surface
+  // descriptors at keypoints of the segments only (none on the support plane), their supports the segments
   const pcl_adapter::CloudFeatures f =
       pcl_adapter::extract_features(scene, feature_params(settings_, true), &seg.labels);
   r.timings.normals = f.normals_ms;

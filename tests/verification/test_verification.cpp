@@ -123,6 +123,25 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
   front_only.back_faces = false;
   CHECK(c2f::free_space_check(patch, -normals, at_depth(0.95f), img, front_only).tested == 0);
   CHECK(c2f::free_space_check(patch, normals, at_depth(0.95f), img, front_only).violations == 121);
+  // an outline: the wall steps back from 1 m to 1.2 m at column 80; a point at 1 m that rounds onto column 80
+  // (an object's edge) has the near wall beside it: a violation at its pixel alone, explained with the window
+  c2f::DepthImage step = img;
+  for (int v = 0; v < h; ++v)
+    for (int u = 80; u < w; ++u) step.depth[std::size_t(v * w + u)] = 1.2f;
+  Eigen::Matrix3Xf edge(3, 1), edge_n(3, 1);
+  edge.col(0) = Eigen::Vector3f((80.f - cx) / fx, (30.f - cy) / fy, 1.0f);
+  edge_n.col(0) = Eigen::Vector3f(0, 0, -1);
+  const Eigen::Isometry3f I = Eigen::Isometry3f::Identity();
+  c2f::FreeSpaceParams pixel_only;
+  pixel_only.window = 0;
+  CHECK(c2f::free_space_check(edge, edge_n, I, step, pixel_only).violations == 1);
+  CHECK(c2f::free_space_check(edge, edge_n, I, step).violations == 0);
+  CHECK(c2f::free_space_check(edge, edge_n, I, step).explained == 1);
+  // ... while a point well inside the far part stays a violation with the window
+  edge.col(0) = Eigen::Vector3f((120.f - cx) / fx, (30.f - cy) / fy, 1.0f);
+  CHECK(c2f::free_space_check(edge, edge_n, I, step).violations == 1);
+  pixel_only.window = -1;
+  CHECK_THROWS_AS(c2f::free_space_check(edge, edge_n, I, step, pixel_only), c2f::invalid_argument);
   // grazing normals (in the image plane) are not tested either way
   Eigen::Matrix3Xf sideways = Eigen::Matrix3Xf::Zero(3, 121);
   sideways.row(0).setOnes();

@@ -109,6 +109,7 @@ class Writer {
     buf.insert(buf.end(), s.begin(), s.end());
   }
   void floats(const float* p, std::size_t n) {
+    if (n == 0) return;
     const char* c = reinterpret_cast<const char*>(p);
     buf.insert(buf.end(), c, c + n * sizeof(float));
   }
@@ -134,6 +135,7 @@ class Reader {
     return s;
   }
   void floats(float* out, std::size_t n) {
+    if (n == 0) return;  // an empty matrix has no storage (memcpy from or to null is undefined)
     need(n * sizeof(float));
     std::memcpy(out, p_, n * sizeof(float));
     p_ += n * sizeof(float);

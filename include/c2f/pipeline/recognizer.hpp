@@ -290,6 +290,7 @@ class Recognizer {
   /// Gives an object's model its colours: 3 x N RGB in [0, 1], one per point of model(object) (empty: none).
   /// With SceneSegment::colours they decide among the turns about a near-symmetry axis that the shape cannot
   /// tell apart (resolve_turn, TurnEvidence).
+  /// Not thread-safe: call it before recognize(), not while recognize() runs.
   /// @throws c2f::invalid_argument on an unknown object, a count other than the model's, or a value outside [0, 1]
   void set_model_colours(std::size_t object, Eigen::Matrix3Xf colours) {
     const char* fn = "Recognizer::set_model_colours: ";
@@ -302,7 +303,7 @@ class Recognizer {
     if (model_colours_.size() < models_.size()) model_colours_.resize(models_.size());
     model_colours_[object] = std::move(colours);
   }
-  /// An object's model colours (empty: none).
+  /// An object's model colours (empty: none, or no such object).
   const Eigen::Matrix3Xf& model_colours(std::size_t object) const {
     static const Eigen::Matrix3Xf none;
     return object < model_colours_.size() ? model_colours_[object] : none;
@@ -676,13 +677,15 @@ class Recognizer {
     Detection m = kept;
     m.segments = segs;
     StageTimings tm = kept.timings;
-    TurnEvidence evidence;  // the pose's turn was settled in its segment; here it only has to stay plausible
+    TurnEvidence evidence;  // no correspondences here: the turn stays when plausible (the print may re-decide it)
     evidence.depth = depth;
     evidence.free_space = params_.free_space;
     with_colours(evidence, C, m.object);
     refine_and_verify(m, P, cloud, threads, tm, evidence);
     m.timings = tm;
-    return m.score >= kept.score ? m : kept;
+    m.stats.colour_correlation = std::numeric_limits<double>::quiet_NaN();
+    const bool print_ok = colour_ok(m, segments);  // the merged pose's own print agreement, and the veto
+    return m.score >= kept.score && print_ok ? m : kept;
   }
 
   struct ExtraType {

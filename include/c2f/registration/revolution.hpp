@@ -208,9 +208,9 @@ struct TurnEvidence {
 
 namespace detail {
 /// The colour agreement of TurnEvidence for one pose: the correlation of the chromaticities (r, g, b) / (r + g + b)
-/// of (at most max_points, evenly spaced) segment points with those of the nearest model points within
-/// max_distance, pairs too dark for a hue left out; NaN when fewer than 30 pairs are found or either side's
-/// chromaticities hardly vary (a plain or grey surface says nothing).
+/// of the segment points (every (n / max_points)-th: between max_points and twice as many) with those of the nearest
+/// model points within max_distance, pairs too dark for a hue left out; NaN when fewer than 30 pairs are found or
+/// either side's chromaticities hardly vary (a plain or grey surface says nothing).
 template <class ModelIndex>
 double colour_correlation(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix3Xf& model_colours,
                           const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& colours,
@@ -248,7 +248,7 @@ double colour_correlation(const IndexedCloud<ModelIndex>& model, const Eigen::Ma
 struct TurnResult {
   bool changed = false;  ///< a turn replaced the given pose (the fields below describe it; else they are unset)
   std::size_t turn = 0;  ///< the turn taken, in units of 360 / RevolutionParams::turns degrees
-  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< the turned pose, refined by ICP
+  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< the turned pose, refined by ICP (and the print)
   IcpResult icp;                                                ///< ICP from the turn
   VerificationResult verification;                              ///< the verifier on the refined pose
 };
@@ -299,7 +299,8 @@ template <class ModelIndex, class SegmentIndex>
   detail::require(bool(evidence.scene_colours) == bool(evidence.model_colours), fn,
                   "colours of the segment and of the model go together");
   TurnResult out;
-  if (!axis.found || (axis.min_overlap > params.exact_overlap && !colours)) return out;
+  const bool exact = axis.min_overlap > params.exact_overlap;
+  if (!axis.found || (exact && (!colours || params.min_colour_correlation > 1.0))) return out;
   const bool use_depth = evidence.depth && !evidence.depth->empty();
   // the verifier on a pose and the fit taken from it (verify_pose requires the model's normals)
   struct Scored {
@@ -349,7 +350,6 @@ template <class ModelIndex, class SegmentIndex>
       by_colour = params.turns;
     }
   }
-  const bool exact = axis.min_overlap > params.exact_overlap;
   if (exact && by_colour == params.turns) return out;  // only a print tells an exact surface's turns apart
   const bool pose_left = !left.empty() && left.front() == 0;
   std::size_t chosen = 0;

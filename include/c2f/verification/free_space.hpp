@@ -99,6 +99,8 @@ inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Ei
   detail::require(normals.cols() == points.cols(), "free_space_check: ", points.cols(), " points but ", normals.cols(),
                   " normals");
   detail::require(params.window >= 0, "free_space_check: window must be >= 0, got ", params.window);
+  detail::require(params.tolerance > 0.0f && params.min_view_cosine >= 0.0f && params.min_view_cosine < 1.0f,
+                  "free_space_check: tolerance must be > 0 and min_view_cosine in [0, 1)");
   FreeSpaceResult r;
   if (image.empty()) return r;
   const Eigen::Matrix3f R = T_scene_model.linear();

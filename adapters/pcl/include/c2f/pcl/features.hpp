@@ -344,7 +344,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   t0 = ::c2f::detail::Clock::now();
   // the search surface: the surface points near a keypoint (a superset of every point within the SHOT
   // radius of one, so each descriptor sees the same neighbours as on the whole surface, and the search
-  // tree is built over a fraction of a scene)
+  // tree is built over a fraction of a scene); with mask_support, the masked ones among them
   std::vector<std::size_t> support = pcl_detail::points_near(out.surface.points, candidates, sr);
   if (keypoint_mask && params.mask_support)
     support.erase(std::remove_if(support.begin(), support.end(),
