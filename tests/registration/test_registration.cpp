@@ -324,6 +324,16 @@ PointNormalCloud mug_cloud(bool handle = true) {
   return cloud_of(p, n);
 }
 
+// 40 model keypoints on the mug's body, one turn of a helix from z = 2 cm (pairs that pin its turn)
+Eigen::Matrix3Xf body_keypoints() {
+  Eigen::Matrix3Xf kp(3, 40);
+  for (Eigen::Index i = 0; i < 40; ++i) {
+    const float a = 2 * 3.14159265f * float(i) / 40.f;
+    kp.col(i) = Eigen::Vector3f(0.04f * std::cos(a), 0.04f * std::sin(a), 0.02f + 0.0015f * float(i));
+  }
+  return kp;
+}
+
 PointNormalCloud transformed(const PointNormalCloud& c, const Eigen::Matrix4f& T) {
   return {transform_points(T, c.points), transform_normals(T, c.normals)};
 }
@@ -472,11 +482,7 @@ TEST_CASE(
     CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_true, {}, {}, {}, ev).changed);
 
     // keypoint pairs on the body that agree with the true pose
-    Eigen::Matrix3Xf model_kp(3, 40);
-    for (Eigen::Index i = 0; i < 40; ++i) {
-      const float a = 2 * pi * float(i) / 40.f;
-      model_kp.col(i) = Eigen::Vector3f(0.04f * std::cos(a), 0.04f * std::sin(a), 0.02f + 0.0015f * float(i));
-    }
+    const Eigen::Matrix3Xf model_kp = body_keypoints();
     const Eigen::Matrix3Xf scene_kp = transform_points(T_true, model_kp);
     ev.scene_keypoints = &scene_kp;
     ev.model_keypoints = &model_kp;
@@ -554,11 +560,7 @@ TEST_CASE(
     REQUIRE(between.changed);
     CHECK(pose_error(between.T_scene_model, T_true).rotation * deg < 3.0);
     // the print outvotes correspondences that agree with a turn it rules out (one step on)
-    Eigen::Matrix3Xf model_kp(3, 40);
-    for (Eigen::Index i = 0; i < 40; ++i) {
-      const float a = 2 * pi * float(i) / 40.f;
-      model_kp.col(i) = Eigen::Vector3f(0.04f * std::cos(a), 0.04f * std::sin(a), 0.02f + 0.0015f * float(i));
-    }
+    const Eigen::Matrix3Xf model_kp = body_keypoints();
     const Eigen::Matrix3Xf scene_kp = transform_points(Eigen::Matrix4f(T_true * axis.turn(pi / 12)), model_kp);
     ev.scene_keypoints = &scene_kp;
     ev.model_keypoints = &model_kp;
