@@ -12,6 +12,14 @@
 
 namespace c2f::test {
 
+// Under AddressSanitizer (5-10x slower) the longest tests run on less data, to keep CI within its
+// time; the code they run is the same.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+
 inline DescriptorMatrix random_rows(std::size_t n, std::size_t d, std::uint64_t seed) {
   std::mt19937 rng{std::uint32_t(seed)};
   std::uniform_real_distribution<float> u(0.f, 1.f);

@@ -10,8 +10,10 @@
 TEST_CASE("HNSW reaches high recall against the exact index", "[adapters][hnswlib]") {
   // SHOT-like descriptors: 20 objects x 37 views, 352-D (isotropic Gaussian clusters would be a
   // worst case no real descriptor set resembles).
+  // (under ASan, where hnswlib runs without SIMD, 8 objects: the same code on a smaller graph)
+  const std::size_t objects = c2f::test::kSanitized ? 8 : 20;
   c2f::examples::SyntheticFeatureParams sp;
-  sp.num_objects = 20;
+  sp.num_objects = objects;
   const c2f::examples::SyntheticFeatureWorld world(sp);
   c2f::FeatureDatabaseBuilder b1, b2;
   c2f::examples::add_to_builder(world, b1);
@@ -22,7 +24,7 @@ TEST_CASE("HNSW reaches high recall against the exact index", "[adapters][hnswli
   REQUIRE(graph.size() == exact_db.size());
   REQUIRE(graph.dim() == 352);
   std::size_t hit1 = 0, hit10 = 0, total = 0, lnbnn_same = 0;
-  for (std::size_t o = 0; o < 20; ++o, total += 100) {
+  for (std::size_t o = 0; o < objects; ++o, total += 100) {
     const auto queries = world.query(o, 0.4 + 0.3 * double(o), 100, 0.25f, 0.2f, 500 + o);
     const auto a = c2f::traits::knn_search_batch(exact_db.index(), c2f::make_view(queries), 10);
     const auto b = c2f::traits::knn_search_batch(graph, c2f::make_view(queries), 10, 2);
@@ -36,7 +38,7 @@ TEST_CASE("HNSW reaches high recall against the exact index", "[adapters][hnswli
   }
   CHECK(double(hit1) / double(total) >= 0.95);
   CHECK(double(hit10) / double(total * 10) >= 0.9);
-  CHECK(lnbnn_same == 20);  // the coarse stage finds every object through the graph index
+  CHECK(lnbnn_same == objects);  // the coarse stage finds every object through the graph index
 }
 
 TEST_CASE("HNSW with one build thread is deterministic and refuses bad input", "[adapters][hnswlib]") {

@@ -27,18 +27,13 @@
 #include "c2f/opencv/model_building.hpp"
 #include "common/model_files.hpp"
 #include "rendered_frames.hpp"
+#include "test_helpers.hpp"
 #endif
 
 namespace fs = std::filesystem;
 using namespace c2f;
 
-// Under AddressSanitizer (5-10x slower) the longest end-to-end tests recognise fewer scene views, to keep
-// CI within its time; the code they run is the same.
-#if defined(__SANITIZE_ADDRESS__)
-constexpr bool kSanitized = true;
-#else
-constexpr bool kSanitized = false;
-#endif
+using test::kSanitized;  // the longest end-to-end tests recognise fewer scene views under ASan
 
 namespace {
 std::string data_dir() {
@@ -294,6 +289,55 @@ TEST_CASE("integral-image normals equal PCL's IntegralImageNormalEstimation on t
   flat.width = std::uint32_t(flat.size());
   flat.height = 1;
   CHECK_THROWS_AS(pcl_adapter::integral_image_normals(flat, 0.02f, 10.0f), c2f::invalid_argument);
+}
+
+TEST_CASE("edge normals: the band integral images leave near a depth step and holes gets its own side's plane",
+          "[pcl][features]") {
+  // a box face at z = 1 m in front of a wall tilted about y (z = 1.5 + 0.2 x), 120 x 90 pixels, fx = fy = 525,
+  // with holes (NaN) on both
+  pcl::PointCloud<pcl::PointXYZ> c(120, 90);
+  auto on_box = [](int u, int v) { return u >= 40 && u < 80 && v >= 30 && v < 60; };
+  for (int v = 0; v < 90; ++v)
+    for (int u = 0; u < 120; ++u) {
+      const float rx = (float(u) - 59.5f) / 525.0f, ry = (float(v) - 44.5f) / 525.0f;
+      const float z = on_box(u, v) ? 1.0f : 1.5f / (1.0f - 0.2f * rx);  // the ray (rx, ry, 1) z meets the plane
+      pcl::PointXYZ& p = c(std::uint32_t(u), std::uint32_t(v));
+      p.x = rx * z, p.y = ry * z, p.z = z;
+      if ((u * 7 + v * 13) % 97 == 0) p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+    }
+  std::vector<Eigen::Vector3f> n = pcl_adapter::integral_image_normals(c, 0.02f, 10.0f, 2);
+  std::size_t finite = 0, missing = 0;
+  for (std::size_t i = 0; i < c.size(); ++i)
+    if (std::isfinite(c[i].z)) ++finite, missing += !n[i].allFinite();
+  REQUIRE(missing > finite / 4);  // the border, the step and the holes: a wide band without normals
+  const std::vector<Eigen::Vector3f> before = n;
+  const std::size_t filled = pcl_adapter::fill_edge_normals(c, n, 3, 0.01f, 2);
+  CHECK(filled == missing);  // every finite point has five neighbours on its side of the step here
+  const Eigen::Vector3f box(0, 0, 1), wall = Eigen::Vector3f(-0.2f, 0, 1).normalized();
+  float worst = 0.0f;
+  for (int v = 0; v < 90; ++v)
+    for (int u = 0; u < 120; ++u) {
+      const std::size_t i = std::size_t(v) * 120 + std::size_t(u);
+      if (!std::isfinite(c[i].z)) {
+        CHECK_FALSE(n[i].allFinite());
+        continue;
+      }
+      REQUIRE(n[i].allFinite());
+      if (before[i].allFinite()) {
+        CHECK(n[i] == before[i]);  // integral-image normals stay as they were
+        continue;
+      }
+      const float cosine = std::abs(n[i].dot(on_box(u, v) ? box : wall));
+      worst = std::max(worst, std::acos(std::min(1.0f, cosine)) * 57.2957795f);
+    }
+  CHECK(worst < 1.0f);  // each side's own plane: the other one is 11 degrees and 50 cm away
+  CHECK_THROWS_AS(pcl_adapter::fill_edge_normals(c, n, 0, 0.01f), c2f::invalid_argument);
+  CHECK_THROWS_AS(pcl_adapter::fill_edge_normals(c, n, 3, 0.0f), c2f::invalid_argument);
+  std::vector<Eigen::Vector3f> short_normals(10);
+  CHECK_THROWS_AS(pcl_adapter::fill_edge_normals(c, short_normals, 3, 0.01f), c2f::invalid_argument);
+  pcl_adapter::FeatureParams bad;
+  bad.edge_normal_radius_px = -1;
+  CHECK_THROWS_WITH(pcl_adapter::extract_features(c, bad), Catch::Contains("edge_normal_radius_px"));
 }
 
 TEST_CASE("the SHOT search surface keeps every point within the radius of a keypoint", "[pcl][features]") {

@@ -109,24 +109,29 @@ inline Eigen::Vector3f organized_normal(const cv::Mat& xyz, int u, int v, int ra
   const cv::Vec3f& c = xyz.at<cv::Vec3f>(v, u);
   if (!valid_point(c)) return none;
   const Eigen::Vector3d centre(c[0], c[1], c[2]);
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  Eigen::Matrix3d sq = Eigen::Matrix3d::Zero();
+  // sums of the centred offsets (better conditioned) and of their products, one scalar each: the
+  // window holds up to (2 radius + 1)^2 points, and this runs for every grid point of every frame
+  double sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
   int n = 0;
   const double max_sq = double(max_distance) * max_distance;
-  for (int dv = -radius_px; dv <= radius_px; ++dv)
-    for (int du = -radius_px; du <= radius_px; ++du) {
-      const int x = u + du, y = v + dv;
-      if (x < 0 || y < 0 || x >= xyz.cols || y >= xyz.rows) continue;
-      const cv::Vec3f& q = xyz.at<cv::Vec3f>(y, x);
+  const int y0 = std::max(0, v - radius_px), y1 = std::min(xyz.rows - 1, v + radius_px);
+  const int x0 = std::max(0, u - radius_px), x1 = std::min(xyz.cols - 1, u + radius_px);
+  for (int y = y0; y <= y1; ++y) {
+    const cv::Vec3f* row = xyz.ptr<cv::Vec3f>(y);
+    for (int x = x0; x <= x1; ++x) {
+      const cv::Vec3f& q = row[x];
       if (!valid_point(q)) continue;
-      const Eigen::Vector3d d = Eigen::Vector3d(q[0], q[1], q[2]) - centre;  // centred: better conditioned
-      if (d.squaredNorm() > max_sq) continue;
-      sum += d;
-      sq += d * d.transpose();
+      const double dx = double(q[0]) - centre.x(), dy = double(q[1]) - centre.y(), dz = double(q[2]) - centre.z();
+      if (dx * dx + dy * dy + dz * dz > max_sq) continue;
+      sx += dx, sy += dy, sz += dz;
+      sxx += dx * dx, sxy += dx * dy, sxz += dx * dz, syy += dy * dy, syz += dy * dz, szz += dz * dz;
       ++n;
     }
+  }
   if (n < 5) return none;
-  const Eigen::Vector3d mean = sum / n;
+  const Eigen::Vector3d mean = Eigen::Vector3d(sx, sy, sz) / n;
+  Eigen::Matrix3d sq;
+  sq << sxx, sxy, sxz, sxy, syy, syz, sxz, syz, szz;
   const Eigen::Matrix3d cov = sq / n - mean * mean.transpose();
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
   Eigen::Vector3d nrm = es.eigenvectors().col(0);

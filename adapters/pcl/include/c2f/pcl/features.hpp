@@ -18,6 +18,7 @@
 #include <pcl/search/kdtree.h>
 
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
@@ -145,6 +146,61 @@ std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<Poin
   return out;
 }
 
+/// Normals where integral_image_normals() leaves none although the point is finite: within two pixels of a
+/// depth change or a hole, and on the image border. The plane through the finite points of the
+/// (2 radius_px + 1)^2 window that lie within max_distance of the centre (the side of the depth change the
+/// point is on), when at least 5 do and they span a plane. Normals already finite are left as they are; the
+/// new ones are not oriented. Integral images leave a band of some three pixels around every silhouette,
+/// rim and hole without normals: on a mug at 1.1 m a quarter of its pixels, among them the print around
+/// its rim (docs/concepts.md).
+/// @throws c2f::invalid_argument when the cloud is not organized, sizes differ or a parameter is not > 0
+template <class PointT>
+std::size_t fill_edge_normals(const ::pcl::PointCloud<PointT>& cloud, std::vector<Eigen::Vector3f>& normals,
+                              int radius_px, float max_distance, int num_threads = 0) {
+  ::c2f::detail::require(cloud.isOrganized() && normals.size() == cloud.size(),
+                         "fill_edge_normals: an organized cloud and one normal per point are needed");
+  ::c2f::detail::require(radius_px > 0 && max_distance > 0.0f,
+                         "fill_edge_normals: radius_px and max_distance must be > 0");
+  const int w = int(cloud.width), h = int(cloud.height);
+  const double max_sq = double(max_distance) * double(max_distance);
+  std::vector<std::size_t> filled(std::size_t(h), 0);
+  ::c2f::detail::parallel_for(std::size_t(h), num_threads > 0 ? std::size_t(num_threads) : 0, [&](std::size_t r) {
+    const int v = int(r);
+    for (int u = 0; u < w; ++u) {
+      const std::size_t i = std::size_t(v) * std::size_t(w) + std::size_t(u);
+      const Eigen::Vector3f c = cloud[i].getVector3fMap();
+      if (normals[i].allFinite() || !c.allFinite()) continue;
+      // sums of the centred offsets and their products (as the covariance of the window, better conditioned)
+      double s[3] = {0, 0, 0}, ss[6] = {0, 0, 0, 0, 0, 0};
+      int n = 0;
+      for (int y = std::max(0, v - radius_px); y <= std::min(h - 1, v + radius_px); ++y)
+        for (int x = std::max(0, u - radius_px); x <= std::min(w - 1, u + radius_px); ++x) {
+          const Eigen::Vector3f q = cloud[std::size_t(y) * std::size_t(w) + std::size_t(x)].getVector3fMap();
+          if (!q.allFinite()) continue;
+          const double dx = double(q.x()) - c.x(), dy = double(q.y()) - c.y(), dz = double(q.z()) - c.z();
+          if (dx * dx + dy * dy + dz * dz > max_sq) continue;
+          s[0] += dx, s[1] += dy, s[2] += dz;
+          ss[0] += dx * dx, ss[1] += dx * dy, ss[2] += dx * dz, ss[3] += dy * dy, ss[4] += dy * dz, ss[5] += dz * dz;
+          ++n;
+        }
+      if (n < 5) continue;
+      const Eigen::Vector3d m = Eigen::Vector3d(s[0], s[1], s[2]) / n;
+      Eigen::Matrix3d cov;
+      cov << ss[0], ss[1], ss[2], ss[1], ss[3], ss[4], ss[2], ss[4], ss[5];
+      cov = cov / n - m * m.transpose();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+      if (!(es.eigenvalues()(1) > 0.0)) continue;  // a line or a point: no plane
+      const Eigen::Vector3d nv = es.eigenvectors().col(0);
+      if (!nv.allFinite()) continue;
+      normals[i] = nv.cast<float>();
+      ++filled[r];
+    }
+  });
+  std::size_t total = 0;
+  for (std::size_t f : filled) total += f;
+  return total;
+}
+
 /// Parameters of extract_features(). A radius given as a negative number -k means k times the
 /// measured cloud resolution (mean distance of a point to its nearest neighbour).
 struct FeatureParams {
@@ -152,9 +208,14 @@ struct FeatureParams {
   float max_depth_change = 0.02f;  ///< integral-image normals: depth change that breaks a surface [m]
   float normal_smoothing = 10.0f;  ///< integral-image normals: smoothing window [pixels]
   bool organized_normals = true;   ///< use integral images when the cloud is organized
-  float keypoint_radius = 0.01f;   ///< uniform sampling cube edge [m] (PCL's tutorial: 0.01 model, 0.03 scene)
-  float shot_radius = 0.02f;       ///< SHOT support radius [m]
-  bool color = false;              ///< SHOT-colour (1344-D, needs RGB) instead of SHOT (352-D)
+  /// With integral images: where they leave a finite point without a normal (near depth changes and holes),
+  /// the plane of the finite points within edge_normal_distance in a (2 edge_normal_radius_px + 1)^2 window
+  /// gives it one (fill_edge_normals); 0 = off, those points are left out of the surface.
+  int edge_normal_radius_px = 3;
+  float edge_normal_distance = 0.01f;  ///< [m], > 0
+  float keypoint_radius = 0.01f;       ///< uniform sampling cube edge [m] (PCL's tutorial: 0.01 model, 0.03 scene)
+  float shot_radius = 0.02f;           ///< SHOT support radius [m]
+  bool color = false;                  ///< SHOT-colour (1344-D, needs RGB) instead of SHOT (352-D)
   /// Turn each SHOT local frame so that its z axis agrees with the oriented surface normal. PCL
   /// disambiguates the sign of z by a majority of the neighbours, which on flat or nearly symmetric
   /// patches is a coin toss that differs from view to view: the descriptor then flips. Measured on
@@ -264,6 +325,8 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
                                const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
   ::c2f::detail::require(!keypoint_mask || keypoint_mask->size() == cloud.size(), "extract_features: the mask has ",
                          keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
+  ::c2f::detail::require(params.edge_normal_radius_px >= 0 && params.edge_normal_distance > 0.0f,
+                         "extract_features: edge_normal_radius_px must be >= 0 and edge_normal_distance > 0");
   using Cloud = ::pcl::PointCloud<PointT>;
   CloudFeatures out;
   auto t0 = ::c2f::detail::Clock::now();
@@ -275,8 +338,10 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   // normals over the input (organized: integral images need the grid)
   ::pcl::PointCloud<::pcl::Normal> normals;
   if (params.organized_normals && cloud.isOrganized() && cloud.height > 1) {
-    const std::vector<Eigen::Vector3f> nv =
+    std::vector<Eigen::Vector3f> nv =
         integral_image_normals(cloud, params.max_depth_change, params.normal_smoothing, params.num_threads);
+    if (params.edge_normal_radius_px > 0)
+      fill_edge_normals(cloud, nv, params.edge_normal_radius_px, params.edge_normal_distance, params.num_threads);
     normals.resize(cloud.size());
     for (std::size_t i = 0; i < nv.size(); ++i) normals[i].getNormalVector3fMap() = nv[i];
   } else {
