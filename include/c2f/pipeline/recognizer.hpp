@@ -171,8 +171,9 @@ struct RecognizerParams {
   double max_free_space_violation = 0.1;
   /// With colours on both sides: a detection whose print correlates less than this with the segment's colours
   /// is dropped, in [-1, 1] (-1: off). Unrelated placements of a print measured -0.09 to 0.06, true poses
-  /// 0.065 and more (docs/concepts.md): at 0 a print that is anti-correlated at all contradicts the pose. A
-  /// print that hardly varies passes.
+  /// 0.065 and more except cans left at an arbitrary turn (-0.07; the print now turns them, see
+  /// RevolutionParams): at 0 a print that is anti-correlated at all contradicts the pose (docs/concepts.md).
+  /// A print that hardly varies passes.
   double colour_veto = 0.0;
   FreeSpaceParams free_space;
   /// Near surfaces of revolution (a mug): the recognizer finds each model's axis (find_revolution_axis) and

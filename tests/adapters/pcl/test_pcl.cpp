@@ -27,8 +27,8 @@
 #include "c2f/opencv/model_building.hpp"
 #include "common/model_files.hpp"
 #include "rendered_frames.hpp"
-#include "test_helpers.hpp"
 #endif
+#include "test_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace c2f;
@@ -312,7 +312,7 @@ TEST_CASE("edge normals: the band integral images leave near a depth step and ho
   REQUIRE(missing > finite / 4);  // the border, the step and the holes: a wide band without normals
   const std::vector<Eigen::Vector3f> before = n;
   const std::size_t filled = pcl_adapter::fill_edge_normals(c, n, 3, 0.01f, 2);
-  CHECK(filled == missing);  // every finite point has five neighbours on its side of the step here
+  CHECK(filled == missing);  // every finite point has five points (itself among them) on its side of the step
   const Eigen::Vector3f box(0, 0, 1), wall = Eigen::Vector3f(-0.2f, 0, 1).normalized();
   float worst = 0.0f;
   for (int v = 0; v < 90; ++v)
@@ -327,10 +327,26 @@ TEST_CASE("edge normals: the band integral images leave near a depth step and ho
         CHECK(n[i] == before[i]);  // integral-image normals stay as they were
         continue;
       }
+      CHECK(std::abs(n[i].norm() - 1.0f) < 1e-4f);
       const float cosine = std::abs(n[i].dot(on_box(u, v) ? box : wall));
       worst = std::max(worst, std::acos(std::min(1.0f, cosine)) * 57.2957795f);
     }
   CHECK(worst < 1.0f);  // each side's own plane: the other one is 11 degrees and 50 cm away
+  // extract_features keeps those points in the surface (and leaves them out with the fill off)
+  pcl_adapter::FeatureParams fp;
+  const std::size_t with = pcl_adapter::extract_features(c, fp).surface_index.size();
+  fp.edge_normal_radius_px = 0;
+  const std::size_t without = pcl_adapter::extract_features(c, fp).surface_index.size();
+  CHECK(with == finite);
+  CHECK(without == finite - missing);
+  // no plane, no normal: a row of points on a line, and a pair of points alone
+  pcl::PointCloud<pcl::PointXYZ> thin(20, 20);
+  for (auto& p : thin) p.x = p.y = p.z = std::numeric_limits<float>::quiet_NaN();
+  for (std::uint32_t u = 0; u < 20; ++u) thin(u, 10) = pcl::PointXYZ(0.002f * float(u), 0.0f, 1.0f);
+  thin(3, 3) = pcl::PointXYZ(0.0f, 0.0f, 1.0f), thin(4, 3) = pcl::PointXYZ(0.002f, 0.0f, 1.0f);
+  std::vector<Eigen::Vector3f> none(thin.size(), Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN()));
+  CHECK(pcl_adapter::fill_edge_normals(thin, none, 3, 0.01f) == 0);
+  CHECK(std::none_of(none.begin(), none.end(), [](const Eigen::Vector3f& v) { return v.allFinite(); }));
   CHECK_THROWS_AS(pcl_adapter::fill_edge_normals(c, n, 0, 0.01f), c2f::invalid_argument);
   CHECK_THROWS_AS(pcl_adapter::fill_edge_normals(c, n, 3, 0.0f), c2f::invalid_argument);
   std::vector<Eigen::Vector3f> short_normals(10);

@@ -147,20 +147,25 @@ std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<Poin
 }
 
 /// Normals where integral_image_normals() leaves none although the point is finite: within two pixels of a
-/// depth change or a hole, and on the image border. The plane through the finite points of the
-/// (2 radius_px + 1)^2 window that lie within max_distance of the centre (the side of the depth change the
-/// point is on), when at least 5 do and they span a plane. Normals already finite are left as they are; the
-/// new ones are not oriented. Integral images leave a band of some three pixels around every silhouette,
-/// rim and hole without normals: on a mug at 1.1 m a quarter of its pixels, among them the print around
-/// its rim (docs/concepts.md).
-/// @throws c2f::invalid_argument when the cloud is not organized, sizes differ or a parameter is not > 0
+/// depth change or a hole, and in the image's border of `smoothing` pixels. The plane through the finite
+/// points of the (2 radius_px + 1)^2 window that lie within max_distance of the centre (the side of the depth
+/// change the point is on), when at least 5 do (the centre among them) and they span a plane (the middle
+/// eigenvalue of their covariance above 1e-6 of the largest: points on a line give none). Normals already
+/// finite are left as they are; the new ones are unit length, not oriented. Integral images leave a band of
+/// some three pixels around every silhouette, rim and hole without normals: on a mug at 1.1 m a quarter of
+/// its pixels, among them the print around its rim (docs/concepts.md). max_distance does not grow with the
+/// depth: where the pixels are more than max_distance / 2 apart (about 5 m for 1 cm at fx = 525) too few
+/// points qualify and the point stays without a normal.
+/// @return the number of normals filled
+/// @throws c2f::invalid_argument when the cloud is not organized, sizes differ, radius_px is not in
+///         [1, 1000] or max_distance is not > 0
 template <class PointT>
 std::size_t fill_edge_normals(const ::pcl::PointCloud<PointT>& cloud, std::vector<Eigen::Vector3f>& normals,
                               int radius_px, float max_distance, int num_threads = 0) {
   ::c2f::detail::require(cloud.isOrganized() && normals.size() == cloud.size(),
                          "fill_edge_normals: an organized cloud and one normal per point are needed");
-  ::c2f::detail::require(radius_px > 0 && max_distance > 0.0f,
-                         "fill_edge_normals: radius_px and max_distance must be > 0");
+  ::c2f::detail::require(radius_px > 0 && radius_px <= 1000 && max_distance > 0.0f,
+                         "fill_edge_normals: radius_px must be in [1, 1000] and max_distance > 0");
   const int w = int(cloud.width), h = int(cloud.height);
   const double max_sq = double(max_distance) * double(max_distance);
   std::vector<std::size_t> filled(std::size_t(h), 0);
@@ -189,7 +194,8 @@ std::size_t fill_edge_normals(const ::pcl::PointCloud<PointT>& cloud, std::vecto
       cov << ss[0], ss[1], ss[2], ss[1], ss[3], ss[4], ss[2], ss[4], ss[5];
       cov = cov / n - m * m.transpose();
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
-      if (!(es.eigenvalues()(1) > 0.0)) continue;  // a line or a point: no plane
+      if (es.info() != Eigen::Success || !(es.eigenvalues()(1) > 1e-6 * es.eigenvalues()(2)))
+        continue;  // a line or a point (up to rounding): no plane
       const Eigen::Vector3d nv = es.eigenvectors().col(0);
       if (!nv.allFinite()) continue;
       normals[i] = nv.cast<float>();
@@ -201,16 +207,19 @@ std::size_t fill_edge_normals(const ::pcl::PointCloud<PointT>& cloud, std::vecto
   return total;
 }
 
-/// Parameters of extract_features(). A radius given as a negative number -k means k times the
-/// measured cloud resolution (mean distance of a point to its nearest neighbour).
+/// Parameters of extract_features(). A radius in metres given as a negative number -k means k times the
+/// measured cloud resolution (mean distance of a point to its nearest neighbour); the edge-normal
+/// parameters take no such form.
 struct FeatureParams {
-  float normal_radius = 0.01f;     ///< neighbourhood of normal estimation for unorganized clouds [m]
-  float max_depth_change = 0.02f;  ///< integral-image normals: depth change that breaks a surface [m]
+  float normal_radius = 0.01f;  ///< neighbourhood of normal estimation for unorganized clouds [m]
+  /// integral-image normals: a depth step breaks the surface where it exceeds 2 max_depth_change (z + 1)
+  /// (z in m; PCL's depth-change factor)
+  float max_depth_change = 0.02f;
   float normal_smoothing = 10.0f;  ///< integral-image normals: smoothing window [pixels]
   bool organized_normals = true;   ///< use integral images when the cloud is organized
   /// With integral images: where they leave a finite point without a normal (near depth changes and holes),
   /// the plane of the finite points within edge_normal_distance in a (2 edge_normal_radius_px + 1)^2 window
-  /// gives it one (fill_edge_normals); 0 = off, those points are left out of the surface.
+  /// gives it one (fill_edge_normals); 0 = off, those points are left out of the surface. In [0, 1000].
   int edge_normal_radius_px = 3;
   float edge_normal_distance = 0.01f;  ///< [m], > 0
   float keypoint_radius = 0.01f;       ///< uniform sampling cube edge [m] (PCL's tutorial: 0.01 model, 0.03 scene)
@@ -233,7 +242,7 @@ struct FeatureParams {
   /// their supports; a scene's table would fill the support of every keypoint near an object's base, and
   /// of every keypoint of a flat object (scissors 2 cm tall), so that its descriptors match nothing.
   bool mask_support = false;
-  int num_threads = 0;  ///< OpenMP threads of PCL's estimators (0 = all cores)
+  int num_threads = 0;  ///< threads of the normals and of PCL's (OpenMP) estimators (0 = all cores)
 };
 
 /// What extract_features() made.
@@ -319,14 +328,15 @@ inline std::vector<std::size_t> points_near(const Eigen::Matrix3Xf& points, cons
 ///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
 ///        surface, or with FeatureParams::mask_support the masked points only
 /// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor,
-///         or a radius is not positive
+///         a radius is not positive, or edge_normal_radius_px / edge_normal_distance are out of range
 template <class PointT>
 CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params = {},
                                const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
   ::c2f::detail::require(!keypoint_mask || keypoint_mask->size() == cloud.size(), "extract_features: the mask has ",
                          keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
-  ::c2f::detail::require(params.edge_normal_radius_px >= 0 && params.edge_normal_distance > 0.0f,
-                         "extract_features: edge_normal_radius_px must be >= 0 and edge_normal_distance > 0");
+  ::c2f::detail::require(
+      params.edge_normal_radius_px >= 0 && params.edge_normal_radius_px <= 1000 && params.edge_normal_distance > 0.0f,
+      "extract_features: edge_normal_radius_px must be in [0, 1000] and edge_normal_distance > 0");
   using Cloud = ::pcl::PointCloud<PointT>;
   CloudFeatures out;
   auto t0 = ::c2f::detail::Clock::now();
