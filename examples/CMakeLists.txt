@@ -119,6 +119,6 @@ if(C2F_BUILD_TESTS)
     add_test(NAME c2f/tool_demo_tiny COMMAND c2f_tool demo --objects 2 --scenes 1 --views 1 --out ${CMAKE_CURRENT_BINARY_DIR}/demo_tiny)
     # (ASan: PCL allocates clouds with malloc that our code deletes, as for the PCL tests in tests/)
     set_tests_properties(c2f/tool_demo_tiny PROPERTIES PASS_REGULAR_EXPRESSION "\\[4/4\\] evaluate\nTable 1 \\(1 scenes" TIMEOUT 900
-                         ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
+                         COST 500 ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
   endif()
 endif()

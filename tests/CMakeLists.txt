@@ -46,7 +46,9 @@ if(TARGET c2f_pcl_workflow)
   # Debian's PCL is built as C++14, where PCL_MAKE_ALIGNED_OPERATOR_NEW gives point clouds Eigen's
   # operator new (malloc); in C++17 code the same class has none, so a cloud PCL allocates and our
   # shared_ptr deletes goes malloc -> operator delete: benign with glibc, but ASan aborts on it.
-  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 600
+  # COST: ctest -j starts the costliest tests first; without it (a fresh clone has no cost data) the
+  # end-to-end PCL tests, 7-8 minutes each under ASan, start last and run alone at the end.
+  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 900 COST 1000
                        ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
 endif()
 

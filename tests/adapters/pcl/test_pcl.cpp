@@ -570,7 +570,7 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
     std::vector<eval::GtScene> truth;
     std::vector<eval::DetScene> found;
     const std::vector<std::string> views =
-        kSanitized ? std::vector<std::string>{"scene_000_0", "scene_001_0"}
+        kSanitized ? std::vector<std::string>{"scene_000_0"}
                    : std::vector<std::string>{"scene_000_0", "scene_000_1", "scene_001_0", "scene_001_1"};
     for (const std::string& v : views) {
       eval::GtScene g = eval::load_ground_truth((dir / "scenes" / (v + ".json")).string());
@@ -589,7 +589,7 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
   const eval::EvalResult base = run(true_views, "true.c2f"), mine = run(with_built, "built.c2f");
   INFO("trained on the true views:\n" << eval::report_text(base, eval::EvalParams{}));
   INFO("trained on the built model:\n" << eval::report_text(mine, eval::EvalParams{}));
-  REQUIRE(base.tp + base.fn == (kSanitized ? 2u : 4u));  // the box in 2 scenes x 2 views (ASan: 1 view each)
+  REQUIRE(base.tp + base.fn == (kSanitized ? 1u : 4u));  // the box in 2 scenes x 2 views (ASan: 1 view)
   CHECK(mine.tp >= base.tp);
   CHECK(mine.fp <= base.fp);
   CHECK(mine.mean(&eval::PoseErrors::translation) < 0.01);
