@@ -38,6 +38,7 @@ struct Options {
   std::vector<std::string> indices{"hnsw", "brute_force", "kdtree"};
   std::size_t query_sets = 10, kd_query_sets = 1, threads = 2, build_threads = 2, queries = 300;
   std::size_t ef_search = 64;
+  float stop_ratio = 0;
   bool huge_pages = true;
   std::uint64_t seed = 1;
 };
@@ -106,12 +107,16 @@ int main(int argc, char** argv) {
   CLI::App app{"LNBNN vs NBNN scaling with the number of objects"};
   std::string ms = "1,10,35,100,200", indices = "hnsw,brute_force,kdtree";
   app.add_option("--m", ms, "comma-separated object counts");
-  app.add_option("--indices", indices, "comma-separated: hnsw, brute_force, kdtree");
+  app.add_option(
+      "--indices", indices,
+      "comma-separated: hnsw (8-bit codes, compact graph), hnsw_float (hnswlib's float search), brute_force, "
+      "kdtree");
   app.add_option("--query-sets", opt.query_sets, "query sets (segments) per M");
   app.add_option("--kd-query-sets", opt.kd_query_sets, "query sets for the (slow) KD tree");
   app.add_option("--threads", opt.threads, "search threads (0 = all cores)");
   app.add_option("--build-threads", opt.build_threads, "HNSW build threads");
   app.add_option("--ef-search", opt.ef_search, "HNSW ef at query time");
+  app.add_option("--stop-ratio", opt.stop_ratio, "hnsw: HnswParams::stop_ratio (0 = the plain ef rule)");
   app.add_option("--seed", opt.seed, "data seed");
   app.add_option("--huge-pages", opt.huge_pages, "HNSW: transparent huge pages for the graph (Linux)");
   CLI11_PARSE(app, argc, argv);
@@ -149,12 +154,14 @@ int main(int argc, char** argv) {
         run_index<c2f::BruteForceIndex>(name, p, opt, world, m, sets, nullptr);
       } else if (name == "kdtree") {
         run_index<c2f::KdTreeIndex>(name, c2f::KdTreeParams{}, opt, world, m, sets, nullptr);
-      } else if (name == "hnsw") {
+      } else if (name == "hnsw" || name == "hnsw_float") {
 #ifdef C2F_HAVE_HNSWLIB
         c2f::HnswParams p;
         p.build_threads = opt.build_threads;
         p.ef_search = opt.ef_search;
         p.huge_pages = opt.huge_pages;
+        p.quantize = name == "hnsw";
+        p.stop_ratio = opt.stop_ratio;
         run_index<c2f::HnswIndex>(name, p, opt, world, m, sets, exact.data());
 #else
         std::printf("# hnsw: not built (libhnswlib-dev not found)\n");

@@ -55,3 +55,73 @@ TEST_CASE("HNSW with one build thread is deterministic and refuses bad input", "
   data(5, 5) = std::numeric_limits<float>::quiet_NaN();
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data)), Catch::Contains("row 5"));
 }
+
+TEST_CASE("HNSW over 8-bit codes: exact distances, batch equals single queries, both modes reach recall",
+          "[adapters][hnswlib]") {
+  // queries: noisy copies of rows of the data (so that their nearest rows are well defined)
+  const auto data = c2f::test::clustered_rows(3000, 64, 30, 0.05f, 51);
+  c2f::DescriptorMatrix queries(200, 64);
+  std::mt19937 rng(52);
+  std::normal_distribution<float> noise(0.f, 0.01f);
+  for (Eigen::Index q = 0; q < queries.rows(); ++q)
+    for (Eigen::Index j = 0; j < 64; ++j) queries(q, j) = data(q * 13, j) + noise(rng);
+  const std::size_t k = 8;
+  c2f::HnswParams fp;
+  fp.quantize = false;
+  c2f::HnswParams sp;
+  sp.stop_ratio = 1.5f;
+  const c2f::HnswIndex coded(c2f::make_view(data)), floats(c2f::make_view(data), fp), stopped(c2f::make_view(data), sp);
+  const auto batch = c2f::traits::knn_search_batch(coded, c2f::make_view(queries), k, 2);
+  std::size_t hits[3] = {0, 0, 0};
+  for (Eigen::Index q = 0; q < queries.rows(); ++q) {
+    const auto truth = c2f::test::naive_knn(data, queries.row(q).data(), k);
+    std::size_t idx[k];
+    float sq[k];
+    const std::size_t n = coded.knn_search(queries.row(q).data(), k, idx, sq);
+    REQUIRE(n == k);
+    for (std::size_t j = 0; j < n; ++j) {
+      // the returned distance is the exact one of the returned row, not a code distance
+      const double exact = (data.row(Eigen::Index(idx[j])) - queries.row(q)).squaredNorm();
+      CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
+      if (j > 0) CHECK(sq[j] >= sq[j - 1]);
+      // the same answer from the batch search, which ran the queries in another order on 2 threads
+      CHECK(batch.indices_of(std::size_t(q))[j] == idx[j]);
+      CHECK(batch.sq_dists_of(std::size_t(q))[j] == sq[j]);
+    }
+    CHECK(batch.found[std::size_t(q)] == n);
+    hits[0] += idx[0] == truth[0].second;
+    REQUIRE(floats.knn_search(queries.row(q).data(), k, idx, sq) == k);
+    hits[1] += idx[0] == truth[0].second;
+    REQUIRE(stopped.knn_search(queries.row(q).data(), k, idx, sq) == k);
+    hits[2] += idx[0] == truth[0].second;
+  }
+  for (const std::size_t h : hits) CHECK(double(h) / double(queries.rows()) >= 0.95);
+}
+
+TEST_CASE("HNSW over 8-bit codes: small and empty indices, bad parameters", "[adapters][hnswlib]") {
+  const auto data = c2f::test::random_rows(10, 16, 61);
+  const c2f::HnswIndex small(c2f::make_view(data));
+  std::size_t idx[20];
+  float sq[20];
+  const std::size_t n = small.knn_search(data.row(3).data(), 20, idx, sq);
+  CHECK(n == 10);  // every row, each once, the query's own row first at distance 0
+  CHECK(idx[0] == 3);
+  CHECK(sq[0] == 0.0f);
+  std::sort(idx, idx + n);
+  CHECK(std::adjacent_find(idx, idx + n) == idx + n);
+
+  const c2f::DescriptorMatrix none(0, 16);
+  const c2f::HnswIndex empty(c2f::make_view(none));
+  CHECK(empty.knn_search(data.row(0).data(), 3, idx, sq) == 0);
+  const auto r = c2f::traits::knn_search_batch(empty, c2f::make_view(data), 3, 2);
+  CHECK(std::count(r.found.begin(), r.found.end(), std::size_t(0)) == 10);
+
+  c2f::HnswParams p;
+  p.stop_ratio = -1;
+  CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
+  const c2f::DescriptorMatrix wide = c2f::DescriptorMatrix::Zero(1, 33026);
+  CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(wide)), Catch::Contains("quantize"));
+  c2f::HnswParams fp;
+  fp.quantize = false;
+  CHECK_NOTHROW(c2f::HnswIndex(c2f::make_view(wide), fp));
+}

@@ -2,6 +2,11 @@
 /// @file
 /// Approximate k-NN through an HNSW graph (hnswlib, Malkov & Yashunin 2018): the index for 128-352-D
 /// descriptors, where exact KD trees are slower than a brute-force scan. Target c2f::hnswlib.
+///
+/// By default (`HnswParams::quantize`) hnswlib builds the graph over 8-bit codes of the rows, and the
+/// graph is then frozen into c2f's compact read-only layout (detail/compact_graph.hpp) and searched by
+/// c2f's code: codes in the beam search, exact float distances for the best candidates. With
+/// `quantize = false` hnswlib builds and searches over the float rows.
 
 #include <hnswlib/hnswlib.h>
 
@@ -15,6 +20,7 @@
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/hnswlib/detail/compact_graph.hpp"
 #include "c2f/search/index_traits.hpp"
 
 namespace c2f {
@@ -31,6 +37,17 @@ struct HnswParams {
   /// Ask Linux for transparent huge pages for the graph's level-0 store (fewer TLB misses on graphs
   /// of hundreds of MB). Ignored elsewhere.
   bool huge_pages = true;
+  /// Build and search over 8-bit codes of the rows (one scale for all values: the rows' min..max),
+  /// in a compact copy of the graph, and return exact squared L2 for the best candidates.
+  /// About 3x faster per query than hnswlib's float search on 740k SHOT rows at the same recall, and
+  /// 1.6x faster to build (docs/benchmarks.md). false: hnswlib's float graph and search.
+  bool quantize = true;
+  /// quantize: how many candidates beyond k are re-ranked by exact distance.
+  std::size_t rerank_extra = 8;
+  /// quantize: > 0 also ends a query's beam search when the nearest unexpanded candidate's squared
+  /// code distance exceeds stop_ratio x that of the k-th nearest found; 0 (default) keeps the plain
+  /// ef rule. Fewer distance computations where the k nearest stand apart from the rest.
+  float stop_ratio = 0;
 };
 
 /// HNSW graph over a copy of N x D rows (hnswlib stores its own copy; the view need not outlive it).
@@ -41,24 +58,56 @@ class HnswIndex {
 
   HnswIndex() = default;
 
-  /// @throws c2f::invalid_argument on NaN/inf values, D == 0, M < 2 or ef_search == 0
+  /// @throws c2f::invalid_argument on NaN/inf values, D == 0, M < 2, ef_search == 0, stop_ratio < 0,
+  ///         or (quantize) D > 33025
   explicit HnswIndex(DescriptorView data, const Params& params = {})
-      : rows_(std::size_t(data.rows())), cols_(std::size_t(data.cols())) {
+      : rows_(std::size_t(data.rows())), cols_(std::size_t(data.cols())), quantize_(params.quantize) {
     detail::require(rows_ == 0 || cols_ > 0, "HnswIndex: data has zero columns");
     detail::require(params.M >= 2, "HnswIndex: M must be >= 2");
     detail::require(params.ef_search > 0, "HnswIndex: ef_search must be > 0");
+    detail::require(params.stop_ratio >= 0, "HnswIndex: stop_ratio must be >= 0 (0 = off)");
+    detail::require(!params.quantize || cols_ <= 33025, "HnswIndex: quantize supports at most 33025 dimensions, not ",
+                    cols_, " (set quantize = false)");
     for (std::size_t i = 0; i < rows_; ++i)
       detail::require(detail::all_finite(data.row(Eigen::Index(i)).data(), cols_), "HnswIndex: data row ", i,
                       " has a NaN or infinite value");
+    search_.ef = params.ef_search;
+    search_.rerank_extra = params.rerank_extra;
+    search_.stop_ratio = params.stop_ratio;
     if (rows_ == 0) return;
-    space_ = std::make_unique<hnswlib::L2Space>(cols_);
-    graph_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), rows_, params.M, params.ef_construction,
-                                                               params.seed);
-    graph_->setEf(params.ef_search);
-    if (params.huge_pages) advise_huge_pages(graph_->data_level0_memory_, rows_ * graph_->size_data_per_element_);
-    graph_->addPoint(data.row(0).data(), 0);  // the entry point first, so parallel inserts have one
-    detail::parallel_for(rows_ - 1, params.build_threads,
-                         [&](std::size_t i) { graph_->addPoint(data.row(Eigen::Index(i + 1)).data(), i + 1); });
+    if (!quantize_) {
+      space_ = std::make_unique<hnswlib::L2Space>(cols_);
+      build(params, [&](std::size_t i) { return static_cast<const void*>(data.row(Eigen::Index(i)).data()); });
+      graph_->setEf(params.ef_search);
+      return;
+    }
+    const detail::CodeBook book = detail::CodeBook::fit(data.data(), rows_ * cols_);
+    std::vector<std::uint8_t> codes(rows_ * cols_);
+    detail::parallel_for(rows_, params.build_threads, [&](std::size_t i) {
+      book.encode(data.row(Eigen::Index(i)).data(), cols_, codes.data() + i * cols_);
+    });
+    space_ = std::make_unique<CodeSpace>(cols_);
+    build(params, [&](std::size_t i) { return static_cast<const void*>(codes.data() + i * cols_); });
+    const auto& g = *graph_;
+    detail::CompactGraphSource src;
+    src.n = g.cur_element_count;
+    src.dim = cols_;
+    src.degree0 = g.maxM0_;
+    src.degree = g.maxM_;
+    src.entry = g.enterpoint_node_;
+    src.max_level = g.maxlevel_;
+    src.level = [&](std::uint32_t v) { return g.element_levels_[v]; };
+    src.links = [&](std::uint32_t v, int level, std::size_t& count) {
+      auto* l = level == 0 ? g.get_linklist0(v) : g.get_linklist(v, level);
+      count = g.getListCount(l);
+      return reinterpret_cast<const std::uint32_t*>(l + 1);
+    };
+    src.code = [&](std::uint32_t v) { return reinterpret_cast<const std::uint8_t*>(g.getDataByInternalId(v)); };
+    src.row = [&](std::uint32_t v) { return std::size_t(g.getExternalLabel(v)); };
+    compact_ = detail::CompactGraph(src, data, book);
+    graph_.reset();  // the compact copy is all a search needs
+    space_.reset();
+    if (params.huge_pages) advise_huge_pages(compact_.level0_data(), compact_.level0_bytes());
   }
 
   std::size_t size() const { return rows_; }
@@ -67,6 +116,7 @@ class HnswIndex {
   /// Approximate k nearest rows, ascending squared L2 (ties by index).
   std::size_t knn_search(const float* query, std::size_t k, std::size_t* out_indices, float* out_sq_dists) const {
     detail::require(k > 0, "HnswIndex::knn_search: k must be > 0");
+    if (quantize_) return compact_.knn_search(query, k, search_, out_indices, out_sq_dists);
     if (!graph_) return 0;
     auto heap = graph_->searchKnn(query, k);  // max-heap of (sq_dist, label)
     const std::size_t n = heap.size();
@@ -77,13 +127,58 @@ class HnswIndex {
     return n;
   }
 
+  /// Many queries at once (rows of the outputs: k each, padded by the caller). With quantize the
+  /// queries are searched in an order that keeps the graph's nodes in cache; each query's result is
+  /// the same as from knn_search().
+  void knn_search_batch(DescriptorView queries, std::size_t k, std::size_t* out_indices, float* out_sq_dists,
+                        std::size_t* out_found, std::size_t num_threads) const {
+    detail::require(k > 0, "HnswIndex::knn_search_batch: k must be > 0");
+    detail::require(queries.rows() == 0 || std::size_t(queries.cols()) == cols_,
+                    "HnswIndex::knn_search_batch: queries have dimension ", queries.cols(), " but the index has ",
+                    cols_);
+    if (quantize_)
+      return compact_.knn_search_batch(queries, k, search_, out_indices, out_sq_dists, out_found, num_threads);
+    const std::size_t n = std::size_t(queries.rows()), block = 16;
+    detail::parallel_for((n + block - 1) / block, num_threads, [&](std::size_t t) {
+      for (std::size_t q = t * block; q < std::min(n, (t + 1) * block); ++q)
+        out_found[q] = knn_search(queries.row(Eigen::Index(q)).data(), k, out_indices + q * k, out_sq_dists + q * k);
+    });
+  }
+
   /// Sets the per-query candidate list size; not safe while other threads search.
   void set_ef_search(std::size_t ef) {
     detail::require(ef > 0, "HnswIndex::set_ef_search: ef must be > 0");
+    search_.ef = ef;
     if (graph_) graph_->setEf(ef);
   }
 
  private:
+  /// hnswlib space over 8-bit codes: squared L2 of the codes.
+  class CodeSpace : public hnswlib::SpaceInterface<float> {
+   public:
+    explicit CodeSpace(std::size_t dim) : dim_(dim) {}
+    std::size_t get_data_size() override { return dim_; }
+    hnswlib::DISTFUNC<float> get_dist_func() override { return &distance; }
+    void* get_dist_func_param() override { return &dim_; }
+
+   private:
+    static float distance(const void* a, const void* b, const void* dim) {
+      return float(detail::code_sq_dist(static_cast<const std::uint8_t*>(a), static_cast<const std::uint8_t*>(b),
+                                        *static_cast<const std::size_t*>(dim)));
+    }
+    std::size_t dim_;
+  };
+
+  template <class RowData>
+  void build(const Params& params, RowData&& row_data) {
+    graph_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), rows_, params.M, params.ef_construction,
+                                                               params.seed);
+    if (params.huge_pages) advise_huge_pages(graph_->data_level0_memory_, rows_ * graph_->size_data_per_element_);
+    graph_->addPoint(row_data(0), 0);  // the entry point first, so parallel inserts have one
+    detail::parallel_for(rows_ - 1, params.build_threads,
+                         [&](std::size_t i) { graph_->addPoint(row_data(i + 1), i + 1); });
+  }
+
   static void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t len) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
     const auto begin = reinterpret_cast<std::uintptr_t>(p), page = std::uintptr_t(4096);
@@ -94,7 +189,10 @@ class HnswIndex {
   }
 
   std::size_t rows_ = 0, cols_ = 0;
-  std::unique_ptr<hnswlib::L2Space> space_;
+  bool quantize_ = true;
+  detail::CompactGraph::SearchParams search_;
+  detail::CompactGraph compact_;
+  std::unique_ptr<hnswlib::SpaceInterface<float>> space_;
   std::unique_ptr<hnswlib::HierarchicalNSW<float>> graph_;
 };
 

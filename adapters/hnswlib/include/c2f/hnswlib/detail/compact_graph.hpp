@@ -1,0 +1,371 @@
+#pragma once
+/// @file
+/// The read-only search structure behind HnswIndex's default mode: an HNSW graph frozen into one
+/// compact block per node (its base-layer links and an 8-bit code of its row, 512 B for SHOT),
+/// stored in breadth-first order of the base layer so that nodes linked to each other lie close in
+/// memory; the upper layers in a separate small store; the float rows kept for exact re-ranking.
+/// Independent of hnswlib: the graph is handed over through CompactGraphSource.
+///
+/// Search: greedy descent through the upper layers, then the usual best-first beam search with a
+/// candidate list of `ef` on the base layer over the codes, then the best k + rerank_extra
+/// candidates re-ranked by exact squared L2. A batch first descends every query, sorts the queries
+/// by the node they reached and searches them in that order, so that queries that land in the same
+/// region follow each other and find its nodes in cache. Each query's result is the same as from a
+/// single search: only the order of the work changes.
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <utility>
+#include <vector>
+
+#include "c2f/core/detail/parallel.hpp"
+#include "c2f/core/error.hpp"
+#include "c2f/core/types.hpp"
+
+namespace c2f::detail {
+
+/// Squared L2 between two 8-bit codes (exact in int32 for up to 33025 dimensions).
+inline std::int32_t code_sq_dist(const std::uint8_t* a, const std::uint8_t* b, std::size_t dim) {
+  std::int32_t acc = 0;
+  for (std::size_t j = 0; j < dim; ++j) {
+    const std::int32_t t = std::int32_t(a[j]) - std::int32_t(b[j]);
+    acc += t * t;
+  }
+  return acc;
+}
+
+/// One affine map of every value to 0..255 (the same for all dimensions, so code distances stay
+/// proportional to L2 up to rounding).
+struct CodeBook {
+  float lo = 0, scale = 1;  ///< code = round((x - lo) * scale), clamped to [0, 255]
+
+  static CodeBook fit(const float* data, std::size_t count) {
+    CodeBook c;
+    if (count == 0) return c;
+    const auto [mn, mx] = std::minmax_element(data, data + count);
+    c.lo = *mn;
+    c.scale = *mx > *mn ? 255.0f / (*mx - *mn) : 1.0f;
+    return c;
+  }
+  void encode(const float* x, std::size_t dim, std::uint8_t* out) const {
+    for (std::size_t j = 0; j < dim; ++j) {
+      const float v = std::round((x[j] - lo) * scale);  // NaN -> 0 below
+      out[j] = v >= 255.0f ? std::uint8_t(255) : v > 0.0f ? std::uint8_t(v) : std::uint8_t(0);
+    }
+  }
+};
+
+/// What CompactGraph needs from a built HNSW graph (internal ids 0..n-1).
+struct CompactGraphSource {
+  std::size_t n = 0, dim = 0;
+  std::size_t degree0 = 0, degree = 0;  ///< most links per node on the base layer / on upper layers
+  std::uint32_t entry = 0;
+  int max_level = 0;
+  std::function<int(std::uint32_t)> level;                                      ///< top layer of a node
+  std::function<const std::uint32_t*(std::uint32_t, int, std::size_t&)> links;  ///< (node, layer) -> ids, count
+  std::function<const std::uint8_t*(std::uint32_t)> code;                       ///< node -> its code (dim bytes)
+  std::function<std::size_t(std::uint32_t)> row;                                ///< node -> the caller's row index
+};
+
+class CompactGraph {
+ public:
+  CompactGraph() = default;
+
+  /// Freezes `src`; `rows` are the caller's float rows (row r is src.row(node)'s data).
+  CompactGraph(const CompactGraphSource& src, DescriptorView rows, const CodeBook& book)
+      : n_(src.n), dim_(src.dim), degree0_(src.degree0), degree_(src.degree), max_level_(src.max_level), book_(book) {
+    if (n_ == 0) return;
+    // Breadth-first order of the base layer from the entry point (then any node not reached).
+    std::vector<std::uint32_t> order;
+    order.reserve(n_);
+    std::vector<std::uint32_t> to_compact(n_, kNone);
+    auto visit_from = [&](std::uint32_t start) {
+      if (to_compact[start] != kNone) return;
+      to_compact[start] = std::uint32_t(order.size());
+      order.push_back(start);
+      for (std::size_t head = order.size() - 1; head < order.size(); ++head) {
+        std::size_t count = 0;
+        const std::uint32_t* l = src.links(order[head], 0, count);
+        for (std::size_t i = 0; i < count; ++i)
+          if (to_compact[l[i]] == kNone) {
+            to_compact[l[i]] = std::uint32_t(order.size());
+            order.push_back(l[i]);
+          }
+      }
+    };
+    visit_from(src.entry);
+    for (std::uint32_t v = 0; v < n_; ++v) visit_from(v);
+
+    links_bytes_ = 4 * (1 + degree0_);
+    stride_ = (links_bytes_ + dim_ + 63) / 64 * 64;
+    base_.reset(new std::uint8_t[n_ * stride_ + 64]());
+    std::uint8_t* aligned = base_.get() + (64 - reinterpret_cast<std::uintptr_t>(base_.get()) % 64) % 64;
+    level0_ = aligned;
+    label_.resize(n_);
+    rows_.resize(Eigen::Index(n_), Eigen::Index(dim_));
+    slot_.assign(n_, kNone);
+    for (std::uint32_t c = 0; c < n_; ++c) {
+      const std::uint32_t v = order[c];
+      std::size_t count = 0;
+      const std::uint32_t* l = src.links(v, 0, count);
+      std::uint32_t* dst = links0(c);
+      dst[0] = std::uint32_t(std::min(count, degree0_));
+      for (std::size_t i = 0; i < dst[0]; ++i) dst[1 + i] = to_compact[l[i]];
+      std::memcpy(mutable_code(c), src.code(v), dim_);
+      const std::size_t r = src.row(v);
+      label_[c] = std::uint32_t(r);
+      std::memcpy(rows_.row(Eigen::Index(c)).data(), rows.row(Eigen::Index(r)).data(), dim_ * sizeof(float));
+      const int top = src.level(v);
+      if (top > 0) {
+        slot_[c] = std::uint32_t(upper_offset_.size());
+        upper_offset_.push_back(std::uint32_t(upper_links_.size()));
+        upper_codes_.insert(upper_codes_.end(), src.code(v), src.code(v) + dim_);
+        for (int lv = 1; lv <= top; ++lv) {
+          const std::uint32_t* u = src.links(v, lv, count);
+          count = std::min(count, degree_);
+          upper_links_.push_back(std::uint32_t(count));
+          for (std::size_t i = 0; i < degree_; ++i) upper_links_.push_back(i < count ? to_compact[u[i]] : 0);
+        }
+      }
+    }
+    entry_ = to_compact[src.entry];
+  }
+
+  std::size_t size() const { return n_; }
+  std::size_t dim() const { return dim_; }
+  std::size_t bytes() const {
+    return n_ * stride_ + rows_.size() * sizeof(float) + upper_codes_.size() + 4 * (upper_links_.size() + n_ * 2);
+  }
+  void* level0_data() const { return level0_; }
+  std::size_t level0_bytes() const { return n_ * stride_; }
+
+  /// Per-thread working memory of a search.
+  struct Scratch {
+    using Pair = std::pair<std::int32_t, std::uint32_t>;
+    std::vector<Pair> top, cand, topk;   // max-heap of the ef best, min-heap of candidates, max-heap of the k best
+    std::vector<std::uint64_t> visited;  // open addressing: (generation << 32) | id
+    std::uint32_t generation = 0;
+    std::size_t used = 0;
+    std::vector<std::uint8_t> code;
+    std::vector<std::uint32_t> fresh;
+    std::vector<std::pair<float, std::uint32_t>> exact;
+
+    void begin(std::size_t dim) {
+      code.resize(dim);
+      if (visited.empty()) visited.assign(4096, 0);
+      if (++generation == 0) {  // wrapped: forget every old generation
+        std::fill(visited.begin(), visited.end(), 0);
+        generation = 1;
+      }
+      used = 0;
+      top.clear(), cand.clear(), topk.clear();
+    }
+    /// true when `id` was not visited yet in this search
+    bool visit(std::uint32_t id) {
+      if (2 * (used + 1) > visited.size()) grow();
+      const std::uint64_t tag = std::uint64_t(generation) << 32, mask = visited.size() - 1;
+      for (std::uint64_t h = (std::uint64_t(id) * 0x9E3779B97F4A7C15ull) >> 32 & mask;; h = (h + 1) & mask) {
+        const std::uint64_t e = visited[h];
+        if ((e & ~0xFFFFFFFFull) != tag) {
+          visited[h] = tag | id;
+          ++used;
+          return true;
+        }
+        if (std::uint32_t(e) == id) return false;
+      }
+    }
+
+   private:
+    void grow() {
+      std::vector<std::uint64_t> old(visited.size() * 2, 0);
+      old.swap(visited);
+      const std::uint64_t tag = std::uint64_t(generation) << 32;
+      used = 0;
+      for (const std::uint64_t e : old)
+        if ((e & ~0xFFFFFFFFull) == tag) {
+          const std::uint64_t mask = visited.size() - 1;
+          std::uint64_t h = (std::uint64_t(std::uint32_t(e)) * 0x9E3779B97F4A7C15ull) >> 32 & mask;
+          while ((visited[h] & ~0xFFFFFFFFull) == tag) h = (h + 1) & mask;
+          visited[h] = e;
+          ++used;
+        }
+    }
+  };
+
+  struct SearchParams {
+    std::size_t ef = 64, rerank_extra = 8;
+    float stop_ratio = 0;  ///< > 0: also stop beyond stop_ratio x the k-th best squared code distance
+  };
+
+  /// Code of the query into s.code, then the node the upper layers lead it to.
+  std::uint32_t descend(const float* query, Scratch& s) const {
+    book_.encode(query, dim_, s.code.data());
+    std::uint32_t cur = entry_;
+    if (max_level_ <= 0 || slot_[cur] == kNone) return cur;
+    std::int32_t cur_d = code_sq_dist(s.code.data(), upper_code(slot_[cur]), dim_);
+    for (int lv = max_level_; lv > 0; --lv) {
+      for (bool changed = true; changed;) {
+        changed = false;
+        const std::uint32_t* l = upper_list(slot_[cur], lv);
+        for (std::uint32_t i = 0; i < l[0]; ++i) {
+          const std::uint32_t v = l[1 + i];
+          const std::int32_t d = code_sq_dist(s.code.data(), upper_code(slot_[v]), dim_);
+          if (d < cur_d) cur_d = d, cur = v, changed = true;
+        }
+      }
+    }
+    return cur;
+  }
+
+  /// The k nearest rows from node `start` (s.code must hold the query's code: descend() leaves it
+  /// there); ascending exact squared L2, ties by row index. Returns how many were written.
+  std::size_t search_from(std::uint32_t start, const float* query, std::size_t k, const SearchParams& p, Scratch& s,
+                          std::size_t* out_indices, float* out_sq_dists) const {
+    using Pair = Scratch::Pair;
+    const std::size_t ef = std::max(p.ef, k);
+    const auto greater = std::greater<Pair>();
+    const std::uint8_t* q = s.code.data();
+    std::int32_t bound = std::numeric_limits<std::int32_t>::max();
+    auto offer = [&](std::int32_t d, std::uint32_t v) {
+      if (d >= bound) return;
+      s.cand.emplace_back(d, v);
+      std::push_heap(s.cand.begin(), s.cand.end(), greater);
+      s.top.emplace_back(d, v);
+      std::push_heap(s.top.begin(), s.top.end());
+      if (s.top.size() > ef) {
+        std::pop_heap(s.top.begin(), s.top.end());
+        s.top.pop_back();
+      }
+      if (p.stop_ratio > 0 && (s.topk.size() < k || d < s.topk.front().first)) {
+        s.topk.emplace_back(d, v);
+        std::push_heap(s.topk.begin(), s.topk.end());
+        if (s.topk.size() > k) {
+          std::pop_heap(s.topk.begin(), s.topk.end());
+          s.topk.pop_back();
+        }
+      }
+      double b = s.top.size() >= ef ? double(s.top.front().first) : double(std::numeric_limits<std::int32_t>::max());
+      if (p.stop_ratio > 0 && s.topk.size() >= k) b = std::min(b, double(p.stop_ratio) * double(s.topk.front().first));
+      bound = std::int32_t(std::min(b, double(std::numeric_limits<std::int32_t>::max())));
+    };
+    s.visit(start);
+    offer(code_sq_dist(q, code(start), dim_), start);
+    s.fresh.resize(degree0_);
+    std::uint32_t* fresh = s.fresh.data();
+    while (!s.cand.empty() && s.cand.front().first <= bound) {
+      std::pop_heap(s.cand.begin(), s.cand.end(), greater);
+      const std::uint32_t c = s.cand.back().second;
+      s.cand.pop_back();
+      const std::uint32_t* l = links0(c);
+      std::size_t m = 0;
+      for (std::uint32_t i = 0; i < l[0]; ++i)
+        if (s.visit(l[1 + i])) {
+          fresh[m++] = l[1 + i];
+          prefetch(code(l[1 + i]));
+        }
+      for (std::size_t i = 0; i < m; ++i) offer(code_sq_dist(q, code(fresh[i]), dim_), fresh[i]);
+    }
+    // Re-rank the best candidates by exact distance.
+    const std::size_t keep = std::min(s.top.size(), k + p.rerank_extra);
+    std::sort_heap(s.top.begin(), s.top.end());  // ascending code distance
+    s.exact.clear();
+    const Eigen::Map<const Eigen::RowVectorXf> qv(query, Eigen::Index(dim_));
+    for (std::size_t i = 0; i < keep; ++i) {
+      const std::uint32_t v = s.top[i].second;
+      s.exact.emplace_back((rows_.row(Eigen::Index(v)) - qv).squaredNorm(), label_[v]);
+    }
+    std::sort(s.exact.begin(), s.exact.end());
+    const std::size_t n = std::min(k, s.exact.size());
+    for (std::size_t i = 0; i < n; ++i) {
+      out_sq_dists[i] = s.exact[i].first;
+      out_indices[i] = s.exact[i].second;
+    }
+    return n;
+  }
+
+  std::size_t knn_search(const float* query, std::size_t k, const SearchParams& p, std::size_t* out_indices,
+                         float* out_sq_dists) const {
+    if (n_ == 0) return 0;
+    Scratch& s = scratch();
+    s.begin(dim_);
+    const std::uint32_t start = descend(query, s);
+    return search_from(start, query, k, p, s, out_indices, out_sq_dists);
+  }
+
+  /// Many queries: descend all, sort by the node reached, search in that order in contiguous
+  /// shares per thread. Rows of the outputs are padded by the caller.
+  void knn_search_batch(DescriptorView queries, std::size_t k, const SearchParams& p, std::size_t* out_indices,
+                        float* out_sq_dists, std::size_t* out_found, std::size_t num_threads) const {
+    const std::size_t nq = std::size_t(queries.rows());
+    if (n_ == 0) {
+      std::fill(out_found, out_found + nq, std::size_t(0));
+      return;
+    }
+    std::vector<std::pair<std::uint32_t, std::uint32_t>> order(nq);  // (start node, query)
+    const std::size_t block = 32;
+    parallel_for((nq + block - 1) / block, num_threads, [&](std::size_t b) {
+      Scratch& s = scratch();
+      for (std::size_t q = b * block; q < std::min(nq, (b + 1) * block); ++q) {
+        s.begin(dim_);
+        order[q] = {descend(queries.row(Eigen::Index(q)).data(), s), std::uint32_t(q)};
+      }
+    });
+    std::sort(order.begin(), order.end());
+    const std::size_t shares = std::max<std::size_t>(1, std::min(resolve_threads(num_threads), nq));
+    parallel_for(shares, shares, [&](std::size_t t) {
+      Scratch& s = scratch();
+      for (std::size_t j = nq * t / shares; j < nq * (t + 1) / shares; ++j) {
+        const std::size_t q = order[j].second;
+        const float* query = queries.row(Eigen::Index(q)).data();
+        s.begin(dim_);
+        book_.encode(query, dim_, s.code.data());
+        out_found[q] = search_from(order[j].first, query, k, p, s, out_indices + q * k, out_sq_dists + q * k);
+      }
+    });
+  }
+
+ private:
+  static constexpr std::uint32_t kNone = std::numeric_limits<std::uint32_t>::max();
+
+  static Scratch& scratch() {
+    static thread_local Scratch s;
+    return s;
+  }
+  static void prefetch(const std::uint8_t* p) {
+#if defined(__GNUC__) || defined(__clang__)
+    __builtin_prefetch(p);
+    __builtin_prefetch(p + 128);
+    __builtin_prefetch(p + 256);
+#else
+    (void)p;
+#endif
+  }
+
+  std::uint32_t* links0(std::uint32_t c) const {
+    return reinterpret_cast<std::uint32_t*>(level0_ + std::size_t(c) * stride_);
+  }
+  const std::uint8_t* code(std::uint32_t c) const { return level0_ + std::size_t(c) * stride_ + links_bytes_; }
+  std::uint8_t* mutable_code(std::uint32_t c) { return level0_ + std::size_t(c) * stride_ + links_bytes_; }
+  const std::uint8_t* upper_code(std::uint32_t slot) const { return upper_codes_.data() + std::size_t(slot) * dim_; }
+  const std::uint32_t* upper_list(std::uint32_t slot, int level) const {
+    return upper_links_.data() + upper_offset_[slot] + std::size_t(level - 1) * (1 + degree_);
+  }
+
+  std::size_t n_ = 0, dim_ = 0, degree0_ = 0, degree_ = 0, links_bytes_ = 0, stride_ = 0;
+  int max_level_ = 0;
+  std::uint32_t entry_ = 0;
+  CodeBook book_;
+  std::unique_ptr<std::uint8_t[]> base_;
+  std::uint8_t* level0_ = nullptr;
+  std::vector<std::uint32_t> label_, slot_, upper_offset_, upper_links_;
+  std::vector<std::uint8_t> upper_codes_;
+  DescriptorMatrix rows_;
+};
+
+}  // namespace c2f::detail
