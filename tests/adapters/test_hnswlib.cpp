@@ -116,12 +116,87 @@ TEST_CASE("HNSW over 8-bit codes: small and empty indices, bad parameters", "[ad
   const auto r = c2f::traits::knn_search_batch(empty, c2f::make_view(data), 3, 2);
   CHECK(std::count(r.found.begin(), r.found.end(), std::size_t(0)) == 10);
 
+  const c2f::DescriptorMatrix one = data.topRows(1);
+  const c2f::HnswIndex single(c2f::make_view(one));
+  CHECK(single.knn_search(data.row(4).data(), 3, idx, sq) == 1);
+  CHECK(idx[0] == 0);
+
+  // a moved-from index is empty, the moved-to one answers
+  c2f::HnswIndex from(c2f::make_view(data));
+  const c2f::HnswIndex to(std::move(from));
+  CHECK(to.knn_search(data.row(2).data(), 1, idx, sq) == 1);
+  CHECK(idx[0] == 2);
+  CHECK(from.knn_search(data.row(2).data(), 1, idx, sq) == 0);  // NOLINT(bugprone-use-after-move)
+
+  c2f::DescriptorMatrix bad = data.topRows(1);
+  bad(0, 3) = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH(small.knn_search(bad.data(), 1, idx, sq), Catch::Contains("NaN"));
+  CHECK_THROWS_WITH(c2f::traits::knn_search_batch(small, c2f::make_view(bad), 1), Catch::Contains("query 0"));
+
   c2f::HnswParams p;
   p.stop_ratio = -1;
+  CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
+  p.stop_ratio = 0.5f;  // would cut the search at the first k codes
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
   const c2f::DescriptorMatrix wide = c2f::DescriptorMatrix::Zero(1, 33026);
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(wide)), Catch::Contains("quantize"));
   c2f::HnswParams fp;
   fp.quantize = false;
   CHECK_NOTHROW(c2f::HnswIndex(c2f::make_view(wide), fp));
+}
+
+TEST_CASE("HNSW over 8-bit codes: several build threads, odd dimensions, queries outside the range, stop_ratio",
+          "[adapters][hnswlib]") {
+  // Several build threads make hnswlib's internal ids differ from the row indices: the returned rows
+  // must still be the caller's rows (checked by exact distances against the naive k-NN). 33 columns:
+  // code rows are padded so that hnswlib's link lists stay aligned (UBSan checks it).
+  const auto data = c2f::test::clustered_rows(2500, 33, 25, 0.05f, 71);
+  c2f::DescriptorMatrix queries(120, 33);
+  std::mt19937 rng(72);
+  std::normal_distribution<float> noise(0.f, 0.01f);
+  for (Eigen::Index q = 0; q < queries.rows(); ++q)
+    for (Eigen::Index j = 0; j < 33; ++j)  // every 4th query beyond the rows' range (codes clamp)
+      queries(q, j) = data(q * 19, j) * (q % 4 == 0 ? 3.f : 1.f) + noise(rng);
+  c2f::HnswParams p;
+  p.build_threads = 3;
+  const c2f::HnswIndex g(c2f::make_view(data), p);
+  p.stop_ratio = 1.5f;
+  const c2f::HnswIndex stopped(c2f::make_view(data), p);
+  const std::size_t k = 5;
+  const auto batch = c2f::traits::knn_search_batch(stopped, c2f::make_view(queries), k, 2);
+  std::size_t hit = 0, inside = 0;
+  for (Eigen::Index q = 0; q < queries.rows(); ++q) {
+    const auto truth = c2f::test::naive_knn(data, queries.row(q).data(), k);
+    std::size_t idx[k];
+    float sq[k];
+    REQUIRE(g.knn_search(queries.row(q).data(), k, idx, sq) == k);
+    for (std::size_t j = 0; j < k; ++j) {
+      const double exact = (data.row(Eigen::Index(idx[j])) - queries.row(q)).squaredNorm();
+      CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
+    }
+    if (q % 4 != 0) {
+      ++inside;
+      hit += idx[0] == truth[0].second;
+    }
+    REQUIRE(stopped.knn_search(queries.row(q).data(), k, idx, sq) == k);
+    for (std::size_t j = 0; j < k; ++j) CHECK(batch.indices_of(std::size_t(q))[j] == idx[j]);
+  }
+  CHECK(double(hit) / double(inside) >= 0.95);
+}
+
+TEST_CASE("CompactGraph's visited set grows and survives the generation wrap", "[adapters][hnswlib]") {
+  c2f::detail::CompactGraph::Scratch s;
+  s.begin(4);
+  for (std::uint32_t id = 0; id < 10000; id += 1) CHECK(s.visit(id * 7919u));  // grows past 4096 slots
+  CHECK(s.visited.size() >= 16384);
+  for (std::uint32_t id = 0; id < 10000; id += 97) CHECK_FALSE(s.visit(id * 7919u));
+  s.begin(4);  // a new search: nothing is visited
+  CHECK(s.visit(7919u));
+  CHECK_FALSE(s.visit(7919u));
+  s.generation = std::numeric_limits<std::uint32_t>::max();
+  s.begin(4);  // wraps: the table is cleared, generation 1 again
+  CHECK(s.generation == 1);
+  CHECK(s.visit(7919u));
+  CHECK(s.visit(0u));
+  CHECK_FALSE(s.visit(0u));
 }

@@ -38,19 +38,20 @@ struct HnswParams {
   /// of hundreds of MB). Ignored elsewhere.
   bool huge_pages = true;
   /// Build and search over 8-bit codes of the rows (one scale for all values: the rows' min..max),
-  /// in a compact copy of the graph, and return exact squared L2 for the best candidates.
-  /// About 3x faster per query than hnswlib's float search on 740k SHOT rows at the same recall, and
-  /// 1.6x faster to build (docs/benchmarks.md). false: hnswlib's float graph and search.
+  /// in a compact copy of the graph, and return exact squared L2 for the best candidates
+  /// (docs/concepts.md). On 740k SHOT-like rows about 3x faster per query than hnswlib's float search
+  /// at the same recall, and faster to build (docs/benchmarks.md). false: hnswlib's float graph and search.
   bool quantize = true;
   /// quantize: how many candidates beyond k are re-ranked by exact distance.
   std::size_t rerank_extra = 8;
-  /// quantize: > 0 also ends a query's beam search when the nearest unexpanded candidate's squared
-  /// code distance exceeds stop_ratio x that of the k-th nearest found; 0 (default) keeps the plain
-  /// ef rule. Fewer distance computations where the k nearest stand apart from the rest.
+  /// quantize: >= 1 also ends a query's beam search when the nearest unexpanded candidate's squared
+  /// code distance exceeds stop_ratio x that of the k-th nearest found (candidates are still kept
+  /// up to ef); 0 (default) keeps the plain ef rule. Fewer distance computations where the k nearest
+  /// stand apart from the rest; lower recall where they do not (docs/benchmarks.md).
   float stop_ratio = 0;
 };
 
-/// HNSW graph over a copy of N x D rows (hnswlib stores its own copy; the view need not outlive it).
+/// HNSW graph over a copy of N x D rows (the index keeps its own copy; the view need not outlive it).
 /// Queries are const and thread-safe.
 class HnswIndex {
  public:
@@ -58,14 +59,15 @@ class HnswIndex {
 
   HnswIndex() = default;
 
-  /// @throws c2f::invalid_argument on NaN/inf values, D == 0, M < 2, ef_search == 0, stop_ratio < 0,
-  ///         or (quantize) D > 33025
+  /// @throws c2f::invalid_argument on NaN/inf values, D == 0, M < 2, ef_search == 0, stop_ratio in
+  ///         (0, 1) or negative, or (quantize) D > 33025 or N >= 2^32 - 1
   explicit HnswIndex(DescriptorView data, const Params& params = {})
       : rows_(std::size_t(data.rows())), cols_(std::size_t(data.cols())), quantize_(params.quantize) {
     detail::require(rows_ == 0 || cols_ > 0, "HnswIndex: data has zero columns");
     detail::require(params.M >= 2, "HnswIndex: M must be >= 2");
     detail::require(params.ef_search > 0, "HnswIndex: ef_search must be > 0");
-    detail::require(params.stop_ratio >= 0, "HnswIndex: stop_ratio must be >= 0 (0 = off)");
+    detail::require(params.stop_ratio == 0 || params.stop_ratio >= 1,
+                    "HnswIndex: stop_ratio must be 0 (off) or >= 1, not ", params.stop_ratio);
     detail::require(!params.quantize || cols_ <= 33025, "HnswIndex: quantize supports at most 33025 dimensions, not ",
                     cols_, " (set quantize = false)");
     for (std::size_t i = 0; i < rows_; ++i)
@@ -82,12 +84,16 @@ class HnswIndex {
       return;
     }
     const detail::CodeBook book = detail::CodeBook::fit(data.data(), rows_ * cols_);
-    std::vector<std::uint8_t> codes(rows_ * cols_);
-    detail::parallel_for(rows_, params.build_threads, [&](std::size_t i) {
-      book.encode(data.row(Eigen::Index(i)).data(), cols_, codes.data() + i * cols_);
-    });
-    space_ = std::make_unique<CodeSpace>(cols_);
-    build(params, [&](std::size_t i) { return static_cast<const void*>(codes.data() + i * cols_); });
+    // Code rows padded to 4 bytes (zeros), so that hnswlib's per-node link lists stay 4-byte aligned.
+    const std::size_t padded = (cols_ + 3) / 4 * 4;
+    {
+      std::vector<std::uint8_t> codes(rows_ * padded, 0);
+      detail::parallel_for(rows_, params.build_threads, [&](std::size_t i) {
+        book.encode(data.row(Eigen::Index(i)).data(), cols_, codes.data() + i * padded);
+      });
+      space_ = std::make_unique<CodeSpace>(cols_, padded);
+      build(params, [&](std::size_t i) { return static_cast<const void*>(codes.data() + i * padded); });
+    }  // hnswlib holds its own copy of the codes
     const auto& g = *graph_;
     detail::CompactGraphSource src;
     src.n = g.cur_element_count;
@@ -104,10 +110,9 @@ class HnswIndex {
     };
     src.code = [&](std::uint32_t v) { return reinterpret_cast<const std::uint8_t*>(g.getDataByInternalId(v)); };
     src.row = [&](std::uint32_t v) { return std::size_t(g.getExternalLabel(v)); };
-    compact_ = detail::CompactGraph(src, data, book);
+    compact_ = detail::CompactGraph(src, data, book, params.huge_pages);
     graph_.reset();  // the compact copy is all a search needs
     space_.reset();
-    if (params.huge_pages) advise_huge_pages(compact_.level0_data(), compact_.level0_bytes());
   }
 
   std::size_t size() const { return rows_; }
@@ -116,6 +121,7 @@ class HnswIndex {
   /// Approximate k nearest rows, ascending squared L2 (ties by index).
   std::size_t knn_search(const float* query, std::size_t k, std::size_t* out_indices, float* out_sq_dists) const {
     detail::require(k > 0, "HnswIndex::knn_search: k must be > 0");
+    detail::require(detail::all_finite(query, cols_), "HnswIndex::knn_search: the query has a NaN or infinite value");
     if (quantize_) return compact_.knn_search(query, k, search_, out_indices, out_sq_dists);
     if (!graph_) return 0;
     auto heap = graph_->searchKnn(query, k);  // max-heap of (sq_dist, label)
@@ -136,6 +142,9 @@ class HnswIndex {
     detail::require(queries.rows() == 0 || std::size_t(queries.cols()) == cols_,
                     "HnswIndex::knn_search_batch: queries have dimension ", queries.cols(), " but the index has ",
                     cols_);
+    for (Eigen::Index q = 0; q < queries.rows(); ++q)
+      detail::require(detail::all_finite(queries.row(q).data(), cols_), "HnswIndex::knn_search_batch: query ", q,
+                      " has a NaN or infinite value");
     if (quantize_)
       return compact_.knn_search_batch(queries, k, search_, out_indices, out_sq_dists, out_found, num_threads);
     const std::size_t n = std::size_t(queries.rows()), block = 16;
@@ -153,11 +162,12 @@ class HnswIndex {
   }
 
  private:
-  /// hnswlib space over 8-bit codes: squared L2 of the codes.
+  /// hnswlib space over 8-bit codes (rows of `bytes` >= dim, zero-padded): squared L2 of the codes,
+  /// as a float (exact up to 2^24; ties beyond that only affect which links the build keeps).
   class CodeSpace : public hnswlib::SpaceInterface<float> {
    public:
-    explicit CodeSpace(std::size_t dim) : dim_(dim) {}
-    std::size_t get_data_size() override { return dim_; }
+    CodeSpace(std::size_t dim, std::size_t bytes) : dim_(dim), bytes_(bytes) {}
+    std::size_t get_data_size() override { return bytes_; }
     hnswlib::DISTFUNC<float> get_dist_func() override { return &distance; }
     void* get_dist_func_param() override { return &dim_; }
 
@@ -166,7 +176,7 @@ class HnswIndex {
       return float(detail::code_sq_dist(static_cast<const std::uint8_t*>(a), static_cast<const std::uint8_t*>(b),
                                         *static_cast<const std::size_t*>(dim)));
     }
-    std::size_t dim_;
+    std::size_t dim_, bytes_;
   };
 
   template <class RowData>

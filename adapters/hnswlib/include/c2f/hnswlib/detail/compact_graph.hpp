@@ -23,6 +23,9 @@
 #include <memory>
 #include <utility>
 #include <vector>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
@@ -50,7 +53,9 @@ struct CodeBook {
     if (count == 0) return c;
     const auto [mn, mx] = std::minmax_element(data, data + count);
     c.lo = *mn;
-    c.scale = *mx > *mn ? 255.0f / (*mx - *mn) : 1.0f;
+    const double range = double(*mx) - double(*mn);  // in double: a float range may overflow
+    const double scale = range > 0 ? 255.0 / range : 1.0;
+    c.scale = float(std::min(scale, double(std::numeric_limits<float>::max())));  // a denormal range
     return c;
   }
   void encode(const float* x, std::size_t dim, std::uint8_t* out) const {
@@ -77,9 +82,11 @@ class CompactGraph {
  public:
   CompactGraph() = default;
 
-  /// Freezes `src`; `rows` are the caller's float rows (row r is src.row(node)'s data).
-  CompactGraph(const CompactGraphSource& src, DescriptorView rows, const CodeBook& book)
+  /// Freezes `src`; `rows` are the caller's float rows (row r is src.row(node)'s data). With
+  /// `huge_pages` the node blocks are asked for transparent huge pages (Linux) before they are written.
+  CompactGraph(const CompactGraphSource& src, DescriptorView rows, const CodeBook& book, bool huge_pages = false)
       : n_(src.n), dim_(src.dim), degree0_(src.degree0), degree_(src.degree), max_level_(src.max_level), book_(book) {
+    require(n_ < kNone, "CompactGraph: at most 2^32 - 2 rows");
     if (n_ == 0) return;
     // Breadth-first order of the base layer from the entry point (then any node not reached).
     std::vector<std::uint32_t> order;
@@ -100,13 +107,19 @@ class CompactGraph {
       }
     };
     visit_from(src.entry);
-    for (std::uint32_t v = 0; v < n_; ++v) visit_from(v);
+    for (std::size_t v = 0; v < n_; ++v) visit_from(std::uint32_t(v));
 
     links_bytes_ = 4 * (1 + degree0_);
     stride_ = (links_bytes_ + dim_ + 63) / 64 * 64;
-    base_.reset(new std::uint8_t[n_ * stride_ + 64]());
-    std::uint8_t* aligned = base_.get() + (64 - reinterpret_cast<std::uintptr_t>(base_.get()) % 64) % 64;
-    level0_ = aligned;
+    // Not value-initialised: the pages are advised before their first write (zeroed below).
+    const std::size_t align = huge_pages ? std::size_t(2) << 20 : 64, bytes = n_ * stride_;
+    base_.reset(new std::uint8_t[bytes + align]);
+    level0_ = base_.get() + (align - reinterpret_cast<std::uintptr_t>(base_.get()) % align) % align;
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    if (huge_pages)
+      madvise(level0_, (bytes + align - 1) / align * align, MADV_HUGEPAGE);  // a hint: failure is harmless
+#endif
+    std::memset(level0_, 0, bytes);
     label_.resize(n_);
     rows_.resize(Eigen::Index(n_), Eigen::Index(dim_));
     slot_.assign(n_, kNone);
@@ -119,6 +132,7 @@ class CompactGraph {
       for (std::size_t i = 0; i < dst[0]; ++i) dst[1 + i] = to_compact[l[i]];
       std::memcpy(mutable_code(c), src.code(v), dim_);
       const std::size_t r = src.row(v);
+      require(r < kNone, "CompactGraph: row index ", r, " beyond 2^32 - 2");
       label_[c] = std::uint32_t(r);
       std::memcpy(rows_.row(Eigen::Index(c)).data(), rows.row(Eigen::Index(r)).data(), dim_ * sizeof(float));
       const int top = src.level(v);
@@ -139,11 +153,21 @@ class CompactGraph {
 
   std::size_t size() const { return n_; }
   std::size_t dim() const { return dim_; }
-  std::size_t bytes() const {
-    return n_ * stride_ + rows_.size() * sizeof(float) + upper_codes_.size() + 4 * (upper_links_.size() + n_ * 2);
+
+  CompactGraph(CompactGraph&& o) noexcept { *this = std::move(o); }
+  CompactGraph& operator=(CompactGraph&& o) noexcept {
+    if (this == &o) return *this;
+    n_ = std::exchange(o.n_, 0);  // a moved-from graph is empty, not dangling
+    dim_ = o.dim_, degree0_ = o.degree0_, degree_ = o.degree_, links_bytes_ = o.links_bytes_, stride_ = o.stride_;
+    max_level_ = o.max_level_, entry_ = o.entry_, book_ = o.book_;
+    base_ = std::move(o.base_);
+    level0_ = std::exchange(o.level0_, nullptr);
+    label_ = std::move(o.label_), slot_ = std::move(o.slot_), upper_offset_ = std::move(o.upper_offset_);
+    upper_links_ = std::move(o.upper_links_), upper_codes_ = std::move(o.upper_codes_), rows_ = std::move(o.rows_);
+    return *this;
   }
-  void* level0_data() const { return level0_; }
-  std::size_t level0_bytes() const { return n_ * stride_; }
+  CompactGraph(const CompactGraph&) = delete;
+  CompactGraph& operator=(const CompactGraph&) = delete;
 
   /// Per-thread working memory of a search.
   struct Scratch {
@@ -231,7 +255,8 @@ class CompactGraph {
     const std::size_t ef = std::max(p.ef, k);
     const auto greater = std::greater<Pair>();
     const std::uint8_t* q = s.code.data();
-    std::int32_t bound = std::numeric_limits<std::int32_t>::max();
+    std::int32_t bound = std::numeric_limits<std::int32_t>::max();  // insert below it: the ef-th best once full
+    double stop = std::numeric_limits<double>::infinity();          // expand candidates up to it
     auto offer = [&](std::int32_t d, std::uint32_t v) {
       if (d >= bound) return;
       s.cand.emplace_back(d, v);
@@ -250,15 +275,16 @@ class CompactGraph {
           s.topk.pop_back();
         }
       }
-      double b = s.top.size() >= ef ? double(s.top.front().first) : double(std::numeric_limits<std::int32_t>::max());
-      if (p.stop_ratio > 0 && s.topk.size() >= k) b = std::min(b, double(p.stop_ratio) * double(s.topk.front().first));
-      bound = std::int32_t(std::min(b, double(std::numeric_limits<std::int32_t>::max())));
+      if (s.top.size() >= ef) bound = s.top.front().first;
+      stop = double(bound);
+      if (p.stop_ratio > 0 && s.topk.size() >= k)
+        stop = std::min(stop, double(p.stop_ratio) * double(s.topk.front().first));
     };
     s.visit(start);
     offer(code_sq_dist(q, code(start), dim_), start);
     s.fresh.resize(degree0_);
     std::uint32_t* fresh = s.fresh.data();
-    while (!s.cand.empty() && s.cand.front().first <= bound) {
+    while (!s.cand.empty() && double(s.cand.front().first) <= stop) {
       std::pop_heap(s.cand.begin(), s.cand.end(), greater);
       const std::uint32_t c = s.cand.back().second;
       s.cand.pop_back();
@@ -267,7 +293,7 @@ class CompactGraph {
       for (std::uint32_t i = 0; i < l[0]; ++i)
         if (s.visit(l[1 + i])) {
           fresh[m++] = l[1 + i];
-          prefetch(code(l[1 + i]));
+          prefetch(code(l[1 + i]), dim_);
         }
       for (std::size_t i = 0; i < m; ++i) offer(code_sq_dist(q, code(fresh[i]), dim_), fresh[i]);
     }
@@ -307,13 +333,13 @@ class CompactGraph {
       std::fill(out_found, out_found + nq, std::size_t(0));
       return;
     }
-    std::vector<std::pair<std::uint32_t, std::uint32_t>> order(nq);  // (start node, query)
+    std::vector<std::pair<std::uint32_t, std::size_t>> order(nq);  // (start node, query)
     const std::size_t block = 32;
     parallel_for((nq + block - 1) / block, num_threads, [&](std::size_t b) {
       Scratch& s = scratch();
       for (std::size_t q = b * block; q < std::min(nq, (b + 1) * block); ++q) {
         s.begin(dim_);
-        order[q] = {descend(queries.row(Eigen::Index(q)).data(), s), std::uint32_t(q)};
+        order[q] = {descend(queries.row(Eigen::Index(q)).data(), s), q};
       }
     });
     std::sort(order.begin(), order.end());
@@ -337,13 +363,11 @@ class CompactGraph {
     static thread_local Scratch s;
     return s;
   }
-  static void prefetch(const std::uint8_t* p) {
+  static void prefetch([[maybe_unused]] const std::uint8_t* p, [[maybe_unused]] std::size_t len) {
 #if defined(__GNUC__) || defined(__clang__)
-    __builtin_prefetch(p);
-    __builtin_prefetch(p + 128);
-    __builtin_prefetch(p + 256);
-#else
-    (void)p;
+    const auto first = reinterpret_cast<std::uintptr_t>(p) & ~std::uintptr_t(63);
+    for (std::uintptr_t a = first; a < reinterpret_cast<std::uintptr_t>(p) + len; a += 64)
+      __builtin_prefetch(reinterpret_cast<const void*>(a));
 #endif
   }
 
