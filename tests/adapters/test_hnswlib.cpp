@@ -10,7 +10,8 @@
 TEST_CASE("HNSW reaches high recall against the exact index", "[adapters][hnswlib]") {
   // SHOT-like descriptors: 20 objects x 37 views, 352-D (isotropic Gaussian clusters would be a
   // worst case no real descriptor set resembles).
-  // (under ASan, where hnswlib runs without SIMD, 8 objects: the same code on a smaller graph)
+  // (under ASan, where hnswlib runs without SIMD, 8 objects and ef_construction 100: the same code on
+  // a smaller graph)
   const std::size_t objects = c2f::test::kSanitized ? 8 : 20;
   c2f::examples::SyntheticFeatureParams sp;
   sp.num_objects = objects;
@@ -19,7 +20,9 @@ TEST_CASE("HNSW reaches high recall against the exact index", "[adapters][hnswli
   c2f::examples::add_to_builder(world, b1);
   c2f::examples::add_to_builder(world, b2);
   const auto exact_db = b1.build<c2f::BruteForceIndex>();
-  const auto graph_db = b2.build<c2f::HnswIndex>();
+  c2f::HnswParams hp;
+  if (c2f::test::kSanitized) hp.ef_construction = 100;  // the same code, half the build work under ASan
+  const auto graph_db = b2.build<c2f::HnswIndex>(hp);
   const auto& graph = graph_db.index();
   REQUIRE(graph.size() == exact_db.size());
   REQUIRE(graph.dim() == 352);
@@ -138,6 +141,8 @@ TEST_CASE("HNSW over 8-bit codes: small and empty indices, bad parameters", "[ad
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
   p.stop_ratio = 0.5f;  // would cut the search at the first k codes
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
+  c2f::HnswIndex tuned(c2f::make_view(data));
+  CHECK_THROWS_AS(tuned.set_ef_upper(0), c2f::invalid_argument);
   const c2f::DescriptorMatrix wide = c2f::DescriptorMatrix::Zero(1, 33026);
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(wide)), Catch::Contains("quantize"));
   c2f::HnswParams fp;
@@ -161,6 +166,7 @@ TEST_CASE("HNSW over 8-bit codes: several build threads, odd dimensions, queries
   p.build_threads = 3;
   const c2f::HnswIndex g(c2f::make_view(data), p);
   p.stop_ratio = 1.5f;
+  p.ef_upper = 1;  // and hnswlib's greedy step on layer 1 instead of a candidate list (default 8)
   const c2f::HnswIndex stopped(c2f::make_view(data), p);
   const std::size_t k = 5;
   const auto batch = c2f::traits::knn_search_batch(stopped, c2f::make_view(queries), k, 2);

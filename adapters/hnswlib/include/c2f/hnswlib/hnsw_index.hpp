@@ -27,10 +27,12 @@ namespace c2f {
 
 /// Parameters of HnswIndex.
 struct HnswParams {
-  std::size_t M = 16;                 ///< graph degree (links per node above layer 0; 2M on layer 0)
-  std::size_t ef_construction = 100;  ///< candidate list size while building (quality of the graph)
-  std::size_t ef_search = 64;         ///< candidate list size per query (recall vs time), raised to k when smaller
-  std::size_t seed = 100;             ///< seed of the level generator
+  std::size_t M = 16;  ///< graph degree (links per node above layer 0; 2M on layer 0)
+  /// Candidate list size while building (quality of the graph). 200: recall@1 0.978 -> 0.995 and
+  /// LNBNN top-1 0.9 -> 1.0 at 740k SHOT-like rows, for a 1.7x longer build (docs/benchmarks.md).
+  std::size_t ef_construction = 200;
+  std::size_t ef_search = 64;  ///< candidate list size per query (recall vs time), raised to k when smaller
+  std::size_t seed = 100;      ///< seed of the level generator
   /// Build threads. 1 (the default) gives the same graph for the same seed and data; more threads
   /// build faster but the graph, and so the approximate neighbours, depend on thread scheduling.
   std::size_t build_threads = 1;
@@ -49,6 +51,10 @@ struct HnswParams {
   /// up to ef); 0 (default) keeps the plain ef rule. Fewer distance computations where the k nearest
   /// stand apart from the rest; lower recall where they do not (docs/benchmarks.md).
   float stop_ratio = 0;
+  /// quantize: candidate list size on layer 1 (hnswlib: 1, a greedy step); its nodes all start the
+  /// base-layer search, so a query whose greedy path would end in the wrong cluster gets other starts.
+  /// 8: recall@11 0.96 -> 0.99 at 370k SHOT-like rows for ~8% more time (docs/benchmarks.md).
+  std::size_t ef_upper = 8;
 };
 
 /// HNSW graph over a copy of N x D rows (the index keeps its own copy; the view need not outlive it).
@@ -76,6 +82,7 @@ class HnswIndex {
     search_.ef = params.ef_search;
     search_.rerank_extra = params.rerank_extra;
     search_.stop_ratio = params.stop_ratio;
+    search_.ef_upper = params.ef_upper;
     if (rows_ == 0) return;
     if (!quantize_) {
       space_ = std::make_unique<hnswlib::L2Space>(cols_);
@@ -159,6 +166,13 @@ class HnswIndex {
     detail::require(ef > 0, "HnswIndex::set_ef_search: ef must be > 0");
     search_.ef = ef;
     if (graph_) graph_->setEf(ef);
+  }
+
+  /// quantize: sets the layer-1 candidate list size (HnswParams::ef_upper); not safe while other
+  /// threads search.
+  void set_ef_upper(std::size_t ef) {
+    detail::require(ef > 0, "HnswIndex::set_ef_upper: ef must be > 0");
+    search_.ef_upper = ef;
   }
 
  private:

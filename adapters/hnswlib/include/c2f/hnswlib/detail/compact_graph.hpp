@@ -177,7 +177,7 @@ class CompactGraph {
     std::uint32_t generation = 0;
     std::size_t used = 0;
     std::vector<std::uint8_t> code;
-    std::vector<std::uint32_t> fresh;
+    std::vector<std::uint32_t> fresh, seeds;
     std::vector<std::pair<float, std::uint32_t>> exact;
 
     void begin(std::size_t dim) {
@@ -224,33 +224,68 @@ class CompactGraph {
 
   struct SearchParams {
     std::size_t ef = 64, rerank_extra = 8;
-    float stop_ratio = 0;  ///< > 0: also stop beyond stop_ratio x the k-th best squared code distance
+    std::size_t ef_upper = 1;  ///< candidate list on layer 1; its nodes all start the base-layer search
+    float stop_ratio = 0;      ///< > 0: also stop beyond stop_ratio x the k-th best squared code distance
   };
 
-  /// Code of the query into s.code, then the node the upper layers lead it to.
-  std::uint32_t descend(const float* query, Scratch& s) const {
+  /// Code of the query into s.code, then the nodes the upper layers lead it to into s.seeds, best
+  /// first: greedy on the layers above 1, a beam of `ef_upper` nodes on layer 1 (greedy when 1).
+  void descend(const float* query, std::size_t ef_upper, Scratch& s) const {
+    s.begin(dim_);
     book_.encode(query, dim_, s.code.data());
+    const std::uint8_t* q = s.code.data();
     std::uint32_t cur = entry_;
-    if (max_level_ <= 0 || slot_[cur] == kNone) return cur;
-    std::int32_t cur_d = code_sq_dist(s.code.data(), upper_code(slot_[cur]), dim_);
-    for (int lv = max_level_; lv > 0; --lv) {
+    s.seeds.assign(1, cur);
+    if (max_level_ <= 0 || slot_[cur] == kNone) return;
+    std::int32_t cur_d = code_sq_dist(q, upper_code(slot_[cur]), dim_);
+    const int last_greedy = ef_upper > 1 ? 2 : 1;
+    for (int lv = max_level_; lv >= last_greedy; --lv) {
       for (bool changed = true; changed;) {
         changed = false;
         const std::uint32_t* l = upper_list(slot_[cur], lv);
         for (std::uint32_t i = 0; i < l[0]; ++i) {
           const std::uint32_t v = l[1 + i];
-          const std::int32_t d = code_sq_dist(s.code.data(), upper_code(slot_[v]), dim_);
+          const std::int32_t d = code_sq_dist(q, upper_code(slot_[v]), dim_);
           if (d < cur_d) cur_d = d, cur = v, changed = true;
         }
       }
     }
-    return cur;
+    s.seeds[0] = cur;
+    if (last_greedy == 1) return;
+    using Pair = Scratch::Pair;  // a beam of ef_upper on layer 1
+    const auto greater = std::greater<Pair>();
+    s.top.assign(1, {cur_d, cur});
+    s.cand.assign(1, {cur_d, cur});
+    s.visit(cur);
+    while (!s.cand.empty() && (s.top.size() < ef_upper || s.cand.front().first <= s.top.front().first)) {
+      std::pop_heap(s.cand.begin(), s.cand.end(), greater);
+      const std::uint32_t c = s.cand.back().second;
+      s.cand.pop_back();
+      const std::uint32_t* l = upper_list(slot_[c], 1);
+      for (std::uint32_t i = 0; i < l[0]; ++i) {
+        const std::uint32_t v = l[1 + i];
+        if (!s.visit(v)) continue;
+        const std::int32_t d = code_sq_dist(q, upper_code(slot_[v]), dim_);
+        if (s.top.size() >= ef_upper && d >= s.top.front().first) continue;
+        s.cand.emplace_back(d, v);
+        std::push_heap(s.cand.begin(), s.cand.end(), greater);
+        s.top.emplace_back(d, v);
+        std::push_heap(s.top.begin(), s.top.end());
+        if (s.top.size() > ef_upper) {
+          std::pop_heap(s.top.begin(), s.top.end());
+          s.top.pop_back();
+        }
+      }
+    }
+    std::sort_heap(s.top.begin(), s.top.end());
+    s.seeds.clear();
+    for (const Pair& t : s.top) s.seeds.push_back(t.second);
   }
 
-  /// The k nearest rows from node `start` (s.code must hold the query's code: descend() leaves it
-  /// there); ascending exact squared L2, ties by row index. Returns how many were written.
-  std::size_t search_from(std::uint32_t start, const float* query, std::size_t k, const SearchParams& p, Scratch& s,
-                          std::size_t* out_indices, float* out_sq_dists) const {
+  /// The k nearest rows from the nodes `seeds` (s.code must hold the query's code: descend() leaves
+  /// it there); ascending exact squared L2, ties by row index. Returns how many were written.
+  std::size_t search_from(const std::uint32_t* seeds, std::size_t num_seeds, const float* query, std::size_t k,
+                          const SearchParams& p, Scratch& s, std::size_t* out_indices, float* out_sq_dists) const {
     using Pair = Scratch::Pair;
     const std::size_t ef = std::max(p.ef, k);
     const auto greater = std::greater<Pair>();
@@ -280,8 +315,8 @@ class CompactGraph {
       if (p.stop_ratio > 0 && s.topk.size() >= k)
         stop = std::min(stop, double(p.stop_ratio) * double(s.topk.front().first));
     };
-    s.visit(start);
-    offer(code_sq_dist(q, code(start), dim_), start);
+    for (std::size_t i = 0; i < num_seeds; ++i)
+      if (s.visit(seeds[i])) offer(code_sq_dist(q, code(seeds[i]), dim_), seeds[i]);
     s.fresh.resize(degree0_);
     std::uint32_t* fresh = s.fresh.data();
     while (!s.cand.empty() && double(s.cand.front().first) <= stop) {
@@ -319,9 +354,9 @@ class CompactGraph {
                          float* out_sq_dists) const {
     if (n_ == 0) return 0;
     Scratch& s = scratch();
-    s.begin(dim_);
-    const std::uint32_t start = descend(query, s);
-    return search_from(start, query, k, p, s, out_indices, out_sq_dists);
+    descend(query, p.ef_upper, s);
+    s.begin(dim_);  // keeps the code and the seeds
+    return search_from(s.seeds.data(), s.seeds.size(), query, k, p, s, out_indices, out_sq_dists);
   }
 
   /// Many queries: descend all, sort by the node reached, search in that order in contiguous
@@ -333,13 +368,19 @@ class CompactGraph {
       std::fill(out_found, out_found + nq, std::size_t(0));
       return;
     }
-    std::vector<std::pair<std::uint32_t, std::size_t>> order(nq);  // (start node, query)
+    std::vector<std::pair<std::uint32_t, std::size_t>> order(nq);  // (best start node, query)
+    const std::size_t width = std::max<std::size_t>(1, p.ef_upper);
+    std::vector<std::uint32_t> seeds(nq * width);
+    std::vector<std::size_t> num_seeds(nq);
     const std::size_t block = 32;
     parallel_for((nq + block - 1) / block, num_threads, [&](std::size_t b) {
       Scratch& s = scratch();
       for (std::size_t q = b * block; q < std::min(nq, (b + 1) * block); ++q) {
-        s.begin(dim_);
-        order[q] = {descend(queries.row(Eigen::Index(q)).data(), s), q};
+        descend(queries.row(Eigen::Index(q)).data(), p.ef_upper, s);
+        num_seeds[q] = std::min(width, s.seeds.size());
+        std::copy(s.seeds.begin(), s.seeds.begin() + std::ptrdiff_t(num_seeds[q]),
+                  seeds.begin() + std::ptrdiff_t(q * width));
+        order[q] = {s.seeds.front(), q};
       }
     });
     std::sort(order.begin(), order.end());
@@ -351,7 +392,8 @@ class CompactGraph {
         const float* query = queries.row(Eigen::Index(q)).data();
         s.begin(dim_);
         book_.encode(query, dim_, s.code.data());
-        out_found[q] = search_from(order[j].first, query, k, p, s, out_indices + q * k, out_sq_dists + q * k);
+        out_found[q] = search_from(seeds.data() + q * width, num_seeds[q], query, k, p, s, out_indices + q * k,
+                                   out_sq_dists + q * k);
       }
     });
   }
