@@ -130,6 +130,7 @@ TEST_CASE("HNSW over 8-bit codes: small and empty indices, bad parameters", "[ad
   CHECK(to.knn_search(data.row(2).data(), 1, idx, sq) == 1);
   CHECK(idx[0] == 2);
   CHECK(from.knn_search(data.row(2).data(), 1, idx, sq) == 0);  // NOLINT(bugprone-use-after-move)
+  CHECK(from.size() == 0);                                      // NOLINT(bugprone-use-after-move)
 
   c2f::DescriptorMatrix bad = data.topRows(1);
   bad(0, 3) = std::numeric_limits<float>::quiet_NaN();
@@ -141,6 +142,9 @@ TEST_CASE("HNSW over 8-bit codes: small and empty indices, bad parameters", "[ad
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
   p.stop_ratio = 0.5f;  // would cut the search at the first k codes
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("stop_ratio"));
+  p.stop_ratio = 0;
+  p.ef_upper = 0;
+  CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), p), Catch::Contains("ef_upper"));
   c2f::HnswIndex tuned(c2f::make_view(data));
   CHECK_THROWS_AS(tuned.set_ef_upper(0), c2f::invalid_argument);
   const c2f::DescriptorMatrix wide = c2f::DescriptorMatrix::Zero(1, 33026);
@@ -166,10 +170,12 @@ TEST_CASE("HNSW over 8-bit codes: several build threads, odd dimensions, queries
   p.build_threads = 3;
   const c2f::HnswIndex g(c2f::make_view(data), p);
   p.stop_ratio = 1.5f;
+  const c2f::HnswIndex stopped8(c2f::make_view(data), p);
   p.ef_upper = 1;  // and hnswlib's greedy step on layer 1 instead of a candidate list (default 8)
   const c2f::HnswIndex stopped(c2f::make_view(data), p);
   const std::size_t k = 5;
   const auto batch = c2f::traits::knn_search_batch(stopped, c2f::make_view(queries), k, 2);
+  const auto batch8 = c2f::traits::knn_search_batch(stopped8, c2f::make_view(queries), k, 2);
   std::size_t hit = 0, inside = 0;
   for (Eigen::Index q = 0; q < queries.rows(); ++q) {
     const auto truth = c2f::test::naive_knn(data, queries.row(q).data(), k);
@@ -186,6 +192,8 @@ TEST_CASE("HNSW over 8-bit codes: several build threads, odd dimensions, queries
     }
     REQUIRE(stopped.knn_search(queries.row(q).data(), k, idx, sq) == k);
     for (std::size_t j = 0; j < k; ++j) CHECK(batch.indices_of(std::size_t(q))[j] == idx[j]);
+    REQUIRE(stopped8.knn_search(queries.row(q).data(), k, idx, sq) == k);
+    for (std::size_t j = 0; j < k; ++j) CHECK(batch8.indices_of(std::size_t(q))[j] == idx[j]);
   }
   CHECK(double(hit) / double(inside) >= 0.95);
 }

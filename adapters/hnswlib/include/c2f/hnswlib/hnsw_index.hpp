@@ -13,6 +13,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <utility>
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
@@ -64,6 +65,17 @@ class HnswIndex {
   using Params = HnswParams;
 
   HnswIndex() = default;
+  HnswIndex(HnswIndex&& o) noexcept { *this = std::move(o); }
+  /// A moved-from index is empty.
+  HnswIndex& operator=(HnswIndex&& o) noexcept {
+    if (this == &o) return *this;
+    rows_ = std::exchange(o.rows_, 0);
+    cols_ = o.cols_, quantize_ = o.quantize_, search_ = o.search_;
+    compact_ = std::move(o.compact_);
+    graph_ = std::move(o.graph_);  // before space_: a graph refers to its space
+    space_ = std::move(o.space_);
+    return *this;
+  }
 
   /// @throws c2f::invalid_argument on NaN/inf values, D == 0, M < 2, ef_search == 0, stop_ratio in
   ///         (0, 1) or negative, or (quantize) D > 33025 or N >= 2^32 - 1
@@ -72,6 +84,8 @@ class HnswIndex {
     detail::require(rows_ == 0 || cols_ > 0, "HnswIndex: data has zero columns");
     detail::require(params.M >= 2, "HnswIndex: M must be >= 2");
     detail::require(params.ef_search > 0, "HnswIndex: ef_search must be > 0");
+    detail::require(params.ef_upper > 0, "HnswIndex: ef_upper must be > 0");
+    detail::require(rows_ < 0xFFFFFFFFull, "HnswIndex: at most 2^32 - 2 rows (hnswlib's ids are 32-bit), not ", rows_);
     detail::require(params.stop_ratio == 0 || params.stop_ratio >= 1,
                     "HnswIndex: stop_ratio must be 0 (off) or >= 1, not ", params.stop_ratio);
     detail::require(!params.quantize || cols_ <= 33025, "HnswIndex: quantize supports at most 33025 dimensions, not ",

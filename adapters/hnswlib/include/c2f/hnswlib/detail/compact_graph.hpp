@@ -112,12 +112,12 @@ class CompactGraph {
     links_bytes_ = 4 * (1 + degree0_);
     stride_ = (links_bytes_ + dim_ + 63) / 64 * 64;
     // Not value-initialised: the pages are advised before their first write (zeroed below).
-    const std::size_t align = huge_pages ? std::size_t(2) << 20 : 64, bytes = n_ * stride_;
+    const std::size_t bytes = n_ * stride_, huge = std::size_t(2) << 20;
+    const std::size_t align = huge_pages && bytes >= huge ? huge : 64;
     base_.reset(new std::uint8_t[bytes + align]);
     level0_ = base_.get() + (align - reinterpret_cast<std::uintptr_t>(base_.get()) % align) % align;
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
-    if (huge_pages)
-      madvise(level0_, (bytes + align - 1) / align * align, MADV_HUGEPAGE);  // a hint: failure is harmless
+    if (align == huge) madvise(level0_, bytes, MADV_HUGEPAGE);  // a hint: failure is harmless
 #endif
     std::memset(level0_, 0, bytes);
     label_.resize(n_);
@@ -138,7 +138,7 @@ class CompactGraph {
       const int top = src.level(v);
       if (top > 0) {
         slot_[c] = std::uint32_t(upper_offset_.size());
-        upper_offset_.push_back(std::uint32_t(upper_links_.size()));
+        upper_offset_.push_back(upper_links_.size());
         upper_codes_.insert(upper_codes_.end(), src.code(v), src.code(v) + dim_);
         for (int lv = 1; lv <= top; ++lv) {
           const std::uint32_t* u = src.links(v, lv, count);
@@ -164,6 +164,7 @@ class CompactGraph {
     level0_ = std::exchange(o.level0_, nullptr);
     label_ = std::move(o.label_), slot_ = std::move(o.slot_), upper_offset_ = std::move(o.upper_offset_);
     upper_links_ = std::move(o.upper_links_), upper_codes_ = std::move(o.upper_codes_), rows_ = std::move(o.rows_);
+    o.rows_.resize(0, 0);  // Eigen's move assignment swaps
     return *this;
   }
   CompactGraph(const CompactGraph&) = delete;
@@ -228,6 +229,7 @@ class CompactGraph {
     float stop_ratio = 0;      ///< > 0: also stop beyond stop_ratio x the k-th best squared code distance
   };
 
+ private:
   /// Code of the query into s.code, then the nodes the upper layers lead it to into s.seeds, best
   /// first: greedy on the layers above 1, a beam of `ef_upper` nodes on layer 1 (greedy when 1).
   void descend(const float* query, std::size_t ef_upper, Scratch& s) const {
@@ -286,6 +288,7 @@ class CompactGraph {
   /// it there); ascending exact squared L2, ties by row index. Returns how many were written.
   std::size_t search_from(const std::uint32_t* seeds, std::size_t num_seeds, const float* query, std::size_t k,
                           const SearchParams& p, Scratch& s, std::size_t* out_indices, float* out_sq_dists) const {
+    s.begin(dim_);  // a new search: keeps the code and the seeds
     using Pair = Scratch::Pair;
     const std::size_t ef = std::max(p.ef, k);
     const auto greater = std::greater<Pair>();
@@ -350,12 +353,13 @@ class CompactGraph {
     return n;
   }
 
+ public:
+  /// The k nearest rows of one query (see search_from()).
   std::size_t knn_search(const float* query, std::size_t k, const SearchParams& p, std::size_t* out_indices,
                          float* out_sq_dists) const {
     if (n_ == 0) return 0;
     Scratch& s = scratch();
     descend(query, p.ef_upper, s);
-    s.begin(dim_);  // keeps the code and the seeds
     return search_from(s.seeds.data(), s.seeds.size(), query, k, p, s, out_indices, out_sq_dists);
   }
 
@@ -369,7 +373,7 @@ class CompactGraph {
       return;
     }
     std::vector<std::pair<std::uint32_t, std::size_t>> order(nq);  // (best start node, query)
-    const std::size_t width = std::max<std::size_t>(1, p.ef_upper);
+    const std::size_t width = std::max<std::size_t>(1, std::min(p.ef_upper, upper_offset_.size()));
     std::vector<std::uint32_t> seeds(nq * width);
     std::vector<std::size_t> num_seeds(nq);
     const std::size_t block = 32;
@@ -390,7 +394,7 @@ class CompactGraph {
       for (std::size_t j = nq * t / shares; j < nq * (t + 1) / shares; ++j) {
         const std::size_t q = order[j].second;
         const float* query = queries.row(Eigen::Index(q)).data();
-        s.begin(dim_);
+        s.code.resize(dim_);
         book_.encode(query, dim_, s.code.data());
         out_found[q] = search_from(seeds.data() + q * width, num_seeds[q], query, k, p, s, out_indices + q * k,
                                    out_sq_dists + q * k);
@@ -429,7 +433,8 @@ class CompactGraph {
   CodeBook book_;
   std::unique_ptr<std::uint8_t[]> base_;
   std::uint8_t* level0_ = nullptr;
-  std::vector<std::uint32_t> label_, slot_, upper_offset_, upper_links_;
+  std::vector<std::uint32_t> label_, slot_, upper_links_;
+  std::vector<std::size_t> upper_offset_;
   std::vector<std::uint8_t> upper_codes_;
   DescriptorMatrix rows_;
 };
