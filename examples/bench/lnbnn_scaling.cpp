@@ -37,7 +37,7 @@ struct Options {
   std::vector<std::size_t> ms{1, 10, 35, 100, 200};
   std::vector<std::string> indices{"hnsw", "brute_force", "kdtree"};
   std::size_t query_sets = 10, kd_query_sets = 1, threads = 2, build_threads = 2, queries = 300;
-  std::size_t ef_search = 64, ef_construction = 200, ef_upper = 8;  // HnswParams' defaults
+  std::size_t hnsw_m = 16, ef_search = 64, ef_construction = 200, ef_upper = 8;  // HnswParams' defaults
   float stop_ratio = 0;
   bool huge_pages = true;
   std::uint64_t seed = 1;
@@ -117,6 +117,7 @@ int main(int argc, char** argv) {
   app.add_option("--build-threads", opt.build_threads, "HNSW build threads");
   app.add_option("--ef-search", opt.ef_search, "HNSW ef at query time");
   app.add_option("--stop-ratio", opt.stop_ratio, "hnsw: HnswParams::stop_ratio (0 = the plain ef rule)");
+  app.add_option("--hnsw-m", opt.hnsw_m, "HNSW graph degree M (2M links on the base layer)");
   app.add_option("--ef-construction", opt.ef_construction, "HNSW ef while building");
   app.add_option("--ef-upper", opt.ef_upper, "hnsw: HnswParams::ef_upper (layer-1 candidate list)");
   app.add_option("--seed", opt.seed, "data seed");
@@ -165,6 +166,7 @@ int main(int argc, char** argv) {
         p.quantize = name == "hnsw";
         p.stop_ratio = opt.stop_ratio;
         p.ef_construction = opt.ef_construction;
+        p.M = opt.hnsw_m;
         p.ef_upper = opt.ef_upper;
         run_index<c2f::HnswIndex>(name, p, opt, world, m, sets, exact.data());
 #else
