@@ -59,15 +59,24 @@ TEST_CASE("HNSW with one build thread is deterministic and refuses bad input", "
   CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data)), Catch::Contains("row 5"));
 }
 
+namespace {
+/// n queries: noisy copies (sigma 0.01) of every `stride`-th row of `data`, so that their nearest rows are well
+/// defined.
+c2f::DescriptorMatrix noisy_copies(const c2f::DescriptorMatrix& data, Eigen::Index n, Eigen::Index stride,
+                                   std::uint32_t seed) {
+  c2f::DescriptorMatrix queries(n, data.cols());
+  std::mt19937 rng(seed);
+  std::normal_distribution<float> noise(0.f, 0.01f);
+  for (Eigen::Index q = 0; q < n; ++q)
+    for (Eigen::Index j = 0; j < data.cols(); ++j) queries(q, j) = data(q * stride, j) + noise(rng);
+  return queries;
+}
+}  // namespace
+
 TEST_CASE("HNSW over 8-bit codes: exact distances, batch equals single queries, both modes reach recall",
           "[adapters][hnswlib]") {
-  // queries: noisy copies of rows of the data (so that their nearest rows are well defined)
   const auto data = c2f::test::clustered_rows(3000, 64, 30, 0.05f, 51);
-  c2f::DescriptorMatrix queries(200, 64);
-  std::mt19937 rng(52);
-  std::normal_distribution<float> noise(0.f, 0.01f);
-  for (Eigen::Index q = 0; q < queries.rows(); ++q)
-    for (Eigen::Index j = 0; j < 64; ++j) queries(q, j) = data(q * 13, j) + noise(rng);
+  const auto queries = noisy_copies(data, 200, 13, 52);
   const std::size_t k = 8;
   c2f::HnswParams fp;
   fp.quantize = false;
@@ -160,12 +169,8 @@ TEST_CASE("HNSW over 8-bit codes: several build threads, odd dimensions, queries
   // must still be the caller's rows (checked by exact distances against the naive k-NN). 33 columns:
   // code rows are padded so that hnswlib's link lists stay aligned (UBSan checks it).
   const auto data = c2f::test::clustered_rows(2500, 33, 25, 0.05f, 71);
-  c2f::DescriptorMatrix queries(120, 33);
-  std::mt19937 rng(72);
-  std::normal_distribution<float> noise(0.f, 0.01f);
-  for (Eigen::Index q = 0; q < queries.rows(); ++q)
-    for (Eigen::Index j = 0; j < 33; ++j)  // every 4th query beyond the rows' range (codes clamp)
-      queries(q, j) = data(q * 19, j) * (q % 4 == 0 ? 3.f : 1.f) + noise(rng);
+  auto queries = noisy_copies(data, 120, 19, 72);
+  for (Eigen::Index q = 0; q < queries.rows(); q += 4) queries.row(q) *= 3.f;  // beyond the rows' range (codes clamp)
   c2f::HnswParams p;
   p.build_threads = 3;
   const c2f::HnswIndex g(c2f::make_view(data), p);

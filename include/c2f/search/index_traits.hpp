@@ -156,6 +156,19 @@ std::size_t nearest_within(const Index& index, const float* query, float max_sq,
   }
 }
 
+/// A parallel loop of single searches `search(query, out_indices, out_sq_dists) -> found` over the
+/// rows of `queries` in fixed blocks of 16 (the results do not depend on the thread count).
+template <class Search>
+void loop_single_searches(DescriptorView queries, std::size_t k, std::size_t* out_indices, float* out_sq_dists,
+                          std::size_t* out_found, std::size_t num_threads, Search&& search) {
+  const std::size_t n = static_cast<std::size_t>(queries.rows()), block = 16;
+  ::c2f::detail::parallel_for((n + block - 1) / block, num_threads, [&](std::size_t t) {
+    const std::size_t end = std::min(n, (t + 1) * block);
+    for (std::size_t q = t * block; q < end; ++q)
+      out_found[q] = search(queries.row(Eigen::Index(q)).data(), out_indices + q * k, out_sq_dists + q * k);
+  });
+}
+
 /// The batch search into the caller's arrays (queries x k, padded by the caller; `found` one per query),
 /// with the index's own batch search when it has one and a parallel loop over single searches
 /// otherwise. Arguments are not checked: knn_search_batch() checks them.
@@ -167,13 +180,10 @@ void knn_search_batch_into(const Index& index, DescriptorView queries, std::size
   } else if constexpr (detail::has_member_batch<Index>::value) {
     index.knn_search_batch(queries, k, out_indices, out_sq_dists, out_found, num_threads);
   } else {
-    const std::size_t n = static_cast<std::size_t>(queries.rows()), block = 16;
-    ::c2f::detail::parallel_for((n + block - 1) / block, num_threads, [&](std::size_t t) {
-      const std::size_t end = std::min(n, (t + 1) * block);
-      for (std::size_t q = t * block; q < end; ++q)
-        out_found[q] = index_traits<Index>::knn_search(index, queries.row(Eigen::Index(q)).data(), k,
-                                                       out_indices + q * k, out_sq_dists + q * k);
-    });
+    loop_single_searches(queries, k, out_indices, out_sq_dists, out_found, num_threads,
+                         [&](const float* q, std::size_t* idx, float* sq) {
+                           return index_traits<Index>::knn_search(index, q, k, idx, sq);
+                         });
   }
 }
 

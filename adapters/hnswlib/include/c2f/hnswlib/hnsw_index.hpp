@@ -168,11 +168,9 @@ class HnswIndex {
                       " has a NaN or infinite value");
     if (quantize_)
       return compact_.knn_search_batch(queries, k, search_, out_indices, out_sq_dists, out_found, num_threads);
-    const std::size_t n = std::size_t(queries.rows()), block = 16;
-    detail::parallel_for((n + block - 1) / block, num_threads, [&](std::size_t t) {
-      for (std::size_t q = t * block; q < std::min(n, (t + 1) * block); ++q)
-        out_found[q] = knn_search(queries.row(Eigen::Index(q)).data(), k, out_indices + q * k, out_sq_dists + q * k);
-    });
+    traits::loop_single_searches(
+        queries, k, out_indices, out_sq_dists, out_found, num_threads,
+        [&](const float* q, std::size_t* idx, float* sq) { return knn_search(q, k, idx, sq); });
   }
 
   /// Sets the per-query candidate list size; not safe while other threads search.

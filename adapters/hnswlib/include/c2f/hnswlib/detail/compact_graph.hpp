@@ -230,6 +230,59 @@ class CompactGraph {
   };
 
  private:
+  /// Best-first beam search over one layer from the (already visited) nodes `starts`: s.top ends
+  /// as a max-heap of the `ef` nearest found (squared code distance to `q`). Nodes are inserted while
+  /// closer than the ef-th best; candidates are expanded up to it and, with stop_ratio >= 1, up to
+  /// stop_ratio x the k-th best. `links(node)` gives count + ids, `code_of(node)` its code.
+  template <class Links, class CodeOf>
+  void beam(const std::uint8_t* q, std::size_t ef, std::size_t k, float stop_ratio, Scratch& s,
+            const std::uint32_t* starts, std::size_t num_starts, Links&& links, CodeOf&& code_of) const {
+    using Pair = Scratch::Pair;
+    const auto greater = std::greater<Pair>();
+    s.top.clear(), s.cand.clear(), s.topk.clear();
+    std::int32_t bound = std::numeric_limits<std::int32_t>::max();  // insert below it: the ef-th best once full
+    double stop = std::numeric_limits<double>::infinity();          // expand candidates up to it
+    const bool ratio = stop_ratio > 0 && k > 0;
+    auto offer = [&](std::int32_t d, std::uint32_t v) {
+      if (d >= bound) return;
+      s.cand.emplace_back(d, v);
+      std::push_heap(s.cand.begin(), s.cand.end(), greater);
+      s.top.emplace_back(d, v);
+      std::push_heap(s.top.begin(), s.top.end());
+      if (s.top.size() > ef) {
+        std::pop_heap(s.top.begin(), s.top.end());
+        s.top.pop_back();
+      }
+      if (ratio && (s.topk.size() < k || d < s.topk.front().first)) {
+        s.topk.emplace_back(d, v);
+        std::push_heap(s.topk.begin(), s.topk.end());
+        if (s.topk.size() > k) {
+          std::pop_heap(s.topk.begin(), s.topk.end());
+          s.topk.pop_back();
+        }
+      }
+      if (s.top.size() >= ef) bound = s.top.front().first;
+      stop = double(bound);
+      if (ratio && s.topk.size() >= k) stop = std::min(stop, double(stop_ratio) * double(s.topk.front().first));
+    };
+    for (std::size_t i = 0; i < num_starts; ++i) offer(code_sq_dist(q, code_of(starts[i]), dim_), starts[i]);
+    s.fresh.resize(std::max(degree0_, degree_));
+    std::uint32_t* fresh = s.fresh.data();
+    while (!s.cand.empty() && double(s.cand.front().first) <= stop) {
+      std::pop_heap(s.cand.begin(), s.cand.end(), greater);
+      const std::uint32_t c = s.cand.back().second;
+      s.cand.pop_back();
+      const std::uint32_t* l = links(c);
+      std::size_t m = 0;
+      for (std::uint32_t i = 0; i < l[0]; ++i)
+        if (s.visit(l[1 + i])) {
+          fresh[m++] = l[1 + i];
+          prefetch(code_of(l[1 + i]), dim_);
+        }
+      for (std::size_t i = 0; i < m; ++i) offer(code_sq_dist(q, code_of(fresh[i]), dim_), fresh[i]);
+    }
+  }
+
   /// Code of the query into s.code, then the nodes the upper layers lead it to into s.seeds, best
   /// first: greedy on the layers above 1, a beam of `ef_upper` nodes on layer 1 (greedy when 1).
   void descend(const float* query, std::size_t ef_upper, Scratch& s) const {
@@ -254,87 +307,24 @@ class CompactGraph {
     }
     s.seeds[0] = cur;
     if (last_greedy == 1) return;
-    using Pair = Scratch::Pair;  // a beam of ef_upper on layer 1
-    const auto greater = std::greater<Pair>();
-    s.top.assign(1, {cur_d, cur});
-    s.cand.assign(1, {cur_d, cur});
     s.visit(cur);
-    while (!s.cand.empty() && (s.top.size() < ef_upper || s.cand.front().first <= s.top.front().first)) {
-      std::pop_heap(s.cand.begin(), s.cand.end(), greater);
-      const std::uint32_t c = s.cand.back().second;
-      s.cand.pop_back();
-      const std::uint32_t* l = upper_list(slot_[c], 1);
-      for (std::uint32_t i = 0; i < l[0]; ++i) {
-        const std::uint32_t v = l[1 + i];
-        if (!s.visit(v)) continue;
-        const std::int32_t d = code_sq_dist(q, upper_code(slot_[v]), dim_);
-        if (s.top.size() >= ef_upper && d >= s.top.front().first) continue;
-        s.cand.emplace_back(d, v);
-        std::push_heap(s.cand.begin(), s.cand.end(), greater);
-        s.top.emplace_back(d, v);
-        std::push_heap(s.top.begin(), s.top.end());
-        if (s.top.size() > ef_upper) {
-          std::pop_heap(s.top.begin(), s.top.end());
-          s.top.pop_back();
-        }
-      }
-    }
+    beam(
+        q, ef_upper, 0, 0, s, &cur, 1, [&](std::uint32_t c) { return upper_list(slot_[c], 1); },
+        [&](std::uint32_t v) { return upper_code(slot_[v]); });
     std::sort_heap(s.top.begin(), s.top.end());
     s.seeds.clear();
-    for (const Pair& t : s.top) s.seeds.push_back(t.second);
+    for (const Scratch::Pair& t : s.top) s.seeds.push_back(t.second);
   }
 
-  /// The k nearest rows from the nodes `seeds` (s.code must hold the query's code: descend() leaves
-  /// it there); ascending exact squared L2, ties by row index. Returns how many were written.
+  /// The k nearest rows from the distinct nodes `seeds` (s.code must hold the query's code: descend()
+  /// leaves it there); ascending exact squared L2, ties by row index. Returns how many were written.
   std::size_t search_from(const std::uint32_t* seeds, std::size_t num_seeds, const float* query, std::size_t k,
                           const SearchParams& p, Scratch& s, std::size_t* out_indices, float* out_sq_dists) const {
-    s.begin(dim_);  // a new search: keeps the code and the seeds
-    using Pair = Scratch::Pair;
-    const std::size_t ef = std::max(p.ef, k);
-    const auto greater = std::greater<Pair>();
-    const std::uint8_t* q = s.code.data();
-    std::int32_t bound = std::numeric_limits<std::int32_t>::max();  // insert below it: the ef-th best once full
-    double stop = std::numeric_limits<double>::infinity();          // expand candidates up to it
-    auto offer = [&](std::int32_t d, std::uint32_t v) {
-      if (d >= bound) return;
-      s.cand.emplace_back(d, v);
-      std::push_heap(s.cand.begin(), s.cand.end(), greater);
-      s.top.emplace_back(d, v);
-      std::push_heap(s.top.begin(), s.top.end());
-      if (s.top.size() > ef) {
-        std::pop_heap(s.top.begin(), s.top.end());
-        s.top.pop_back();
-      }
-      if (p.stop_ratio > 0 && (s.topk.size() < k || d < s.topk.front().first)) {
-        s.topk.emplace_back(d, v);
-        std::push_heap(s.topk.begin(), s.topk.end());
-        if (s.topk.size() > k) {
-          std::pop_heap(s.topk.begin(), s.topk.end());
-          s.topk.pop_back();
-        }
-      }
-      if (s.top.size() >= ef) bound = s.top.front().first;
-      stop = double(bound);
-      if (p.stop_ratio > 0 && s.topk.size() >= k)
-        stop = std::min(stop, double(p.stop_ratio) * double(s.topk.front().first));
-    };
-    for (std::size_t i = 0; i < num_seeds; ++i)
-      if (s.visit(seeds[i])) offer(code_sq_dist(q, code(seeds[i]), dim_), seeds[i]);
-    s.fresh.resize(degree0_);
-    std::uint32_t* fresh = s.fresh.data();
-    while (!s.cand.empty() && double(s.cand.front().first) <= stop) {
-      std::pop_heap(s.cand.begin(), s.cand.end(), greater);
-      const std::uint32_t c = s.cand.back().second;
-      s.cand.pop_back();
-      const std::uint32_t* l = links0(c);
-      std::size_t m = 0;
-      for (std::uint32_t i = 0; i < l[0]; ++i)
-        if (s.visit(l[1 + i])) {
-          fresh[m++] = l[1 + i];
-          prefetch(code(l[1 + i]), dim_);
-        }
-      for (std::size_t i = 0; i < m; ++i) offer(code_sq_dist(q, code(fresh[i]), dim_), fresh[i]);
-    }
+    s.begin(dim_);                                                  // a new search: keeps the code and the seeds
+    for (std::size_t i = 0; i < num_seeds; ++i) s.visit(seeds[i]);  // distinct: descend()'s beam result
+    beam(
+        s.code.data(), std::max(p.ef, k), k, p.stop_ratio, s, seeds, num_seeds,
+        [&](std::uint32_t c) { return links0(c); }, [&](std::uint32_t v) { return code(v); });
     // Re-rank the best candidates by exact distance.
     const std::size_t keep = std::min(s.top.size(), k + p.rerank_extra);
     std::sort_heap(s.top.begin(), s.top.end());  // ascending code distance
