@@ -4,7 +4,8 @@
 // vocabulary (examples/common/synthetic_features.hpp); 300 query descriptors per query set
 // (20% clutter). Prints, per index and M:
 //   lnbnn_scaling index=<name> M=<m> lnbnn_ms=<x> nbnn_ms=<y> nbnn_over_lnbnn=<y/x> top1=<share>
-// and for approximate indices, recall@1 against the exact index and time per query.
+// and for approximate indices, recall@1 against the exact index and time per query, and LNBNN's time
+// right after an NBNN call (lnbnn_after_nbnn_ms).
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -37,7 +38,8 @@ struct Options {
   std::vector<std::size_t> ms{1, 10, 35, 100, 200};
   std::vector<std::string> indices{"hnsw", "brute_force", "kdtree"};
   std::size_t query_sets = 10, kd_query_sets = 1, threads = 2, build_threads = 2, queries = 300;
-  std::size_t hnsw_m = 16, ef_search = 64, ef_construction = 200, ef_upper = 8;  // HnswParams' defaults
+  // HnswParams' defaults
+  std::size_t hnsw_m = 16, ef_search = 64, ef_construction = 200, ef_upper = 8, max_distances = 600;
   float stop_ratio = 0;
   bool huge_pages = true;
   std::uint64_t seed = 1;
@@ -56,28 +58,43 @@ void run_index(const std::string& name, const Params& params, const Options& opt
   const c2f::Nbnn nbnn(db, [&](c2f::DescriptorView v) { return Index(v, params); });
   const double nbnn_build_ms = ms_since(t0);
 
-  const std::size_t n_sets = name == "kdtree" ? std::min(opt.kd_query_sets, sets.size()) : sets.size();
+  const bool kdtree = name == "kdtree";
+  const std::size_t n_sets = kdtree ? std::min(opt.kd_query_sets, sets.size()) : sets.size();
   c2f::LnbnnParams lp;
   lp.num_threads = opt.threads;
   c2f::NbnnParams np;
   np.num_threads = opt.threads;
-  std::vector<double> lnbnn_ms, nbnn_ms;
+  // Each method's query sets back to back, as a pipeline runs one scene's segments, after one untimed
+  // LNBNN call; then, for the approximate indices, LNBNN once more right after each NBNN call (detail
+  // line: lnbnn_after_nbnn_ms). On the shared 2-core host of docs/benchmarks.md, LNBNN over a large
+  // index right after ~1 s of full load (NBNN) took up to 1.6x longer than right after another LNBNN
+  // call, so both are printed. The KD tree (exact, a minute per call at M=200) gets neither extra call.
+  std::vector<double> lnbnn_ms, nbnn_ms, after_nbnn_ms;
   std::size_t lnbnn_top1 = 0, nbnn_top1 = 0;
+  if (!kdtree) (void)c2f::lnbnn(db, sets[0].descriptors, lp);
   for (std::size_t i = 0; i < n_sets; ++i) {
     t0 = Clock::now();
     const auto cand = c2f::vote(c2f::lnbnn(db, sets[i].descriptors, lp));
     lnbnn_ms.push_back(ms_since(t0));
     lnbnn_top1 += !cand.empty() && cand.front().object == sets[i].object;
+  }
+  for (std::size_t i = 0; i < n_sets; ++i) {
     t0 = Clock::now();
     const auto ranked = nbnn.classify(sets[i].descriptors, np);
     nbnn_ms.push_back(ms_since(t0));
     nbnn_top1 += ranked.front().object == sets[i].object;
+    if (!exact_nn) continue;
+    t0 = Clock::now();
+    (void)c2f::vote(c2f::lnbnn(db, sets[i].descriptors, lp));
+    after_nbnn_ms.push_back(ms_since(t0));
   }
   const double l = median(lnbnn_ms), n = median(nbnn_ms);
   std::printf("lnbnn_scaling index=%s M=%zu lnbnn_ms=%.2f nbnn_ms=%.2f nbnn_over_lnbnn=%.1f top1=%.2f\n", name.c_str(),
               m, l, n, n / l, double(lnbnn_top1) / double(n_sets));
-  std::printf("  detail index=%s M=%zu rows=%zu query_sets=%zu nbnn_top1=%.2f build_ms=%.0f nbnn_build_ms=%.0f\n",
+  std::printf("  detail index=%s M=%zu rows=%zu query_sets=%zu nbnn_top1=%.2f build_ms=%.0f nbnn_build_ms=%.0f",
               name.c_str(), m, db.size(), n_sets, double(nbnn_top1) / double(n_sets), build_ms, nbnn_build_ms);
+  if (!after_nbnn_ms.empty()) std::printf(" lnbnn_after_nbnn_ms=%.2f", median(after_nbnn_ms));
+  std::printf("\n");
   if (exact_nn) {  // recall@1 and time per query of the approximate index
     std::size_t hits = 0, total = 0;
     double ms = 0;
@@ -120,6 +137,7 @@ int main(int argc, char** argv) {
   app.add_option("--hnsw-m", opt.hnsw_m, "HNSW graph degree M (2M links on the base layer)");
   app.add_option("--ef-construction", opt.ef_construction, "HNSW ef while building");
   app.add_option("--ef-upper", opt.ef_upper, "hnsw: HnswParams::ef_upper (layer-1 candidate list)");
+  app.add_option("--max-distances", opt.max_distances, "hnsw: HnswParams::max_distances per query (0 = no limit)");
   app.add_option("--seed", opt.seed, "data seed");
   app.add_option("--huge-pages", opt.huge_pages, "HNSW: transparent huge pages for the graph (Linux)");
   CLI11_PARSE(app, argc, argv);
@@ -168,6 +186,7 @@ int main(int argc, char** argv) {
         p.ef_construction = opt.ef_construction;
         p.M = opt.hnsw_m;
         p.ef_upper = opt.ef_upper;
+        p.max_distances = opt.max_distances;
         run_index<c2f::HnswIndex>(name, p, opt, world, m, sets, exact.data());
 #else
         std::printf("# hnsw: not built (libhnswlib-dev not found)\n");

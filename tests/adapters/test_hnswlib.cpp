@@ -219,3 +219,46 @@ TEST_CASE("CompactGraph's visited set grows and survives the generation wrap", "
   CHECK(s.visit(0u));
   CHECK_FALSE(s.visit(0u));
 }
+
+TEST_CASE("HNSW over 8-bit codes: max_distances bounds a query's work, still finds k rows", "[adapters][hnswlib]") {
+  // 30 tight clusters of 400 rows: the plain ef rule computes many distances inside the query's
+  // cluster. A bound of 1 stops the search once k rows are found (recall falls); a bound no search
+  // reaches gives exactly the unbounded results.
+  const auto data = c2f::test::clustered_rows(12000, 48, 30, 0.05f, 81);
+  const auto queries = noisy_copies(data, 150, 79, 82);
+  c2f::HnswParams p;
+  p.max_distances = 0;
+  const c2f::HnswIndex unbounded(c2f::make_view(data), p);
+  c2f::HnswIndex bounded(c2f::make_view(data), p);
+  bounded.set_max_distances(std::size_t(1) << 40);
+  c2f::HnswIndex tight(c2f::make_view(data), p);
+  tight.set_max_distances(1);
+  const std::size_t k = 20;
+  const auto a = c2f::traits::knn_search_batch(unbounded, c2f::make_view(queries), k, 2);
+  const auto b = c2f::traits::knn_search_batch(bounded, c2f::make_view(queries), k, 2);
+  const auto t = c2f::traits::knn_search_batch(tight, c2f::make_view(queries), k, 2);
+  CHECK(a.indices == b.indices);
+  CHECK(a.sq_dists == b.sq_dists);
+  std::size_t hit_a = 0, hit_t = 0;
+  for (Eigen::Index q = 0; q < queries.rows(); ++q) {
+    const auto truth = c2f::test::naive_knn(data, queries.row(q).data(), k);
+    std::size_t idx[k];
+    float sq[k];
+    REQUIRE(tight.knn_search(queries.row(q).data(), k, idx, sq) == k);  // k rows despite the bound
+    REQUIRE(t.found[std::size_t(q)] == k);
+    for (std::size_t j = 0; j < k; ++j) {
+      CHECK(t.indices_of(std::size_t(q))[j] == idx[j]);  // the batch equals single searches
+      const double exact = (data.row(Eigen::Index(idx[j])) - queries.row(q)).squaredNorm();
+      CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
+      if (j > 0) CHECK(sq[j] >= sq[j - 1]);
+    }
+    for (const auto& tr : truth) {
+      hit_a += std::count(a.indices_of(std::size_t(q)), a.indices_of(std::size_t(q)) + k, tr.second) > 0;
+      hit_t += std::count(idx, idx + k, tr.second) > 0;
+    }
+  }
+  const double total = double(queries.rows()) * double(k);
+  INFO("recall@20 unbounded " << double(hit_a) / total << ", max_distances 1 " << double(hit_t) / total);
+  CHECK(double(hit_a) / total >= 0.95);
+  CHECK(double(hit_t) < 0.9 * double(hit_a));  // the bound took effect
+}

@@ -56,6 +56,12 @@ struct HnswParams {
   /// base-layer search, so a query whose greedy path would end in the wrong cluster gets other starts.
   /// 8: recall@11 0.96 -> 0.99 at 370k SHOT-like rows for ~8% more time (docs/benchmarks.md).
   std::size_t ef_upper = 8;
+  /// quantize: the most base-layer code distances one query computes (0: no limit), as FLANN's
+  /// `checks`: a query's work stops growing with the index once the plain ef rule would need more.
+  /// A search still finds k rows. 600: at 37k SHOT-like rows about what the ef rule computes anyway
+  /// (recall@1 1.000 either way); at 740k rows recall@1 0.995 -> 0.98 and LNBNN 1.3x faster, its top-1
+  /// unchanged (docs/benchmarks.md). Raise it with ef_search, or set 0, where recall matters more than time.
+  std::size_t max_distances = 600;
 };
 
 /// HNSW graph over a copy of N x D rows (the index keeps its own copy; the view need not outlive it).
@@ -97,6 +103,7 @@ class HnswIndex {
     search_.rerank_extra = params.rerank_extra;
     search_.stop_ratio = params.stop_ratio;
     search_.ef_upper = params.ef_upper;
+    search_.max_distances = params.max_distances;
     if (rows_ == 0) return;
     if (!quantize_) {
       space_ = std::make_unique<hnswlib::L2Space>(cols_);
@@ -179,6 +186,10 @@ class HnswIndex {
     search_.ef = ef;
     if (graph_) graph_->setEf(ef);
   }
+
+  /// quantize: sets the most base-layer distances per query (HnswParams::max_distances, 0: no limit);
+  /// not safe while other threads search.
+  void set_max_distances(std::size_t n) { search_.max_distances = n; }
 
   /// quantize: sets the layer-1 candidate list size (HnswParams::ef_upper); not safe while other
   /// threads search.

@@ -7,7 +7,8 @@
 /// Independent of hnswlib: the graph is handed over through CompactGraphSource.
 ///
 /// Search: greedy descent through the upper layers, then the usual best-first beam search with a
-/// candidate list of `ef` on the base layer over the codes, then the best k + rerank_extra
+/// candidate list of `ef` on the base layer over the codes (optionally ended after a number of
+/// distance computations, as FLANN's `checks` bound a query's work), then the best k + rerank_extra
 /// candidates re-ranked by exact squared L2. A batch first descends every query, sorts the queries
 /// by the node they reached and searches them in that order, so that queries that land in the same
 /// region follow each other and find its nodes in cache. Each query's result is the same as from a
@@ -227,15 +228,18 @@ class CompactGraph {
     std::size_t ef = 64, rerank_extra = 8;
     std::size_t ef_upper = 1;  ///< candidate list on layer 1; its nodes all start the base-layer search
     float stop_ratio = 0;      ///< > 0: also stop beyond stop_ratio x the k-th best squared code distance
+    /// > 0: no further expansion once this many base-layer distances were computed (k found at least)
+    std::size_t max_distances = 0;
   };
 
  private:
   /// Best-first beam search over one layer from the (already visited) nodes `starts`: s.top ends
   /// as a max-heap of the `ef` nearest found (squared code distance to `q`). Nodes are inserted while
   /// closer than the ef-th best; candidates are expanded up to it and, with stop_ratio >= 1, up to
-  /// stop_ratio x the k-th best. `links(node)` gives count + ids, `code_of(node)` its code.
+  /// stop_ratio x the k-th best; with budget > 0, only while fewer than `budget` distances were
+  /// computed or fewer than k nodes found. `links(node)` gives count + ids, `code_of(node)` its code.
   template <class Links, class CodeOf>
-  void beam(const std::uint8_t* q, std::size_t ef, std::size_t k, float stop_ratio, Scratch& s,
+  void beam(const std::uint8_t* q, std::size_t ef, std::size_t k, float stop_ratio, std::size_t budget, Scratch& s,
             const std::uint32_t* starts, std::size_t num_starts, Links&& links, CodeOf&& code_of) const {
     using Pair = Scratch::Pair;
     const auto greater = std::greater<Pair>();
@@ -268,7 +272,9 @@ class CompactGraph {
     for (std::size_t i = 0; i < num_starts; ++i) offer(code_sq_dist(q, code_of(starts[i]), dim_), starts[i]);
     s.fresh.resize(std::max(degree0_, degree_));
     std::uint32_t* fresh = s.fresh.data();
-    while (!s.cand.empty() && double(s.cand.front().first) <= stop) {
+    std::size_t computed = num_starts;
+    if (budget == 0) budget = std::numeric_limits<std::size_t>::max();
+    while (!s.cand.empty() && double(s.cand.front().first) <= stop && (computed < budget || s.top.size() < k)) {
       std::pop_heap(s.cand.begin(), s.cand.end(), greater);
       const std::uint32_t c = s.cand.back().second;
       s.cand.pop_back();
@@ -280,6 +286,7 @@ class CompactGraph {
           prefetch(code_of(l[1 + i]), dim_);
         }
       for (std::size_t i = 0; i < m; ++i) offer(code_sq_dist(q, code_of(fresh[i]), dim_), fresh[i]);
+      computed += m;
     }
   }
 
@@ -309,7 +316,7 @@ class CompactGraph {
     if (last_greedy == 1) return;
     s.visit(cur);
     beam(
-        q, ef_upper, 0, 0, s, &cur, 1, [&](std::uint32_t c) { return upper_list(slot_[c], 1); },
+        q, ef_upper, 0, 0, 0, s, &cur, 1, [&](std::uint32_t c) { return upper_list(slot_[c], 1); },
         [&](std::uint32_t v) { return upper_code(slot_[v]); });
     std::sort_heap(s.top.begin(), s.top.end());
     s.seeds.clear();
@@ -323,7 +330,7 @@ class CompactGraph {
     s.begin(dim_);                                                  // a new search: keeps the code and the seeds
     for (std::size_t i = 0; i < num_seeds; ++i) s.visit(seeds[i]);  // distinct: descend()'s beam result
     beam(
-        s.code.data(), std::max(p.ef, k), k, p.stop_ratio, s, seeds, num_seeds,
+        s.code.data(), std::max(p.ef, k), k, p.stop_ratio, p.max_distances, s, seeds, num_seeds,
         [&](std::uint32_t c) { return links0(c); }, [&](std::uint32_t v) { return code(v); });
     // Re-rank the best candidates by exact distance.
     const std::size_t keep = std::min(s.top.size(), k + p.rerank_extra);
