@@ -67,11 +67,11 @@ void run_index(const std::string& name, const Params& params, const Options& opt
   // Each method's query sets back to back, as a pipeline runs one scene's segments, after one untimed
   // LNBNN call; then, for the approximate indices, LNBNN once more right after each NBNN call (detail
   // line: lnbnn_after_nbnn_ms). On the shared 2-core host of docs/benchmarks.md, LNBNN over a large
-  // index right after ~1 s of full load (NBNN) took up to 1.6x longer than right after another LNBNN
-  // call, so both are printed. The KD tree (exact, a minute per call at M=200) gets neither extra call.
+  // index right after ~1 s of full load (NBNN) took a median 1.6x longer than right after another
+  // LNBNN call, so both are printed. The KD tree (exact, a minute per call at M=200) gets neither extra call.
   std::vector<double> lnbnn_ms, nbnn_ms, after_nbnn_ms;
   std::size_t lnbnn_top1 = 0, nbnn_top1 = 0;
-  if (!kdtree) (void)c2f::lnbnn(db, sets[0].descriptors, lp);
+  if (!kdtree && n_sets > 0) (void)c2f::lnbnn(db, sets[0].descriptors, lp);
   for (std::size_t i = 0; i < n_sets; ++i) {
     t0 = Clock::now();
     const auto cand = c2f::vote(c2f::lnbnn(db, sets[i].descriptors, lp));

@@ -222,23 +222,19 @@ TEST_CASE("CompactGraph's visited set grows and survives the generation wrap", "
 
 TEST_CASE("HNSW over 8-bit codes: max_distances bounds a query's work, still finds k rows", "[adapters][hnswlib]") {
   // 30 tight clusters of 400 rows: the plain ef rule computes many distances inside the query's
-  // cluster. A bound of 1 stops the search once k rows are found (recall falls); a bound no search
-  // reaches gives exactly the unbounded results.
+  // cluster. A bound of 1 (set at construction) stops the search once k rows are found: recall falls.
+  // The same graph with a bound no search reaches (set afterwards) gives exactly the unbounded results.
   const auto data = c2f::test::clustered_rows(12000, 48, 30, 0.05f, 81);
   const auto queries = noisy_copies(data, 150, 79, 82);
+  CHECK(c2f::HnswParams{}.max_distances == 600);
   c2f::HnswParams p;
   p.max_distances = 0;
   const c2f::HnswIndex unbounded(c2f::make_view(data), p);
-  c2f::HnswIndex bounded(c2f::make_view(data), p);
-  bounded.set_max_distances(std::size_t(1) << 40);
+  p.max_distances = 1;
   c2f::HnswIndex tight(c2f::make_view(data), p);
-  tight.set_max_distances(1);
   const std::size_t k = 20;
   const auto a = c2f::traits::knn_search_batch(unbounded, c2f::make_view(queries), k, 2);
-  const auto b = c2f::traits::knn_search_batch(bounded, c2f::make_view(queries), k, 2);
   const auto t = c2f::traits::knn_search_batch(tight, c2f::make_view(queries), k, 2);
-  CHECK(a.indices == b.indices);
-  CHECK(a.sq_dists == b.sq_dists);
   std::size_t hit_a = 0, hit_t = 0;
   for (Eigen::Index q = 0; q < queries.rows(); ++q) {
     const auto truth = c2f::test::naive_knn(data, queries.row(q).data(), k);
@@ -261,4 +257,8 @@ TEST_CASE("HNSW over 8-bit codes: max_distances bounds a query's work, still fin
   INFO("recall@20 unbounded " << double(hit_a) / total << ", max_distances 1 " << double(hit_t) / total);
   CHECK(double(hit_a) / total >= 0.95);
   CHECK(double(hit_t) < 0.9 * double(hit_a));  // the bound took effect
+  tight.set_max_distances(std::numeric_limits<std::size_t>::max());
+  const auto b = c2f::traits::knn_search_batch(tight, c2f::make_view(queries), k, 2);
+  CHECK(a.indices == b.indices);
+  CHECK(a.sq_dists == b.sq_dists);
 }

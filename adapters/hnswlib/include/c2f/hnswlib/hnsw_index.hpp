@@ -56,11 +56,12 @@ struct HnswParams {
   /// base-layer search, so a query whose greedy path would end in the wrong cluster gets other starts.
   /// 8: recall@11 0.96 -> 0.99 at 370k SHOT-like rows for ~8% more time (docs/benchmarks.md).
   std::size_t ef_upper = 8;
-  /// quantize: the most base-layer code distances one query computes (0: no limit), as FLANN's
-  /// `checks`: a query's work stops growing with the index once the plain ef rule would need more.
-  /// A search still finds k rows. 600: at 37k SHOT-like rows about what the ef rule computes anyway
-  /// (recall@1 1.000 either way); at 740k rows recall@1 0.995 -> 0.98 and LNBNN 1.3x faster, its top-1
-  /// unchanged (docs/benchmarks.md). Raise it with ef_search, or set 0, where recall matters more than time.
+  /// quantize: a bound on one query's work, as FLANN's `checks` (0: none). The base-layer search stops
+  /// expanding once it has computed at least this many code distances (an expansion computes up to 2M)
+  /// and found k rows, so a query's work stops growing with the index where the plain ef rule would need
+  /// more. 600: at 37k SHOT-like rows few queries reach it (recall@1 1.000 either way); at 740k rows
+  /// recall@1 0.995 -> 0.98 and LNBNN 1.3x faster, its top-1 unchanged (docs/benchmarks.md). It does not
+  /// follow ef_search: raise both together (or set 0) where recall matters more than time.
   std::size_t max_distances = 600;
 };
 
@@ -180,7 +181,8 @@ class HnswIndex {
         [&](const float* q, std::size_t* idx, float* sq) { return knn_search(q, k, idx, sq); });
   }
 
-  /// Sets the per-query candidate list size; not safe while other threads search.
+  /// Sets the per-query candidate list size; not safe while other threads search. With quantize, a
+  /// larger ef also needs a larger max_distances (set_max_distances) to search further.
   void set_ef_search(std::size_t ef) {
     detail::require(ef > 0, "HnswIndex::set_ef_search: ef must be > 0");
     search_.ef = ef;
