@@ -221,11 +221,11 @@ TEST_CASE("CompactGraph's visited set grows and survives the generation wrap", "
 }
 
 TEST_CASE("HNSW over 8-bit codes: max_distances bounds a query's work, still finds k rows", "[adapters][hnswlib]") {
-  // 30 tight clusters of 400 rows: the plain ef rule computes many distances inside the query's
-  // cluster. A bound of 1 (set at construction) stops the search once k rows are found: recall falls.
-  // The same graph with a bound no search reaches (set afterwards) gives exactly the unbounded results.
-  const auto data = c2f::test::clustered_rows(12000, 48, 30, 0.05f, 81);
-  const auto queries = noisy_copies(data, 150, 79, 82);
+  // 30 tight clusters of 400 rows (ASan: 200): the plain ef rule computes many distances inside the
+  // query's cluster. A bound of 1 (set at construction) stops the search once k rows are found: recall
+  // falls. The same graph with a bound no search reaches (set afterwards) gives exactly the unbounded results.
+  const auto data = c2f::test::clustered_rows(c2f::test::kSanitized ? 6000 : 12000, 48, 30, 0.05f, 81);
+  const auto queries = noisy_copies(data, 150, c2f::test::kSanitized ? 39 : 79, 82);
   CHECK(c2f::HnswParams{}.max_distances == 600);
   c2f::HnswParams p;
   p.max_distances = 0;
