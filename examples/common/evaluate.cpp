@@ -214,10 +214,14 @@ EvalResult evaluate(const std::vector<GtScene>& truth, const std::vector<DetScen
       double best_cost = std::numeric_limits<double>::infinity();
       std::string why = "no such object in the scene";
       double closest = std::numeric_limits<double>::infinity();
+      double closest_taken = std::numeric_limits<double>::infinity();
+      PoseErrors taken_e;  // errors to the nearest instance already matched
       for (std::size_t i = 0; i < g.objects.size(); ++i) {
         if (g.objects[i].object != d.object) continue;
-        if (taken[i]) {
-          if (!std::isfinite(closest)) why = "a second detection of an instance already matched";
+        if (taken[i]) {  // a duplicate of its match, or this object somewhere it is not
+          const PoseErrors e = pose_errors(d.T_scene_model, g.objects[i], p.symmetry);
+          const double c = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
+          if (c < closest_taken) closest_taken = c, taken_e = e;
           continue;
         }
         const PoseErrors e = pose_errors(d.T_scene_model, g.objects[i], p.symmetry);
@@ -234,6 +238,16 @@ EvalResult evaluate(const std::vector<GtScene>& truth, const std::vector<DetScen
           best_cost = cost;
           best = std::ptrdiff_t(i);
           best_e = e;
+        }
+      }
+      if (best < 0 && !std::isfinite(closest) && std::isfinite(closest_taken)) {  // every instance taken
+        if (taken_e.translation <= p.max_translation && taken_e.rotation_deg <= p.max_rotation_deg) {
+          why = "a second detection of an instance already matched";
+        } else {
+          char buf[128];
+          std::snprintf(buf, sizeof buf, "off every instance: the nearest, already matched, by %.1f mm / %.1f deg",
+                        taken_e.translation * 1e3, taken_e.rotation_deg);
+          why = buf;
         }
       }
       if (best < 0) {

@@ -82,6 +82,23 @@ TEST_CASE("evaluate: true positives, false positives and misses as Table 1 count
   CHECK(evaluate({g}, {d}, wide).tp == 3);
 }
 
+TEST_CASE("evaluate: a false positive says whether it repeats a match or lies elsewhere", "[evaluate]") {
+  const GtObject box = gt("box", pose(10, {0.1, 0.0, 0.9}));
+  GtScene g{"s0", {box}};
+  DetScene d{"s0", {}};
+  Eigen::Matrix4d near = box.T_scene_model, far = box.T_scene_model;
+  near(0, 3) += 0.001;
+  far(1, 3) += 0.2;  // 20 cm away: clutter taken for a box
+  d.detections = {{"box", box.T_scene_model, 0.9}, {"box", near, 0.8}, {"box", far, 0.7}, {"cup", far, 0.6}};
+  const EvalResult r = evaluate({g}, {d});
+  CHECK(r.tp == 1);
+  REQUIRE(r.fp == 3);
+  REQUIRE(r.false_positives.size() == 3);
+  CHECK(r.false_positives[0] == "s0: box (a second detection of an instance already matched)");
+  CHECK(r.false_positives[1] == "s0: box (off every instance: the nearest, already matched, by 200.0 mm / 0.0 deg)");
+  CHECK(r.false_positives[2] == "s0: cup (no such object in the scene)");
+}
+
 TEST_CASE("evaluate: per-axis rotation errors, n-fold symmetry, scenes without detections", "[evaluate]") {
   GtObject box = gt("box", Eigen::Matrix4d::Identity());
   box.symmetry_order = 2;
