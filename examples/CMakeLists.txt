@@ -115,8 +115,10 @@ if(C2F_BUILD_TESTS)
       message(STATUS "c2f: ../shared/data absent: the 02_recognize_pcl test on the milk scene is skipped")
     endif()
     set_tests_properties(c2f/tool_refuses_missing_model PROPERTIES PASS_REGULAR_EXPRESSION "c2f: --models .*no such file or directory")
-    # the demo's four stages end to end on a tiny rendered set (its quality: the PCL test "rendered scenes")
-    add_test(NAME c2f/tool_demo_tiny COMMAND c2f_tool demo --objects 2 --scenes 1 --views 1 --out ${CMAKE_CURRENT_BINARY_DIR}/demo_tiny)
+    # the demo's four stages end to end on a tiny rendered set (its quality: the PCL test "rendered scenes");
+    # the exact index: building the graph (the demo's default) doubles the test's time under ASan
+    add_test(NAME c2f/tool_demo_tiny COMMAND c2f_tool demo --objects 2 --scenes 1 --views 1 --index brute_force
+                                             --out ${CMAKE_CURRENT_BINARY_DIR}/demo_tiny)
     # (ASan: PCL allocates clouds with malloc that our code deletes, as for the PCL tests in tests/)
     set_tests_properties(c2f/tool_demo_tiny PROPERTIES PASS_REGULAR_EXPRESSION "\\[4/4\\] evaluate\nTable 1 \\(1 scenes" TIMEOUT 900
                          COST 500 ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")

@@ -243,6 +243,7 @@ c2f::eval::EvalResult run_evaluate(const EvaluateOptions& o) {
 #ifdef C2F_HAVE_PCL
 struct SynthDemoOptions {
   std::string out = "c2f_demo", meshes;
+  std::string index = wf::have_hnsw() ? "hnsw" : "brute_force";
   std::size_t objects = 8, scenes = 6, views = 4;
   std::uint64_t seed = 1;
 };
@@ -282,10 +283,11 @@ int run_synth_demo(const SynthDemoOptions& o) {
   c2f::save_trained_models((out / "db.c2f").string(), m);
   std::printf("      done in %.1f s\n", seconds_since(t0));
   t0 = Clock::now();
-  const wf::SceneRecognizer rec((out / "db.c2f").string());
+  std::printf("[3/4] recognize the scene views (merged index: %s)\n", o.index.c_str());
+  std::fflush(stdout);
+  const wf::SceneRecognizer rec((out / "db.c2f").string(), wf::scene_recognizer_defaults(), o.index);
   fs::remove_all(out / "detections");  // the demo's own outputs of an earlier run
   fs::remove_all(out / "overlays");
-  std::printf("[3/4] recognize the scene views\n");
   const double per_scene_ms = recognize_folder(rec, (out / "scenes").string(), (out / "detections").string(),
                                                (out / "overlays").string(), "      ");
   std::printf("      done in %.1f s (%.0f ms per scene view)\n", seconds_since(t0), per_scene_ms);
@@ -356,6 +358,11 @@ int main(int argc, char** argv) {
   sdemo->add_option("--scenes", so.scenes, "scene layouts")->check(CLI::Range(1, 1000));
   sdemo->add_option("--views", so.views, "viewpoints per scene")->check(CLI::Range(1, 64));
   sdemo->add_option("--seed", so.seed, "seed");
+  sdemo
+      ->add_option("--index", so.index,
+                   "merged descriptor index: hnsw (approximate graph; the default where built) or brute_force (exact)")
+      ->check(CLI::IsMember(wf::have_hnsw() ? std::vector<std::string>{"hnsw", "brute_force"}
+                                            : std::vector<std::string>{"brute_force"}));
   std::string models_dir, db_file, scene_file, out_file, image_file, eval_dir;
   wf::FeatureSettings fs;
   bool verbose = false;
