@@ -216,32 +216,31 @@ EvalResult evaluate(const std::vector<GtScene>& truth, const std::vector<DetScen
       double closest = std::numeric_limits<double>::infinity();
       double closest_taken = std::numeric_limits<double>::infinity();
       PoseErrors taken_e;  // errors to the nearest instance already matched
+      const auto within = [&](const PoseErrors& e) {
+        return e.translation <= p.max_translation && e.rotation_deg <= p.max_rotation_deg;
+      };
       for (std::size_t i = 0; i < g.objects.size(); ++i) {
         if (g.objects[i].object != d.object) continue;
+        const PoseErrors e = pose_errors(d.T_scene_model, g.objects[i], p.symmetry);
+        const double c = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
         if (taken[i]) {  // a duplicate of its match, or this object somewhere it is not
-          const PoseErrors e = pose_errors(d.T_scene_model, g.objects[i], p.symmetry);
-          const double c = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
           if (c < closest_taken) closest_taken = c, taken_e = e;
           continue;
         }
-        const PoseErrors e = pose_errors(d.T_scene_model, g.objects[i], p.symmetry);
-        const double c = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
         if (c < closest) {  // the reason names the closest free instance
           closest = c;
           char buf[96];
           std::snprintf(buf, sizeof buf, "pose off by %.1f mm / %.1f deg", e.translation * 1e3, e.rotation_deg);
           why = buf;
         }
-        if (e.translation > p.max_translation || e.rotation_deg > p.max_rotation_deg) continue;
-        const double cost = e.translation / p.max_translation + e.rotation_deg / p.max_rotation_deg;
-        if (cost < best_cost) {
-          best_cost = cost;
+        if (within(e) && c < best_cost) {
+          best_cost = c;
           best = std::ptrdiff_t(i);
           best_e = e;
         }
       }
-      if (best < 0 && !std::isfinite(closest) && std::isfinite(closest_taken)) {  // every instance taken
-        if (taken_e.translation <= p.max_translation && taken_e.rotation_deg <= p.max_rotation_deg) {
+      if (!std::isfinite(closest) && std::isfinite(closest_taken)) {  // every instance of it already matched
+        if (within(taken_e)) {
           why = "a second detection of an instance already matched";
         } else {
           char buf[128];

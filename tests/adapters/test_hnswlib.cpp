@@ -71,6 +71,17 @@ c2f::DescriptorMatrix noisy_copies(const c2f::DescriptorMatrix& data, Eigen::Ind
     for (Eigen::Index j = 0; j < data.cols(); ++j) queries(q, j) = data(q * stride, j) + noise(rng);
   return queries;
 }
+
+/// The n rows a search returned for `query` carry their exact squared L2 (not a code distance), ascending.
+void check_exact_ascending(const c2f::DescriptorMatrix& data, const float* query, const std::size_t* idx,
+                           const float* sq, std::size_t n) {
+  const Eigen::Map<const Eigen::RowVectorXf> q(query, data.cols());
+  for (std::size_t j = 0; j < n; ++j) {
+    const double exact = (data.row(Eigen::Index(idx[j])) - q).squaredNorm();
+    CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
+    if (j > 0) CHECK(sq[j] >= sq[j - 1]);
+  }
+}
 }  // namespace
 
 TEST_CASE("HNSW over 8-bit codes: exact distances, batch equals single queries, both modes reach recall",
@@ -91,11 +102,8 @@ TEST_CASE("HNSW over 8-bit codes: exact distances, batch equals single queries, 
     float sq[k];
     const std::size_t n = coded.knn_search(queries.row(q).data(), k, idx, sq);
     REQUIRE(n == k);
+    check_exact_ascending(data, queries.row(q).data(), idx, sq, n);
     for (std::size_t j = 0; j < n; ++j) {
-      // the returned distance is the exact one of the returned row, not a code distance
-      const double exact = (data.row(Eigen::Index(idx[j])) - queries.row(q)).squaredNorm();
-      CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
-      if (j > 0) CHECK(sq[j] >= sq[j - 1]);
       // the same answer from the batch search, which ran the queries in another order on 2 threads
       CHECK(batch.indices_of(std::size_t(q))[j] == idx[j]);
       CHECK(batch.sq_dists_of(std::size_t(q))[j] == sq[j]);
@@ -187,10 +195,7 @@ TEST_CASE("HNSW over 8-bit codes: several build threads, odd dimensions, queries
     std::size_t idx[k];
     float sq[k];
     REQUIRE(g.knn_search(queries.row(q).data(), k, idx, sq) == k);
-    for (std::size_t j = 0; j < k; ++j) {
-      const double exact = (data.row(Eigen::Index(idx[j])) - queries.row(q)).squaredNorm();
-      CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
-    }
+    check_exact_ascending(data, queries.row(q).data(), idx, sq, k);
     if (q % 4 != 0) {
       ++inside;
       hit += idx[0] == truth[0].second;
@@ -242,12 +247,8 @@ TEST_CASE("HNSW over 8-bit codes: max_distances bounds a query's work, still fin
     float sq[k];
     REQUIRE(tight.knn_search(queries.row(q).data(), k, idx, sq) == k);  // k rows despite the bound
     REQUIRE(t.found[std::size_t(q)] == k);
-    for (std::size_t j = 0; j < k; ++j) {
-      CHECK(t.indices_of(std::size_t(q))[j] == idx[j]);  // the batch equals single searches
-      const double exact = (data.row(Eigen::Index(idx[j])) - queries.row(q)).squaredNorm();
-      CHECK(std::abs(double(sq[j]) - exact) <= 1e-5 * std::max(1.0, exact));
-      if (j > 0) CHECK(sq[j] >= sq[j - 1]);
-    }
+    check_exact_ascending(data, queries.row(q).data(), idx, sq, k);
+    for (std::size_t j = 0; j < k; ++j) CHECK(t.indices_of(std::size_t(q))[j] == idx[j]);  // batch = single
     for (const auto& tr : truth) {
       hit_a += std::count(a.indices_of(std::size_t(q)), a.indices_of(std::size_t(q)) + k, tr.second) > 0;
       hit_t += std::count(idx, idx + k, tr.second) > 0;
