@@ -56,6 +56,10 @@ endif()
 if(faiss_FOUND)
   c2f_add_adapter(faiss faiss)
 endif()
+find_package(nlohmann_json 3 QUIET)
+if(nlohmann_json_FOUND)  # BOP data sets: models_info, scene_camera, scene_gt, results CSV
+  c2f_add_adapter(bop nlohmann_json::nlohmann_json)
+endif()
 option(C2F_WITH_PCL "Build the PCL adapter (c2f::pcl) when PCL is found" ON)
 if(C2F_WITH_PCL)
   enable_language(C)  # FindMPI needs it
@@ -76,6 +80,9 @@ endif()
 if(OpenCV_FOUND)
   c2f_add_adapter(opencv opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d)
   target_include_directories(c2f_opencv SYSTEM INTERFACE $<BUILD_INTERFACE:${OpenCV_INCLUDE_DIRS}>)
+  if(TARGET c2f_bop)  # c2f/opencv/bop.hpp: the images of BOP data sets
+    target_link_libraries(c2f_opencv INTERFACE c2f_bop)
+  endif()
 endif()
 message(STATUS "c2f: optional components found: ${c2f_components}")
 

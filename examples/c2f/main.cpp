@@ -16,6 +16,7 @@
 #include <numeric>
 #include <random>
 
+#include "c2f/bop/dataset.hpp"
 #include "c2f/c2f.hpp"
 #include "common/evaluate.hpp"
 #include "common/index_factory.hpp"
@@ -202,10 +203,149 @@ double recognize_folder(const wf::SceneRecognizer& rec, const std::string& scene
   }
   return total_ms / double(files.size());
 }
+
+nlohmann::json explanation_json(const c2f::RecognitionExplanation& e) {
+  nlohmann::json segs = nlohmann::json::array(), hyps = nlohmann::json::array();
+  for (const auto& sr : e.segments) {
+    nlohmann::json cands = nlohmann::json::array();
+    for (const auto& c : sr.candidates)
+      cands.push_back({{"object", c.name},
+                       {"vote_share", c.vote_share},
+                       {"surfaces", c.surfaces},
+                       {"matches", c.matches},
+                       {"min_matches", c.min_matches},
+                       {"groups", c.groups},
+                       {"hypotheses", c.hypotheses}});
+    segs.push_back(
+        {{"segment", sr.segment}, {"points", sr.points}, {"keypoints", sr.keypoints}, {"candidates", cands}});
+  }
+  for (const auto& h : e.hypotheses)
+    hyps.push_back({{"segment", h.segment},
+                    {"object", h.name},
+                    {"group", h.group},
+                    {"group_size", h.group_size},
+                    {"ransac_inliers", h.ransac_inliers},
+                    {"required_inliers", h.required_inliers},
+                    {"score", h.score},
+                    {"model_inlier_ratio", h.model_inlier_ratio},
+                    {"scene_inlier_ratio", h.scene_inlier_ratio},
+                    {"free_space_violation", h.free_space_violation},
+                    {"colour_correlation", std::isfinite(h.colour_correlation) ? nlohmann::json(h.colour_correlation)
+                                                                               : nlohmann::json(nullptr)},
+                    {"T_scene_model", pose_json(h.T_scene_model)},
+                    {"stage", c2f::stage_name(h.stage)},
+                    {"reason", h.reason}});
+  return {{"segments", segs}, {"hypotheses", hyps}};
+}
+
+/// `OUT.explain.json` beside an output file or folder OUT (its extension replaced).
+std::string explain_file(const std::string& out) {
+  std::filesystem::path p(out);
+  if (p.has_extension() && !std::filesystem::is_directory(p)) p.replace_extension();
+  return p.string() + ".explain.json";
+}
+
+/// The stage times and each detection's statistics (recognize -v), to standard error.
+void print_scene_result(const wf::SceneResult& r) {
+  const auto& t = r.timings;
+  std::fprintf(stderr,
+               "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | segmentation %.0f "
+               "(plane %.0f, supervoxels %.0f, merge %.0f) | recognition %.0f (of which coarse %.0f, fine %.0f in the "
+               "segments with detections) | total %.0f\n",
+               t.load, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.segmentation_plane,
+               t.segmentation_supervoxels, t.segmentation_merge, t.recognition, t.coarse, t.fine, t.total);
+  std::fprintf(stderr, "%zu segments, %zu keypoints (%zu descriptors dropped), %zu detections\n", r.num_segments,
+               r.num_keypoints, r.dropped_descriptors, r.detections.size());
+  for (const auto& d : r.detections)
+    std::fprintf(stderr,
+                 "  %s score %.3f | segment %zu: %zu matches, group %zu, RANSAC %zu inliers, ICP %s (rmse %.2f mm), "
+                 "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f%s%s\n",
+                 d.name.c_str(), d.score, d.segments.front(), d.stats.matches, d.stats.group_size,
+                 d.stats.ransac_inliers, d.stats.icp_converged ? "converged" : "not converged", 1000 * d.stats.icp_rmse,
+                 d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio,
+                 d.stats.free_space_violation,
+                 std::isfinite(d.stats.colour_correlation)
+                     ? (", colours " + std::to_string(d.stats.colour_correlation).substr(0, 5)).c_str()
+                     : "",
+                 d.stats.turn ? (", turned " + std::to_string(d.stats.turn) + " steps about its axis").c_str() : "");
+}
+
+/// True when `dir` is a BOP scene folder or a folder of them (e.g. BOP/test).
+bool is_bop_scenes(const std::string& dir) {
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(dir)) return false;
+  if (c2f::bop::is_scene_dir(dir)) return true;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.is_directory() && c2f::bop::is_scene_dir(e.path().string())) return true;
+  return false;
+}
+
+/// Recognises every image of BOP scenes: a results CSV (BOP's format) when `out` ends in .csv, else a
+/// folder of SCENE_IMAGE.json detections; one progress line per image.
+void recognize_bop(const wf::SceneRecognizer& rec, const std::string& scenes, const std::string& out,
+                   const std::string& image_dir, bool verbose, bool explain) {
+  nlohmann::json explained = nlohmann::json::array();
+  namespace fs = std::filesystem;
+  const bool csv = out.size() >= 4 && out.compare(out.size() - 4, 4, ".csv") == 0;
+  c2f::detail::require(!out.empty(),
+                       "recognize: --out FILE.csv (BOP's results) or --out FOLDER is required with BOP scenes");
+  if (!csv) fs::create_directories(out);
+  if (!image_dir.empty()) fs::create_directories(image_dir);
+  std::vector<c2f::bop::Result> results;
+  const auto dirs = c2f::bop::scene_dirs(scenes);
+  std::size_t images = 0, done = 0;
+  std::vector<std::vector<int>> ids;
+  for (const auto& d : dirs) ids.push_back(wf::bop_image_ids(d)), images += ids.back().size();
+  for (std::size_t s = 0; s < dirs.size(); ++s) {
+    const int scene_id = c2f::bop::scene_id(dirs[s]);
+    for (int im : ids[s]) {
+      const wf::Scene scene = wf::Scene::load_bop(dirs[s], im);
+      c2f::RecognitionExplanation why;
+      const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log(), explain ? &why : nullptr);
+      if (verbose) print_scene_result(r);
+      if (explain) {
+        std::fprintf(stderr, "scene %d image %d:\n%s", scene_id, im, c2f::explanation_text(why).c_str());
+        nlohmann::json j = explanation_json(why);
+        j["scene_id"] = scene_id, j["im_id"] = im;
+        explained.push_back(j);
+      }
+      char stem[64];
+      std::snprintf(stem, sizeof stem, "%06d_%06d", scene_id, im);
+      for (const auto& d : r.detections) {
+        const auto obj = c2f::bop::object_id(d.name);
+        c2f::detail::require(!csv || obj.has_value(), "recognize: object '", d.name,
+                             "' has no BOP id (train from a BOP models folder, or name the models obj_NNNNNN)");
+        c2f::bop::Result row;
+        row.scene_id = scene_id, row.im_id = im, row.obj_id = obj.value_or(0), row.score = d.score;
+        row.T_scene_model = d.T_scene_model.cast<double>();
+        row.time = r.timings.total / 1000.0;
+        results.push_back(row);
+      }
+      if (!csv)
+        write_text_atomically((fs::path(out) / (std::string(stem) + ".json")).string(),
+                              detections_json(scene.file(), r).dump(2) + "\n");
+      if (!image_dir.empty())
+        rec.write_overlay(scene, r, (fs::path(image_dir) / (std::string(stem) + ".png")).string());
+      std::string names;
+      for (const auto& d : r.detections) names += " " + d.name;
+      std::printf("[%zu/%zu] scene %d image %d: %zu detections in %.0f ms:%s\n", ++done, images, scene_id, im,
+                  r.detections.size(), r.timings.total, names.c_str());
+      std::fflush(stdout);
+    }
+  }
+  if (csv) {
+    c2f::bop::write_results_csv(out, results);
+    std::printf("BOP results: %s (%zu rows)\n", out.c_str(), results.size());
+  }
+  if (explain) {
+    write_text_atomically(explain_file(out), explained.dump(1) + "\n");
+    std::printf("why: %s\n", explain_file(out).c_str());
+  }
+}
 #endif
 
 struct EvaluateOptions {
-  std::string gt, detections, json_out, plot;
+  std::string gt, detections, json_out, plot, models;
   c2f::eval::EvalParams params;
   bool no_symmetry = false;
 };
@@ -215,15 +355,32 @@ c2f::eval::EvalResult run_evaluate(const EvaluateOptions& o) {
   c2f::eval::EvalParams p = o.params;
   p.symmetry = !o.no_symmetry;
   std::vector<c2f::eval::GtScene> truth;
-  for (const auto& f : c2f::eval::json_files(o.gt, "--gt")) truth.push_back(c2f::eval::load_ground_truth(f));
+  const bool bop = c2f::eval::is_bop_scenes(o.gt);
+  if (bop)
+    truth = c2f::eval::load_bop_ground_truth(o.gt, o.models);
+  else
+    for (const auto& f : c2f::eval::json_files(o.gt, "--gt")) truth.push_back(c2f::eval::load_ground_truth(f));
   std::vector<c2f::eval::DetScene> dets;
-  for (const auto& f : c2f::eval::json_files(o.detections, "--detections"))
-    dets.push_back(c2f::eval::load_detections(f));
+  const bool csv = o.detections.size() >= 4 && o.detections.compare(o.detections.size() - 4, 4, ".csv") == 0;
+  if (csv)
+    dets = c2f::eval::load_bop_results(o.detections);
+  else
+    for (const auto& f : c2f::eval::json_files(o.detections, "--detections"))
+      dets.push_back(c2f::eval::load_detections(f));
   const c2f::eval::EvalResult r = c2f::eval::evaluate(truth, dets, p);
   std::printf("%s", c2f::eval::report_text(r, p).c_str());
+  c2f::eval::BopScores bs;
+  if (bop) {
+    bs = c2f::eval::bop_scores(truth, dets);
+    std::printf("%s", c2f::eval::bop_report_text(bs).c_str());
+  }
   if (!o.json_out.empty()) {
     std::ofstream f(o.json_out);
-    f << c2f::eval::report_json(r, p);
+    nlohmann::json j = nlohmann::json::parse(c2f::eval::report_json(r, p));
+    if (bop)
+      j["bop"] = {{"ar_mssd", bs.ar_mssd},       {"ar_mspd", bs.ar_mspd},     {"ar", bs.ar},
+                  {"add_recall", bs.add_recall}, {"instances", bs.instances}, {"time_s", bs.mean_time}};
+    f << j.dump(2) << "\n";
     c2f::detail::require(bool(f), "cannot write '", o.json_out, "'");
     std::printf("evaluation JSON: %s\n", o.json_out.c_str());
   }
@@ -335,10 +492,19 @@ int main(int argc, char** argv) {
   synth->add_option("--training-views", sp.training_views, "training views per object")->check(CLI::Range(1, 360));
   synth->add_option("--seed", sp.seed, "seed");
   synth->add_flag("--no-noise", no_noise, "exact depth, no sensor model");
+  synth->add_option("--gap", sp.gap, "smallest gap between objects [m] (0: touching where round)")
+      ->check(CLI::Range(0.0, 1.0));
+  synth->add_flag("--point-models", sp.point_models,
+                  "models as bare point clouds (NAME.ply: points only, mm, origin 0.3-0.6 m away) instead of views");
+  synth->add_option("--point-model-points", sp.point_model_points, "points of each point model")
+      ->check(CLI::Range(100, 10000000));
   EvaluateOptions eo;
   auto* evalc = app.add_subcommand("evaluate", "score detections against ground truth (Table 1, per-axis errors)");
-  evalc->add_option("--gt", eo.gt, "ground-truth JSON, or a folder of them")->required();
-  evalc->add_option("--detections", eo.detections, "detections JSON (c2f recognize --out), or a folder of them")
+  evalc->add_option("--gt", eo.gt, "ground-truth JSON, a folder of them, or BOP scenes (BOP/test, BOP/test/SCENE)")
+      ->required();
+  evalc
+      ->add_option("--detections", eo.detections,
+                   "detections JSON (c2f recognize --out), a folder of them, or BOP results (.csv)")
       ->required();
   evalc->add_option("--max-translation", eo.params.max_translation, "true-positive threshold [m]")
       ->check(CLI::PositiveNumber);
@@ -347,6 +513,7 @@ int main(int argc, char** argv) {
   evalc->add_option("--min-visible", eo.params.min_visible, "instances seen less are not counted")
       ->check(CLI::Range(0.0, 1.0));
   evalc->add_flag("--no-symmetry", eo.no_symmetry, "ignore the ground truth's symmetries");
+  evalc->add_option("--models", eo.models, "BOP: the models folder (default: BOP/models beside BOP/test)");
   evalc->add_option("--json", eo.json_out, "write the evaluation as JSON");
   evalc->add_option("--plot", eo.plot, "write a PNG of the per-axis errors");
 #ifdef C2F_HAVE_PCL
@@ -373,17 +540,32 @@ int main(int argc, char** argv) {
                    "a model file, or a folder of model files and NAME/ folders of views with poses")
       ->required();
   train->add_option("--out", db_file, "database file to write")->required();
-  train->add_option("--keypoint-radius", fs.model_keypoint_radius, "model keypoint spacing [m]")
+  train
+      ->add_option("--keypoint-radius", fs.model_keypoint_radius,
+                   "model keypoint spacing [m] (default: SHOT radius / 4)")
       ->check(CLI::PositiveNumber);
-  train->add_option("--scene-keypoint-radius", fs.scene_keypoint_radius, "scene keypoint spacing used by recognize [m]")
+  train
+      ->add_option("--scene-keypoint-radius", fs.scene_keypoint_radius,
+                   "scene keypoint spacing used by recognize [m] (default: SHOT radius / 4)")
       ->check(CLI::PositiveNumber);
-  train->add_option("--shot-radius", fs.shot_radius, "SHOT support radius [m]")->check(CLI::PositiveNumber);
+  train
+      ->add_option("--shot-radius", fs.shot_radius,
+                   "SHOT support radius [m] (default: a quarter of the models' median diameter, 1-10 cm)")
+      ->check(CLI::PositiveNumber);
+  train
+      ->add_option("--model-views", fs.model_views,
+                   "complete models (point models, meshes) are trained as views rendered from this many viewpoints; "
+                   "-1: auto (42 where a model faces every direction), 0: every file as one view")
+      ->check(CLI::Range(-1, 1000));
   train->add_flag("--color", fs.color, "SHOT-colour descriptors (1344-D) instead of SHOT (352-D)");
   train->add_flag("--sift", fs.sift,
                   "also SIFT on the colour image, back-projected to 3D (organized views; needs OpenCV)");
   auto* recog = app.add_subcommand("recognize", "recognise trained objects in a scene cloud");
   recog->add_option("--db", db_file, "database from c2f train")->required();
-  recog->add_option("--scene", scene_file, "scene cloud (.pcd / .ply), or a folder of them")->required();
+  recog
+      ->add_option("--scene", scene_file,
+                   "scene cloud (.pcd / .ply), a folder of them, or BOP scenes (BOP/test or one BOP/test/SCENE)")
+      ->required();
   recog->add_option("--out", out_file, "detections JSON (default: standard output); a folder for a folder of scenes");
   recog->add_option("--image", image_file, "overlay PNG of the posed models (organized scenes); a folder for a folder");
   c2f::RecognizerParams rparams = wf::scene_recognizer_defaults();
@@ -405,7 +587,24 @@ int main(int argc, char** argv) {
       ->add_option("--icp-anchor-weight", rparams.icp_anchor_weight,
                    "weight of the RANSAC keypoint pairs in ICP (pins symmetric shapes; 0 = off)")
       ->check(CLI::NonNegativeNumber);
+  recog
+      ->add_option("--candidates", rparams.voting.max_objects,
+                   "candidate objects per segment that the coarse stage hands to the fine stage")
+      ->check(CLI::Range(1, 1000));
+  recog
+      ->add_option(
+          "--ppf-candidates", rparams.ppf_candidates,
+          "of those, how many get point-pair-feature pose hypotheses where the descriptors gave none (0 = off)")
+      ->check(CLI::Range(0, 1000));
+  recog
+      ->add_option("--max-below-plane", rparams.max_below_plane,
+                   "share of a hypothesis' model points that may lie below the support plane")
+      ->check(CLI::Range(0.0, 1.0));
   recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
+  bool explain = false;
+  recog->add_flag("--explain", explain,
+                  "print why: per segment the candidates with their votes and matches, per hypothesis the stage that "
+                  "ended it and the number that did; also OUT.explain.json beside --out");
   std::string index_kind = "brute_force";
   recog
       ->add_option("--index", index_kind,
@@ -448,6 +647,11 @@ int main(int argc, char** argv) {
                    seconds_since(t0));
       return 0;
     }
+    if (*recog && is_bop_scenes(scene_file)) {
+      const wf::SceneRecognizer rec(db_file, rparams, index_kind);
+      recognize_bop(rec, scene_file, out_file, image_file, verbose, explain);
+      return 0;
+    }
     if (*recog && std::filesystem::is_directory(scene_file)) {
       const wf::SceneRecognizer rec(db_file, rparams, index_kind);
       c2f::detail::require(!out_file.empty(), "recognize: --out FOLDER is required with a folder of scenes");
@@ -457,33 +661,14 @@ int main(int argc, char** argv) {
     if (*recog) {
       const wf::SceneRecognizer rec(db_file, rparams, index_kind);
       const wf::Scene scene = wf::Scene::load(scene_file);
-      const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log());
+      c2f::RecognitionExplanation why;
+      const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log(), explain ? &why : nullptr);
       const nlohmann::json out = detections_json(scene_file, r);
-      if (verbose) {
-        const auto& t = r.timings;
-        std::fprintf(
-            stderr,
-            "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | segmentation %.0f "
-            "(plane %.0f, supervoxels %.0f, merge %.0f) | recognition %.0f (of which coarse %.0f, fine %.0f in the "
-            "segments with detections) | total %.0f\n",
-            t.load, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.segmentation_plane,
-            t.segmentation_supervoxels, t.segmentation_merge, t.recognition, t.coarse, t.fine, t.total);
-        std::fprintf(stderr, "%zu segments, %zu keypoints (%zu descriptors dropped), %zu detections\n", r.num_segments,
-                     r.num_keypoints, r.dropped_descriptors, r.detections.size());
-        for (const auto& d : r.detections)
-          std::fprintf(
-              stderr,
-              "  %s score %.3f | segment %zu: %zu matches, group %zu, RANSAC %zu inliers, ICP %s (rmse %.2f mm), "
-              "S(A,B) %.2f, scene inliers %.2f, model inliers %.2f, free-space violations %.2f%s%s\n",
-              d.name.c_str(), d.score, d.segments.front(), d.stats.matches, d.stats.group_size, d.stats.ransac_inliers,
-              d.stats.icp_converged ? "converged" : "not converged", 1000 * d.stats.icp_rmse,
-              d.stats.histogram_intersection, d.stats.scene_inlier_ratio, d.stats.model_inlier_ratio,
-              d.stats.free_space_violation,
-              std::isfinite(d.stats.colour_correlation)
-                  ? (", colours " + std::to_string(d.stats.colour_correlation).substr(0, 5)).c_str()
-                  : "",
-              d.stats.turn ? (", turned " + std::to_string(d.stats.turn) + " steps about its axis").c_str() : "");
+      if (explain) {
+        std::fprintf(stderr, "%s", c2f::explanation_text(why).c_str());
+        if (!out_file.empty()) write_text_atomically(explain_file(out_file), explanation_json(why).dump(1) + "\n");
       }
+      if (verbose) print_scene_result(r);
       if (out_file.empty())
         std::printf("%s\n", out.dump(2).c_str());
       else

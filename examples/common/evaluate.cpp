@@ -15,6 +15,8 @@
 #include <tuple>
 #include <utility>
 
+#include "c2f/bop/dataset.hpp"
+#include "c2f/bop/metrics.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/search/indexed_cloud.hpp"
 #include "mesh.hpp"
@@ -61,7 +63,8 @@ std::string scene_stem(const json& j, const std::string& file) {
   return fs::path(file).stem().string();
 }
 
-/// Model points of a mesh, read once per file.
+/// Model points of a mesh (1000 samples of its surface) or of a point model (its vertices), read once per file,
+/// in the file's units.
 const std::vector<Eigen::Vector3f>& mesh_points(const std::string& file) {
   static std::mutex m;
   static std::map<std::string, std::vector<Eigen::Vector3f>> cache;
@@ -69,8 +72,8 @@ const std::vector<Eigen::Vector3f>& mesh_points(const std::string& file) {
   auto it = cache.find(file);
   if (it == cache.end()) {
     const synth::Mesh mesh =
-        fs::path(file).extension() == ".obj" ? synth::load_obj(file, "m") : synth::load_ply(file, "m");
-    it = cache.emplace(file, synth::sample_surface(mesh, 1000, 3)).first;
+        fs::path(file).extension() == ".obj" ? synth::load_obj(file, "m") : synth::load_ply(file, "m", false);
+    it = cache.emplace(file, mesh.faces.empty() ? mesh.vertices : synth::sample_surface(mesh, 1000, 3)).first;
   }
   return it->second;
 }
@@ -135,7 +138,35 @@ DetScene load_detections(const std::string& file) {
   return s;
 }
 
-PoseErrors pose_errors(const Eigen::Matrix4d& T_det, const GtObject& gt, bool use_symmetry) {
+namespace {
+// the model's points in metres (empty without a mesh)
+Eigen::Matrix3Xd model_points(const GtObject& gt) {
+  if (gt.mesh.empty()) return {};
+  const auto& pts = mesh_points(gt.mesh);
+  Eigen::Matrix3Xd P(3, Eigen::Index(pts.size()));
+  for (std::size_t i = 0; i < pts.size(); ++i) P.col(Eigen::Index(i)) = gt.mesh_scale * pts[i].cast<double>();
+  return P;
+}
+}  // namespace
+
+PoseErrors pose_errors(const Eigen::Matrix4d& T_det, const GtObject& gt_in, bool use_symmetry) {
+  GtObject gt = gt_in;
+  if (use_symmetry && !gt.symmetries.empty()) {  // the symmetric truth nearest the estimate (MSSD, else angle)
+    const Eigen::Matrix3Xd P = model_points(gt);
+    double best = std::numeric_limits<double>::infinity();
+    Eigen::Matrix4d best_T = gt.T_scene_model;
+    std::vector<Eigen::Matrix4d> all{Eigen::Matrix4d::Identity()};
+    all.insert(all.end(), gt.symmetries.begin(), gt.symmetries.end());
+    for (const auto& S : all) {
+      const Eigen::Matrix4d T = gt.T_scene_model * S;
+      const double c =
+          P.cols() ? bop::mssd(T_det, T, P, {Eigen::Matrix4d::Identity()})
+                   : Eigen::AngleAxisd(T_det.topLeftCorner<3, 3>().transpose() * T.topLeftCorner<3, 3>()).angle();
+      if (c < best) best = c, best_T = T;
+    }
+    gt.T_scene_model = best_T;
+    gt.symmetry_order = 0;
+  }
   const Eigen::Matrix3d Rd = T_det.topLeftCorner<3, 3>(), Rg = gt.T_scene_model.topLeftCorner<3, 3>();
   // the symmetry turn S(theta) about the model's z axis through c that brings the truth closest
   double theta = 0;
@@ -166,26 +197,9 @@ PoseErrors pose_errors(const Eigen::Matrix4d& T_det, const GtObject& gt, bool us
   e.rotation_deg = std::abs(aa.angle()) * 180.0 / M_PI;
   e.rotation_axes = (aa.angle() * aa.axis()).cwiseAbs() * 180.0 / M_PI;
   if (!gt.mesh.empty()) {
-    const auto& pts = mesh_points(gt.mesh);
-    Eigen::Matrix3Xf moved(3, Eigen::Index(pts.size()));
-    double add = 0;
-    for (std::size_t i = 0; i < pts.size(); ++i) {
-      const Eigen::Vector3d p = pts[i].cast<double>();
-      const Eigen::Vector3d a = (T_det * p.homogeneous()).head<3>(), b = (gt.T_scene_model * p.homogeneous()).head<3>();
-      add += (a - b).norm();
-      moved.col(Eigen::Index(i)) = b.cast<float>();
-    }
-    e.add = add / double(pts.size());
-    const IndexedCloud<> truth(moved);
-    double adds = 0;
-    for (std::size_t i = 0; i < pts.size(); ++i) {
-      const Eigen::Vector3f a = (T_det * pts[i].cast<double>().homogeneous()).head<3>().cast<float>();
-      std::size_t idx = 0;
-      float sq = 0;
-      truth.index().knn_search(a.data(), 1, &idx, &sq);
-      adds += std::sqrt(double(sq));
-    }
-    e.adds = adds / double(pts.size());
+    const Eigen::Matrix3Xd P = model_points(gt_in);
+    e.add = bop::add(T_det, gt.T_scene_model, P);
+    e.adds = bop::adi(T_det, gt.T_scene_model, P);
   }
   return e;
 }
@@ -388,6 +402,156 @@ std::string report_json(const EvalResult& r, const EvalParams& p) {
   j["false_negatives"] = r.false_negatives;
   j["notes"] = r.unmatched_scenes;
   return j.dump(2) + "\n";
+}
+
+bool is_bop_scenes(const std::string& path) {
+  if (!fs::is_directory(path)) return false;
+  if (fs::is_regular_file(fs::path(path) / "scene_gt.json") && bop::is_scene_dir(path)) return true;
+  for (const auto& e : fs::directory_iterator(path))
+    if (e.is_directory() && bop::is_scene_dir(e.path().string()) && fs::is_regular_file(e.path() / "scene_gt.json"))
+      return true;
+  return false;
+}
+
+namespace {
+std::string image_name(int scene_id, int im_id) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%06d_%06d", scene_id, im_id);
+  return b;
+}
+// the width of a PNG (its IHDR chunk), or 0 when the file is not one
+int png_width(const std::string& file) {
+  std::ifstream in(file, std::ios::binary);
+  unsigned char h[24] = {};
+  in.read(reinterpret_cast<char*>(h), 24);
+  if (!in || h[1] != 'P' || h[2] != 'N' || h[3] != 'G') return 0;
+  return int((unsigned(h[16]) << 24) | (unsigned(h[17]) << 16) | (unsigned(h[18]) << 8) | unsigned(h[19]));
+}
+}  // namespace
+
+std::vector<GtScene> load_bop_ground_truth(const std::string& scenes, std::string models_dir) {
+  const std::vector<std::string> dirs = bop::scene_dirs(scenes);
+  if (models_dir.empty()) models_dir = (fs::path(dirs.front()).parent_path().parent_path() / "models").string();
+  detail::require(bop::is_models_dir(models_dir), "evaluate: no BOP models folder (models_info.json) at '", models_dir,
+                  "' (give --models)");
+  const auto info = bop::read_models_info((fs::path(models_dir) / "models_info.json").string());
+  std::vector<GtScene> out;
+  for (const std::string& d : dirs) {
+    const int sid = bop::scene_id(d);
+    const auto gt = bop::read_scene_gt((fs::path(d) / "scene_gt.json").string());
+    const auto cams = bop::read_scene_camera((fs::path(d) / "scene_camera.json").string());
+    for (const auto& [im, instances] : gt) {
+      GtScene g;
+      g.scene = image_name(sid, im);
+      if (const auto c = cams.find(im); c != cams.end()) {
+        g.has_camera = true;
+        g.K << c->second.fx, 0, c->second.cx, 0, c->second.fy, c->second.cy, 0, 0, 1;
+        const std::string depth = bop::image_file(d, "depth", im);
+        if (const int w = depth.empty() ? 0 : png_width(depth); w > 0) g.width = w;
+      }
+      for (const auto& inst : instances) {
+        GtObject o;
+        o.obj_id = inst.obj_id;
+        o.object = bop::object_name(inst.obj_id);
+        o.T_scene_model = inst.T_scene_model;
+        const auto it = info.find(inst.obj_id);
+        detail::require(it != info.end(), "evaluate: '", d, "' image ", im, " annotates object ", inst.obj_id,
+                        ", which models_info.json does not list");
+        o.diameter = it->second.diameter;
+        std::vector<Eigen::Vector3d> axes, offsets;
+        for (const auto& c : it->second.symmetries_continuous) axes.push_back(c.axis), offsets.push_back(c.offset);
+        o.symmetries = bop::symmetry_transformations(it->second.symmetries_discrete, axes, offsets);
+        o.symmetries.erase(o.symmetries.begin());  // the identity
+        const fs::path mesh = fs::path(models_dir) / (o.object + ".ply");
+        if (fs::exists(mesh)) o.mesh = mesh.string(), o.mesh_scale = 1e-3;
+        g.objects.push_back(std::move(o));
+      }
+      out.push_back(std::move(g));
+    }
+  }
+  return out;
+}
+
+std::vector<DetScene> load_bop_results(const std::string& csv) {
+  std::map<std::string, DetScene> by;
+  for (const bop::Result& r : bop::read_results_csv(csv)) {
+    DetScene& s = by[image_name(r.scene_id, r.im_id)];
+    s.scene = image_name(r.scene_id, r.im_id);
+    s.detections.push_back({bop::object_name(r.obj_id), r.T_scene_model, r.score, r.time});
+  }
+  std::vector<DetScene> out;
+  for (auto& [name, s] : by) out.push_back(std::move(s));
+  return out;
+}
+
+BopScores bop_scores(const std::vector<GtScene>& truth, const std::vector<DetScene>& detections) {
+  BopScores out;
+  std::map<std::string, const DetScene*> by;
+  for (const DetScene& d : detections) by[d.scene] = &d;
+  const std::vector<double> th = bop::recall_thresholds();
+  std::vector<std::size_t> mssd_hits(th.size(), 0), mspd_hits(th.size(), 0);
+  std::size_t add_hits = 0, timed = 0;
+  double time_sum = 0;
+  for (const DetScene& d : detections)
+    if (!d.detections.empty() && d.detections.front().time >= 0) time_sum += d.detections.front().time, ++timed;
+  out.mean_time = timed ? time_sum / double(timed) : -1.0;
+  for (const GtScene& g : truth) {
+    out.instances += g.objects.size();
+    const auto it = by.find(g.scene);
+    if (it == by.end()) continue;
+    std::map<std::string, std::vector<std::size_t>> instances_of;
+    for (std::size_t i = 0; i < g.objects.size(); ++i) instances_of[g.objects[i].object].push_back(i);
+    for (const auto& [object, inst] : instances_of) {
+      std::vector<DetObject> est;
+      for (const DetObject& e : it->second->detections)
+        if (e.object == object) est.push_back(e);
+      std::stable_sort(est.begin(), est.end(),
+                       [](const DetObject& a, const DetObject& b) { return a.score > b.score; });
+      if (est.size() > inst.size()) est.resize(inst.size());  // BOP: the n best, n = annotated instances
+      out.estimates += est.size();
+      const GtObject& first = g.objects[inst.front()];
+      const Eigen::Matrix3Xd P = model_points(first);
+      detail::require(P.cols() > 0 && first.diameter > 0, "evaluate: the BOP recalls need the model and diameter of '",
+                      object, "'");
+      std::vector<Eigen::Matrix4d> syms{Eigen::Matrix4d::Identity()};
+      syms.insert(syms.end(), first.symmetries.begin(), first.symmetries.end());
+      std::vector<std::vector<double>> e_mssd, e_mspd, e_add;
+      for (const DetObject& e : est) {
+        std::vector<double> a, b, c;
+        for (std::size_t i : inst) {
+          const Eigen::Matrix4d& Tg = g.objects[i].T_scene_model;
+          a.push_back(bop::mssd(e.T_scene_model, Tg, P, syms) / first.diameter);
+          b.push_back(g.has_camera ? bop::mspd(e.T_scene_model, Tg, g.K, P, syms) * 640.0 / double(g.width)
+                                   : std::numeric_limits<double>::infinity());
+          c.push_back((first.symmetries.empty() ? bop::add(e.T_scene_model, Tg, P) : bop::adi(e.T_scene_model, Tg, P)) /
+                      first.diameter);
+        }
+        e_mssd.push_back(a), e_mspd.push_back(b), e_add.push_back(c);
+      }
+      for (std::size_t t = 0; t < th.size(); ++t) {
+        mssd_hits[t] += bop::matched_instances(e_mssd, inst.size(), th[t]);
+        mspd_hits[t] += bop::matched_instances(e_mspd, inst.size(), 100.0 * th[t]);  // 5 ... 50 px
+      }
+      add_hits += bop::matched_instances(e_add, inst.size(), 0.1);
+    }
+  }
+  if (out.instances == 0) return out;
+  for (std::size_t t = 0; t < th.size(); ++t) {
+    out.ar_mssd += double(mssd_hits[t]) / double(out.instances) / double(th.size());
+    out.ar_mspd += double(mspd_hits[t]) / double(out.instances) / double(th.size());
+  }
+  out.ar = 0.5 * (out.ar_mssd + out.ar_mspd);
+  out.add_recall = double(add_hits) / double(out.instances);
+  return out;
+}
+
+std::string bop_report_text(const BopScores& s) {
+  char b[512];
+  std::snprintf(b, sizeof b,
+                "BOP (%zu instances, %zu estimates scored): AR_MSSD %.3f  AR_MSPD %.3f  AR %.3f (the mean of MSSD and "
+                "MSPD; VSD not computed)  ADD(-S) < 0.1d %.3f  time %.2f s per image\n",
+                s.instances, s.estimates, s.ar_mssd, s.ar_mspd, s.ar, s.add_recall, s.mean_time);
+  return b;
 }
 
 }  // namespace c2f::eval

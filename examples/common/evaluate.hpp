@@ -21,16 +21,26 @@ struct GtObject {
   double visible_fraction = 1;
   int symmetry_order = 0;  ///< 0 none, -1 continuous about the model's z axis through symmetry_centre, n n-fold
   Eigen::Vector3d symmetry_centre = Eigen::Vector3d::Zero();
-  std::string mesh;  ///< the model's mesh (absolute, or empty): for ADD / ADD-S
+  std::string mesh;         ///< the model's mesh (absolute, or empty): for ADD / ADD-S
+  double mesh_scale = 1.0;  ///< metres per unit of the mesh file (BOP's models: 1e-3)
+  /// symmetry transformations T_model_model [m] besides the identity (BOP's models_info.json, continuous ones
+  /// discretised): where given, they replace symmetry_order
+  std::vector<Eigen::Matrix4d> symmetries;
+  double diameter = 0.0;  ///< [m], 0 when unknown (BOP: models_info.json)
+  int obj_id = -1;        ///< BOP object id, -1 outside BOP
 };
 struct GtScene {
-  std::string scene;  ///< the scene file's stem
+  std::string scene;  ///< the scene file's stem (BOP: SSSSSS_IIIIII)
   std::vector<GtObject> objects;
+  bool has_camera = false;                          ///< BOP: K and width are known (for MSPD)
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();  ///< intrinsics [px]
+  int width = 640;                                  ///< image width [px]
 };
 struct DetObject {
   std::string object;
   Eigen::Matrix4d T_scene_model = Eigen::Matrix4d::Identity();
   double score = 0;
+  double time = -1;  ///< BOP results: seconds for the image, -1 when unknown
 };
 struct DetScene {
   std::string scene;
@@ -42,6 +52,26 @@ GtScene load_ground_truth(const std::string& file);
 DetScene load_detections(const std::string& file);
 /// A file or every *.json of a folder, sorted.
 std::vector<std::string> json_files(const std::string& path, const char* option);
+
+/// True when `path` is a BOP scene folder or a folder of them (BOP/test).
+bool is_bop_scenes(const std::string& path);
+/// The ground truth of BOP scenes (scene_gt.json, scene_camera.json per scene), one GtScene per image named
+/// SSSSSS_IIIIII, objects obj_NNNNNN with their models (`models_dir`, default: ../../models of the scenes),
+/// diameters and symmetries. @throws c2f::invalid_argument on missing or malformed files
+std::vector<GtScene> load_bop_ground_truth(const std::string& scenes, std::string models_dir = {});
+/// A BOP results CSV as detections, one DetScene per image named SSSSSS_IIIIII.
+std::vector<DetScene> load_bop_results(const std::string& csv);
+
+/// The BOP recalls (bop_toolkit's definitions, see c2f/bop/metrics.hpp). VSD is not computed: `ar` is the
+/// mean of the MSSD and MSPD recalls.
+struct BopScores {
+  double ar_mssd = 0, ar_mspd = 0, ar = 0;
+  double add_recall = 0;  ///< ADD (ADI = ADD-S for objects with symmetries) below 0.1 of the diameter
+  std::size_t instances = 0, estimates = 0;
+  double mean_time = 0;  ///< seconds per image, from the results' time column (-1 rows excluded)
+};
+BopScores bop_scores(const std::vector<GtScene>& truth, const std::vector<DetScene>& detections);
+std::string bop_report_text(const BopScores& s);
 
 struct EvalParams {
   double max_translation = 0.05;   ///< [m]

@@ -438,7 +438,7 @@ inline Mesh load_obj(const std::string& file, const std::string& name) {
 
 /// Reads a PLY mesh (ascii or binary_little_endian; vertex x, y, z as float or double; face vertex
 /// indices as a list). @throws c2f::invalid_argument on anything else
-inline Mesh load_ply(const std::string& file, const std::string& name) {
+inline Mesh load_ply(const std::string& file, const std::string& name, bool require_faces = true) {
   std::ifstream in(file, std::ios::binary);
   detail::require(bool(in), "cannot read mesh '", file, "': no such file or unreadable");
   struct Prop {
@@ -566,7 +566,8 @@ inline Mesh load_ply(const std::string& file, const std::string& name) {
     }
     if (is_vertex) detail::require(m.vertices.size() == nv, "mesh '", file, "' is truncated");
   }
-  detail::require(!m.faces.empty(), "mesh '", file, "' has no faces");
+  detail::require(!require_faces || !m.faces.empty(), "mesh '", file, "' has no faces");
+  detail::require(!m.vertices.empty(), "mesh '", file, "' has no vertices");
   detail_mesh::texture_if_missing(m, detail_mesh::name_seed(name));
   return m;
 }

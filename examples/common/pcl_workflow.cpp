@@ -13,13 +13,17 @@
 #include <map>
 #include <nlohmann/json.hpp>
 
+#include "c2f/bop/dataset.hpp"
 #include "c2f/core/detail/timer.hpp"
 #include "c2f/core/sampling.hpp"
 #include "c2f/pcl/features.hpp"
 #include "c2f/pcl/io.hpp"
+#include "c2f/pcl/model_views.hpp"
 #include "c2f/pcl/pipeline.hpp"
 #include "c2f/pcl/segmentation.hpp"
 #ifdef C2F_WORKFLOW_OPENCV
+#include "c2f/opencv/bop.hpp"
+#include "c2f/opencv/pcl.hpp"
 #include "c2f/opencv/sift.hpp"
 #endif
 
@@ -157,6 +161,18 @@ std::vector<ModelSource> model_sources(const std::string& path, const char* opti
     detail::require(is_cloud(path), option, " '", path, "' is not a .pcd or .ply file");
     return {model_file(path)};
   }
+  if (bop::is_models_dir(path)) {  // BOP: obj_NNNNNN.ply in millimetres, listed by models_info.json
+    for (const auto& [id, info] : bop::read_models_info((fs::path(path) / "models_info.json").string())) {
+      const fs::path f = fs::path(path) / (info.name + ".ply");
+      detail::require(fs::is_regular_file(f), option, " '", path, "': models_info.json lists object ", id,
+                      " but there is no '", f.string(), "'");
+      ModelSource m{info.name, {{f.string(), Eigen::Matrix4f::Identity(), -1}}};
+      m.scale = 1e-3;
+      m.bop_id = id;
+      out.push_back(std::move(m));
+    }
+    return out;
+  }
   std::vector<fs::path> entries;
   for (const auto& e : fs::directory_iterator(path)) entries.push_back(e.path());
   std::sort(entries.begin(), entries.end());
@@ -215,6 +231,104 @@ static pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
   return out;
 }
 
+namespace {
+/// The views to train of one model: the recorded views of a folder or a labelled PCD as they are; a model
+/// file in its units (ModelSource::scale) as one view, or, when it is a complete 3D model, as views rendered
+/// from a sphere of viewpoints (FeatureSettings::model_views), made one at a time.
+class SourceViews {
+ public:
+  SourceViews(const ModelSource& src, const FeatureSettings& settings, const Log& log) : src_(src) {
+    if (src.views.size() != 1 || src.views.front().label >= 0) return;
+    const ModelView& only = src.views.front();
+    const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(only.file);
+    cloud_ = blob.to_cloud<PointT>();
+    const pcl_adapter::FinitePoints finite = pcl_adapter::finite_points(*cloud_, ("model '" + only.file + "'").c_str());
+    double scale = src.scale;
+    if (scale <= 0.0) {
+      const Eigen::Vector3f extent = finite.points.rowwise().maxCoeff() - finite.points.rowwise().minCoeff();
+      scale = extent.norm() > 10.0f ? 1e-3 : 1.0;
+      if (scale != 1.0 && log)
+        log("  '" + only.file + "' spans " + std::to_string(extent.norm()) +
+            " units: read as millimetres (no object to grasp is 10 m long)");
+    }
+    if (scale != 1.0) {
+      for (auto& p : *cloud_) p.getVector3fMap() *= float(scale);
+      cloud_->sensor_origin_.head<3>() *= float(scale);
+    }
+    const bool organized = cloud_->isOrganized() && cloud_->height > 1;
+    if (organized || settings.model_views == 0 || finite.points.cols() < 13) return;
+    const Eigen::Matrix3Xf pts = finite.points * float(scale);
+    const double coverage = surface_coverage(pts, std::size_t(std::max(0, settings.threads)));
+    if (settings.model_views < 0 && coverage < 0.9) {
+      if (log)
+        log("  '" + only.file + "': faces " + std::to_string(int(std::lround(42 * coverage))) +
+            " of 42 directions: trained as one recorded view");
+      return;
+    }
+    ModelViewParams vp;
+    if (settings.model_views > 0) vp.num_views = std::size_t(settings.model_views);
+    vp.num_threads = std::size_t(std::max(0, settings.threads));
+    Eigen::Matrix3Xf normals, colours;
+    if (blob.has_field("normal_x")) {
+      const auto n = blob.to_cloud<pcl::Normal>();
+      normals.resize(3, Eigen::Index(finite.index.size()));
+      for (std::size_t k = 0; k < finite.index.size(); ++k)
+        normals.col(Eigen::Index(k)) = (*n)[finite.index[k]].getNormalVector3fMap();
+      if (!normals.allFinite() || (normals.colwise().norm().array() < 1e-6f).any()) normals.resize(3, 0);
+    }
+    if (blob.has_field("rgb") || blob.has_field("rgba") || blob.has_field("red")) {
+      colours.resize(3, Eigen::Index(finite.index.size()));
+      for (std::size_t k = 0; k < finite.index.size(); ++k) {
+        const PointT& p = (*cloud_)[finite.index[k]];
+        colours.col(Eigen::Index(k)) = Eigen::Vector3f(p.r, p.g, p.b) / 255.0f;
+      }
+    }
+    renderer_ = std::make_unique<ModelViewRenderer>(pts, normals, vp, colours);
+    if (log)
+      log("  '" + only.file + "': a complete model (faces " + std::to_string(int(std::lround(42 * coverage))) +
+          " of 42 directions, " + std::to_string(pts.cols()) + " points, diameter " +
+          std::to_string(renderer_->geometry().diameter) + " m, spacing " +
+          std::to_string(renderer_->geometry().spacing) + " m): " + std::to_string(renderer_->size()) +
+          " views rendered from " + std::to_string(renderer_->distance()) + " m");
+  }
+  std::size_t size() const { return renderer_ ? renderer_->size() : src_.views.size(); }
+  /// The model's diameter [m] (approximate_diameter): of the model file, or of the first, middle and last
+  /// recorded views together in the model frame.
+  double diameter() const {
+    if (renderer_) return renderer_->geometry().diameter;
+    std::vector<std::size_t> picks{0};
+    if (!cloud_ && size() > 2) picks.push_back(size() / 2);
+    if (!cloud_ && size() > 1) picks.push_back(size() - 1);
+    std::vector<Eigen::Vector3f> pts;
+    for (std::size_t i : picks) {
+      const auto [c, T] = view(i);
+      const Eigen::Isometry3f T_model_view(Eigen::Isometry3f(T).inverse());
+      const std::size_t step = std::max<std::size_t>(1, c->size() / 20000);
+      for (std::size_t k = 0; k < c->size(); k += step)
+        if (std::isfinite((*c)[k].z)) pts.push_back(T_model_view * (*c)[k].getVector3fMap());
+    }
+    Eigen::Matrix3Xf P(3, Eigen::Index(pts.size()));
+    for (std::size_t k = 0; k < pts.size(); ++k) P.col(Eigen::Index(k)) = pts[k];
+    return approximate_diameter(P);
+  }
+  std::string name(std::size_t i) const {
+    return renderer_ ? src_.views.front().file + " (rendered view " + std::to_string(i) + ")" : src_.views[i].file;
+  }
+  /// The cloud of view i [m] and its pose T_view_model.
+  std::pair<pcl::PointCloud<PointT>::Ptr, Eigen::Matrix4f> view(std::size_t i) const {
+    if (renderer_) return {pcl_adapter::view_cloud<PointT>(renderer_->render(i)), renderer_->pose(i).matrix()};
+    if (cloud_) return {cloud_, src_.views.front().T_view_model};
+    const ModelView& v = src_.views[i];
+    return {v.label < 0 ? pcl_adapter::load_cloud<PointT>(v.file) : labelled_view(v), v.T_view_model};
+  }
+
+ private:
+  const ModelSource& src_;
+  pcl::PointCloud<PointT>::Ptr cloud_;  ///< a model file, read once, in metres
+  std::unique_ptr<ModelViewRenderer> renderer_;
+};
+}  // namespace
+
 TrainedModels train(const std::vector<std::string>& files, const FeatureSettings& settings, const Log& log) {
   std::vector<ModelSource> sources;
   for (const std::string& f : files)
@@ -222,14 +336,49 @@ TrainedModels train(const std::vector<std::string>& files, const FeatureSettings
   return train(sources, settings, log);
 }
 
-TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& settings, const Log& log) {
+FeatureSettings resolve_scale(FeatureSettings s, const std::vector<double>& diameters, const Log& log) {
+  detail::require(s.model_keypoint_radius >= 0 && s.scene_keypoint_radius >= 0 && s.shot_radius >= 0 &&
+                      std::isfinite(s.model_keypoint_radius) && std::isfinite(s.scene_keypoint_radius) &&
+                      std::isfinite(s.shot_radius),
+                  "train: the keypoint and SHOT radii must be finite and >= 0 [m] (0: from the models' size)");
+  if (s.model_keypoint_radius > 0 && s.scene_keypoint_radius > 0 && s.shot_radius > 0) return s;
+  std::vector<double> d;
+  for (double x : diameters)
+    if (x > 0 && std::isfinite(x)) d.push_back(x);
+  detail::require(!d.empty(),
+                  "train: no model has a size to derive the radii from; give --shot-radius and --keypoint-radius");
+  std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(d.size() / 2), d.end());
+  const double median = d[d.size() / 2];
+  auto mm = [](double x) { return float(std::max(1.0, std::round(x * 1000.0)) / 1000.0); };
+  const bool shot_given = s.shot_radius > 0;
+  if (!shot_given) s.shot_radius = mm(std::clamp(0.25 * median, 0.01, 0.1));
+  if (s.model_keypoint_radius <= 0) s.model_keypoint_radius = mm(s.shot_radius / 4.0);
+  if (s.scene_keypoint_radius <= 0) s.scene_keypoint_radius = mm(s.shot_radius / 4.0);
+  if (log)
+    log("radii from the models' median diameter " + std::to_string(median) + " m: SHOT " +
+        std::to_string(s.shot_radius) + (shot_given ? " m (given)" : " m (a quarter of it)") + ", keypoints every " +
+        std::to_string(s.model_keypoint_radius) + " m (model) / " + std::to_string(s.scene_keypoint_radius) +
+        " m (scene)");
+  return s;
+}
+
+TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& given, const Log& log) {
   detail::require(!models.empty(), "train: no model file given");
-  detail::require(!settings.sift || have_sift(), "train: SIFT needs the OpenCV adapter, which this build lacks");
+  detail::require(!given.sift || have_sift(), "train: SIFT needs the OpenCV adapter, which this build lacks");
+  std::vector<std::unique_ptr<SourceViews>> sources;
+  std::vector<double> diameters;
+  for (const ModelSource& src : models) {
+    sources.push_back(std::make_unique<SourceViews>(src, given, log));
+    if (given.model_keypoint_radius <= 0 || given.scene_keypoint_radius <= 0 || given.shot_radius <= 0)
+      diameters.push_back(sources.back()->diameter());
+  }
+  const FeatureSettings settings = resolve_scale(given, diameters, log);
   TrainedModels m;
   m.metadata = settings.to_json();
   if (settings.sift) m.extra_types = {"sift"};
   const pcl_adapter::FeatureParams params = feature_params(settings, false);
-  for (const ModelSource& src : models) {
+  for (std::size_t si = 0; si < models.size(); ++si) {
+    const ModelSource& src = models[si];
     const auto t0 = Clock::now();
     TrainedObject o;
     o.name = src.name;
@@ -237,27 +386,29 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
     std::vector<Eigen::Matrix3Xf> dense_rgb;  // per view, empty where the cloud has no colour
     std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0, sift_keypoints = 0, sift_views = 0;
     if (settings.sift) o.extra.resize(1);
-    for (const ModelView& view : src.views) {
-      const auto cloud = view.label < 0 ? pcl_adapter::load_cloud<PointT>(view.file) : labelled_view(view);
+    const SourceViews& views = *sources[si];
+    for (std::size_t vi = 0; vi < views.size(); ++vi) {
+      const auto [cloud, T_view_model] = views.view(vi);
+      const std::string view_name = views.name(vi);
       points += cloud->size();
       pcl_adapter::CloudFeatures f;
       try {
         f = pcl_adapter::extract_features(*cloud, params);
       } catch (const c2f::invalid_argument& e) {
-        if (src.views.size() == 1) detail::throw_invalid("model '", view.file, "': ", e.what());
+        if (views.size() == 1) detail::throw_invalid("model '", view_name, "': ", e.what());
         ++skipped;
-        if (log) log("  skipped view '" + view.file + "': " + e.what());
+        if (log) log("  skipped view '" + view_name + "': " + e.what());
         continue;
       }
       if (f.keypoints.size() < 3) {
-        detail::require(src.views.size() > 1, "model '", view.file, "' gives only ", f.keypoints.size(),
+        detail::require(views.size() > 1, "model '", view_name, "' gives only ", f.keypoints.size(),
                         " keypoints with descriptors; at least 3 are needed");
         ++skipped;
-        if (log) log("  skipped view '" + view.file + "': " + std::to_string(f.keypoints.size()) + " keypoints");
+        if (log) log("  skipped view '" + view_name + "': " + std::to_string(f.keypoints.size()) + " keypoints");
         continue;
       }
       // into the model frame: p_model = T_view_model^-1 p_view
-      const Eigen::Isometry3f T_model_view(Eigen::Isometry3f(view.T_view_model).inverse());
+      const Eigen::Isometry3f T_model_view(Eigen::Isometry3f(T_view_model).inverse());
       auto to_model = [&](PointNormalCloud c) {
         c.points = T_model_view * c.points;
         c.normals = T_model_view.linear() * c.normals;
@@ -317,8 +468,8 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
           (settings.sift
                ? std::to_string(sift_keypoints) + " SIFT keypoints in " + std::to_string(sift_views) + " views, "
                : std::string()) +
-          "dense model " + std::to_string(o.dense.points.cols()) + " points, " + std::to_string(int(ms_since(t0))) +
-          " ms");
+          "dense model " + std::to_string(o.dense.points.cols()) + " points (diameter " +
+          std::to_string(approximate_diameter(o.dense.points)) + " m), " + std::to_string(int(ms_since(t0))) + " ms");
     m.objects.push_back(std::move(o));
   }
   return m;
@@ -338,6 +489,35 @@ Scene Scene::load(const std::string& file) {
   s.load_ms_ = ms_since(t0);
   return s;
 }
+Scene Scene::load_bop(const std::string& scene_dir, int im_id) {
+  const auto t0 = Clock::now();
+  Scene s;
+  s.file_ = (std::filesystem::path(scene_dir).filename().string().empty()
+                 ? std::filesystem::path(scene_dir).parent_path().filename()
+                 : std::filesystem::path(scene_dir).filename())
+                .string() +
+            "/" + std::to_string(im_id);
+#ifdef C2F_WORKFLOW_OPENCV
+  opencv::DepthRange range;
+  range.max_depth = 10.0f;
+  s.cloud_ = std::make_shared<const Cloud>(
+      Cloud{opencv::frame_cloud<PointT>(opencv::read_bop_image(scene_dir, im_id), range)});
+#else
+  (void)im_id;
+  detail::throw_invalid("BOP scenes: this build has no OpenCV adapter to read their PNG images");
+#endif
+  s.load_ms_ = ms_since(t0);
+  return s;
+}
+
+std::vector<int> bop_image_ids(const std::string& scene_dir) {
+#ifdef C2F_WORKFLOW_OPENCV
+  return opencv::bop_image_ids(scene_dir);
+#else
+  detail::throw_invalid("BOP scenes: this build has no OpenCV adapter to read their PNG images ('", scene_dir, "')");
+#endif
+}
+
 unsigned Scene::width() const { return cloud_->points->width; }
 unsigned Scene::height() const { return cloud_->points->height; }
 std::size_t Scene::size() const { return cloud_->points->size(); }
@@ -345,6 +525,7 @@ std::size_t Scene::size() const { return cloud_->points->size(); }
 RecognizerParams scene_recognizer_defaults() {
   RecognizerParams p;
   p.min_keypoint_support = 0.02;
+  p.ppf_candidates = p.voting.max_objects;  // pose hypotheses that need no repeatable descriptor (docs/tuning.md)
   return p;
 }
 
@@ -395,7 +576,7 @@ DepthImage depth_image(const Scene& sc) {
   }
 }
 
-SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
+SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, RecognitionExplanation* explain) const {
   SceneResult r;
   const auto t_all = Clock::now();
   const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
@@ -450,7 +631,8 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log) const {
     r.timings.sift = ms_since(t_sift);
   }
   const DepthImage depth = depth_image(sc);  // organized scenes: for the free-space check
-  r.detections = rec_->recognize(segments, {}, &depth);
+  const Eigen::Vector4f plane = seg.plane;   // zero without one: no check
+  r.detections = rec_->recognize(segments, {}, &depth, explain, &plane);
   r.timings.recognition = ms_since(t0);
   // stage times of the segments that gave detections, each segment once
   std::map<std::size_t, std::pair<double, double>> per_segment;

@@ -17,13 +17,21 @@ namespace c2f::workflow {
 
 /// Feature settings shared by training and recognition (stored in the database's metadata).
 struct FeatureSettings {
-  float model_keypoint_radius = 0.01f;  ///< [m]
-  float scene_keypoint_radius = 0.01f;  ///< [m]
-  float shot_radius = 0.02f;            ///< [m]
-  bool color = false;                   ///< SHOT-colour
+  /// The radii follow the models' size unless given (> 0): SHOT's support is a quarter of the models' median
+  /// diameter (within 1-10 cm), keypoints are a quarter of that apart (resolve_scale). Stored resolved.
+  float model_keypoint_radius = 0.0f;  ///< [m], 0: shot_radius / 4
+  float scene_keypoint_radius = 0.0f;  ///< [m], 0: shot_radius / 4
+  float shot_radius = 0.0f;            ///< [m], 0: a quarter of the models' median diameter
+  bool color = false;                  ///< SHOT-colour
   /// also SIFT on the colour image, back-projected to 3D (organized views and scenes only; needs the
   /// OpenCV adapter): a second descriptor type beside SHOT (Recognizer::add_descriptor_type)
   bool sift = false;
+  /// Model files that are complete 3D models (a point model or a mesh's vertices: unorganized and facing
+  /// every direction, see surface_coverage) are trained as views rendered from a sphere of viewpoints:
+  /// -1 (auto) renders such models with ModelViewParams' default number of views and trains any other file
+  /// as one recorded view; 0 trains every file as it is; N > 0 renders every unorganized model file from N
+  /// viewpoints.
+  int model_views = -1;
   int threads = 0;
   std::string to_json() const;
   static FeatureSettings from_json(const std::string& text);  ///< throws c2f::invalid_argument
@@ -31,8 +39,14 @@ struct FeatureSettings {
 
 using Log = std::function<void(const std::string&)>;
 
-/// True when this build has the OpenCV adapter (FeatureSettings::sift needs it).
+/// The settings with their zero radii resolved from the models' diameters [m] (see FeatureSettings); logged.
+/// @throws c2f::invalid_argument on a negative or non-finite radius, or no diameter to derive them from
+FeatureSettings resolve_scale(FeatureSettings settings, const std::vector<double>& diameters, const Log& log = {});
+
+/// True when this build has the OpenCV adapter (FeatureSettings::sift and BOP images need it).
 bool have_sift();
+/// The image ids of a BOP scene folder that have a depth image. @throws c2f::invalid_argument, or without OpenCV
+std::vector<int> bop_image_ids(const std::string& scene_dir);
 
 /// One view of a model: a cloud and its pose T_view_model (model -> view camera; identity for a model
 /// cloud already in its own frame).
@@ -47,9 +61,14 @@ struct ModelView {
 struct ModelSource {
   std::string name;
   std::vector<ModelView> views;
+  /// metres per unit of the files: 1 (metres), 1e-3 (millimetres, as BOP's models), or 0: millimetres when
+  /// a model file spans more than 10 units (no object to grasp is 10 m long), else metres
+  double scale = 0.0;
+  int bop_id = -1;  ///< the object id of a BOP models folder (obj_NNNNNN.ply), else -1
 };
 /// The models of a path: a model file (NAME.pcd / NAME.ply), or a folder of them and of `NAME/`
 /// folders of views `*.pcd` each with its pose `*.txt` (as `c2f synth` writes them), sorted by name.
+/// A BOP models folder (with models_info.json) gives its obj_NNNNNN.ply files, in millimetres.
 /// A PCD with a `label` field of several values (`c2f build-model`) gives one view per label.
 /// @throws c2f::invalid_argument on a missing path, no model, a view without its pose or a bad pose
 std::vector<ModelSource> model_sources(const std::string& path, const char* option = "--models");
@@ -69,6 +88,9 @@ class Scene {
  public:
   /// @throws c2f::invalid_argument on a missing or unreadable file, no points, no x, y, z
   static Scene load(const std::string& file);
+  /// Image `im_id` of a BOP scene folder (depth/, rgb/, scene_camera.json) as an organized coloured cloud
+  /// in metres, named SCENE/IMAGE. @throws c2f::invalid_argument on missing or bad files, or without OpenCV
+  static Scene load_bop(const std::string& scene_dir, int im_id);
   const std::string& file() const { return file_; }
   unsigned width() const;
   unsigned height() const;
@@ -125,7 +147,8 @@ class SceneRecognizer {
   const FeatureSettings& settings() const { return settings_; }
   const Recognizer<AnyIndex>& recognizer() const { return *rec_; }
   /// @throws c2f::invalid_argument on a scene with only NaNs
-  SceneResult recognize(const Scene& scene, const Log& log = {}) const;
+  /// @param explain optional: every segment's candidates and every hypothesis' end (see RecognitionExplanation)
+  SceneResult recognize(const Scene& scene, const Log& log = {}, RecognitionExplanation* explain = nullptr) const;
   /// Draws every detection's posed model onto the (organized) scene's colours and writes a PNG.
   /// @throws c2f::invalid_argument when the scene is not organized
   void write_overlay(const Scene& scene, const SceneResult& result, const std::string& png) const;

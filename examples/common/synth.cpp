@@ -249,7 +249,19 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
   detail::require(p.min_per_scene >= 1 && p.min_per_scene <= p.max_per_scene, "synth: objects per scene: min ",
                   p.min_per_scene, " > max ", p.max_per_scene);
   detail::require(p.training_views >= 1, "synth: training views must be >= 1");
-  const std::vector<Mesh> objects = dataset_objects(p);
+  detail::require(p.gap >= 0.0f && p.gap <= 1.0f, "synth: the gap between objects must be in [0, 1] m");
+  detail::require(!p.point_models || (p.point_model_points >= 100 && p.point_model_points <= 10000000),
+                  "synth: a point model needs 100 to 10^7 points");
+  std::vector<Mesh> objects = dataset_objects(p);
+  if (p.point_models) {  // each model's frame moved so that its origin lies 0.3-0.6 m from its points
+    detail::SplitMix64 rng(p.seed, 0x0ff5e7);
+    for (Mesh& m : objects) {
+      Eigen::Vector3f dir(float(rng.uniform() - 0.5), float(rng.uniform() - 0.5), float(rng.uniform() - 0.5));
+      if (dir.norm() < 1e-3f) dir = Eigen::Vector3f::UnitX();
+      const Eigen::Vector3f offset = float(0.3 + 0.3 * rng.uniform()) * dir.normalized();
+      for (auto& v : m.vertices) v += offset;
+    }
+  }
   const fs::path out(out_dir);
   if (fs::exists(out) && !fs::is_empty(out)) {
     // a previous data set is replaced (stale scenes would be evaluated); anything else is left alone
@@ -267,8 +279,21 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
     symmetry.push_back(detect_symmetry(m));
     save_ply(m, (out / "meshes" / (m.name + ".ply")).string());
   }
-  // training: the object alone on a turntable, the camera at three elevations in turn
-  for (std::size_t o = 0; o < objects.size(); ++o) {
+  // training: the object alone on a turntable, the camera at three elevations in turn; or its bare points
+  for (std::size_t o = 0; o < objects.size() && p.point_models; ++o) {
+    const std::vector<Eigen::Vector3f> pts =
+        sample_surface(objects[o], p.point_model_points, detail::SplitMix64(p.seed, 0x9017 + o).next());
+    std::ostringstream ply;
+    ply << "ply\nformat ascii 1.0\ncomment c2f synth: " << objects[o].name << ", points only, mm\nelement vertex "
+        << pts.size() << "\nproperty float x\nproperty float y\nproperty float z\nend_header\n";
+    ply.setf(std::ios::fixed);
+    ply.precision(4);
+    for (const auto& q : pts) ply << 1000.0f * q.x() << ' ' << 1000.0f * q.y() << ' ' << 1000.0f * q.z() << '\n';
+    std::ofstream f(out / "models" / (objects[o].name + ".ply"));
+    f << ply.str();
+    detail::require(bool(f), "synth: cannot write the point model of '", objects[o].name, "'");
+  }
+  for (std::size_t o = 0; o < objects.size() && !p.point_models; ++o) {
     const Mesh& m = objects[o];
     const fs::path dir = out / "models" / m.name;
     fs::create_directories(dir);
@@ -341,7 +366,7 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
           bool free = true;
           for (const Placed& q : placed)
             if ((q.T_world_model * q.mesh->bounds().center()).head<2>().operator-(xy).norm() <
-                q.radius + radius + 0.02f)
+                q.radius + radius + p.gap)
               free = false;
           if (!free) continue;
           const float yaw = float(rng.uniform() * 2 * M_PI);
@@ -466,6 +491,8 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
   d["training_views"] = p.training_views;
   d["min_visible"] = p.min_visible;
   d["sensor_noise"] = p.sensor.noise;
+  d["gap"] = p.gap;
+  d["point_models"] = p.point_models;
   std::ofstream js(out / "dataset.json");
   js << d.dump(2) << '\n';
 }

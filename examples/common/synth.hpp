@@ -8,6 +8,7 @@
 /// Output layout:
 ///   OUT/models/NAME/view_XX.pcd   organized XYZRGBA cloud of the object alone (cropped to its pixels)
 ///   OUT/models/NAME/view_XX.txt   T_view_model (4 rows of 4 numbers, model -> view camera)
+///   OUT/models/NAME.ply           instead of the views with point_models: the bare points, mm
 ///   OUT/meshes/NAME.ply           the true shape, in the model frame of the ground truth
 ///   OUT/scenes/scene_SSS_V.pcd    organized 640x480 XYZRGBA + label (0 table/none, 10 + i the i-th
 ///                                 ground-truth object, 100 + j the j-th distractor)
@@ -36,6 +37,14 @@ struct SynthParams {
   std::size_t max_distractors = 2;                   ///< 1..max distractors (shapes in no database)
   double min_visible = 0.35;        ///< layouts are redrawn until every object shows this share in every view
   float training_distance = 0.75f;  ///< turntable camera distance [m]
+  /// Smallest gap between the footprint circles of two objects on the table [m]; 0 puts them side by side,
+  /// touching where their outlines are round (a pile of touching objects, segments that hold two of them).
+  float gap = 0.02f;
+  /// Models as a user of a BOP-like data set has them, instead of turntable views: OUT/models/NAME.ply with
+  /// only the points of the surface (`point_model_points` of them, no faces, no colour, millimetres), in a
+  /// frame whose origin lies 0.3-0.6 m from the points; meshes/ and the ground truth use the same frame.
+  bool point_models = false;
+  std::size_t point_model_points = 2621;
   std::uint64_t seed = 1;
   Camera camera;
   SensorModel sensor;

@@ -15,6 +15,7 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -27,10 +28,12 @@
 #include "c2f/core/pose.hpp"
 #include "c2f/core/traits.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/pipeline/explanation.hpp"
 #include "c2f/recognition/geometric_consistency.hpp"
 #include "c2f/recognition/matching.hpp"
 #include "c2f/recognition/voting.hpp"
 #include "c2f/registration/icp.hpp"
+#include "c2f/registration/ppf.hpp"
 #include "c2f/registration/ransac.hpp"
 #include "c2f/registration/revolution.hpp"
 #include "c2f/search/brute_force_index.hpp"
@@ -95,6 +98,7 @@ struct DetectionStats {
   std::size_t group_size = 0;           ///< correspondences of the geometric-consistency group
   std::size_t ransac_iterations = 0;    ///< hypotheses RANSAC drew
   std::size_t ransac_inliers = 0;       ///< RANSAC inliers among the group
+  double ppf_votes = 0.0;               ///< votes of the point-pair-feature cluster it came from (0: from RANSAC)
   bool icp_converged = false;           ///< ICP reported convergence
   std::size_t icp_iterations = 0;       ///< ICP iterations
   double icp_rmse = 0.0;                ///< ICP RMS distance [m]
@@ -103,6 +107,7 @@ struct DetectionStats {
   double scene_inlier_ratio = 0.0;      ///< segment points explained by the posed model
   double model_inlier_ratio = 0.0;      ///< visible model points explained by the segment
   double free_space_violation = 0.0;    ///< tested model points the depth image sees through (0 without one)
+  double below_plane = 0.0;             ///< model points below the support plane (0 without one)
   /// Chromaticity correlation of the segment's colours with the posed model's (resolve_turn's colour agreement);
   /// NaN without colours on both sides or where the print hardly varies
   double colour_correlation = std::numeric_limits<double>::quiet_NaN();
@@ -131,6 +136,8 @@ struct Detection {
   DetectionStats stats;
   StageTimings timings;
   IcpAnchors anchors;  ///< the RANSAC inlier keypoint pairs (scene -> model) that anchored ICP (none after a turn)
+  /// its entry in RecognitionExplanation::hypotheses when recognize() was given one, else invalid_index
+  std::size_t hypothesis = invalid_index;
 };
 
 /// A progress event of recognize(); callbacks are called one at a time, possibly from worker threads.
@@ -176,6 +183,11 @@ struct RecognizerParams {
   /// A print that hardly varies passes.
   double colour_veto = 0.0;
   FreeSpaceParams free_space;
+  /// With a support plane given to recognize() (the table the objects stand on): hypotheses with more than
+  /// this share of their model points below it, by more than `plane_tolerance`, are dropped (an object does
+  /// not sink into its table), in [0, 1].
+  double max_below_plane = 0.1;
+  float plane_tolerance = 0.01f;  ///< [m], > 0
   /// Near surfaces of revolution (a mug): the recognizer finds each model's axis (find_revolution_axis) and
   /// tries every turn of a valid hypothesis about it (resolve_turn). A turn's fit is the scene inlier ratio
   /// less the free-space violations where recognize() has a depth image (else plus the model inlier ratio);
@@ -192,7 +204,18 @@ struct RecognizerParams {
   /// with 11 inliers, 0.785 for the right one with 33); the descriptors can. 0: off (the default; the
   /// tool turns it on, 0.1, for databases with SIFT, where it was measured to help: docs/benchmarks.md).
   double support_margin = 0.0;
-  double support_ratio = 1.5;   ///< >= 1
+  double support_ratio = 1.5;  ///< >= 1
+  /// Pose hypotheses from point pair features (PpfModel, Drost et al. 2010) for the first `ppf_candidates`
+  /// candidate objects of each segment (0: off), where the descriptor correspondences gave the candidate no
+  /// acceptable pose (valid, and passing the free-space and support-plane checks). They need no descriptor that
+  /// repeats between the training views and the scene, only the segment's points and normals: what finds
+  /// colourless boxes and cans that a local descriptor sees as planes and cylinders.
+  std::size_t ppf_candidates = 0;
+  PpfParams ppf;
+  /// A point-pair-feature pose has no descriptor correspondence behind it, only its fit: it needs at least this
+  /// verifier score (and min_score), in [0, 1]. On the rendered YCB set the false ones scored 0.30-0.32; on the
+  /// real YCB-Video frame the true ones 0.59-0.73 (docs/real_data.md).
+  double ppf_min_score = 0.5;
   std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
 };
 
@@ -221,6 +244,7 @@ class Recognizer {
     detail::require(!models.empty() || db_.has_normals(), fn,
                     "no dense models were given and the database keypoints have no normals");
     detail::require(params.min_score >= 0.0 && params.min_score <= 1.0, fn, "min_score must be in [0, 1]");
+    detail::require(params.ppf_min_score >= 0.0 && params.ppf_min_score <= 1.0, fn, "ppf_min_score must be in [0, 1]");
     detail::require(params.min_keypoint_support >= 0.0 && params.min_keypoint_support <= 1.0, fn,
                     "min_keypoint_support must be in [0, 1]");
     detail::require(params.icp_anchor_weight >= 0.0, fn, "icp_anchor_weight must be >= 0");
@@ -231,6 +255,8 @@ class Recognizer {
     detail::require(params.colour_veto >= -1.0 && params.colour_veto <= 1.0, fn, "colour_veto must be in [-1, 1]");
     detail::require(params.free_space.tolerance > 0.0f && params.free_space.window >= 0, fn,
                     "free_space tolerance must be > 0 and window >= 0");
+    detail::require(params.max_below_plane >= 0.0 && params.max_below_plane <= 1.0 && params.plane_tolerance > 0.0f, fn,
+                    "max_below_plane must be in [0, 1] and plane_tolerance > 0");
     detail::require(params.support_margin >= 0.0 && params.support_ratio >= 1.0, fn,
                     "support_margin must be >= 0 and support_ratio >= 1");
     for (std::size_t o = 0; o < db_.num_objects(); ++o) {
@@ -247,6 +273,14 @@ class Recognizer {
       }
     }
     axes_.resize(models_.size());
+    if (params.ppf_candidates > 0) {
+      ppf_.resize(models_.size());
+      detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
+        if (!models_[o].has_normals()) return;
+        const double diameter = approximate_diameter(models_[o].points());
+        if (diameter > 0.0) ppf_[o] = PpfModel(models_[o].points(), models_[o].normals(), diameter, params.ppf);
+      });
+    }
     detail::check_revolution_params(params.revolution, fn);
     if (params.revolution.turns > 0) {
       detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
@@ -315,18 +349,27 @@ class Recognizer {
   /// Recognises the objects of one scene.
   /// @param segments the scene's segments (any that are empty are skipped)
   /// @param progress optional callback, called as segments pass the stages
+  /// @param depth    optional depth image of the scene (organized scenes): enables the free-space check
+  /// @param explain  optional: filled with every segment's candidates and every hypothesis' end (why a
+  ///                 scene gave what it gave; explanation_text prints it)
+  /// @param support_plane optional: the plane (n, d) the objects stand on, n . p + d > 0 above it (scene frame):
+  ///                 enables the check of max_below_plane
   /// @return detections by descending score
   /// @throws c2f::invalid_argument when a segment's sizes disagree, its descriptors have the wrong dimension,
   ///         or a value is NaN/inf
-  /// @param depth optional depth image of the scene (organized scenes): enables the free-space check
   [[nodiscard]] std::vector<Detection> recognize(const std::vector<SceneSegment>& segments,
                                                  const RecognitionCallback& progress = {},
-                                                 const DepthImage* depth = nullptr) const {
+                                                 const DepthImage* depth = nullptr,
+                                                 RecognitionExplanation* explain = nullptr,
+                                                 const Eigen::Vector4f* support_plane = nullptr) const {
     for (std::size_t s = 0; s < segments.size(); ++s) check_segment(segments[s], s);
     const std::size_t threads = resolve_threads(params_.num_threads);
     const std::size_t inner = segments.size() > 1 ? 1 : threads;
     std::vector<std::unique_ptr<IndexedCloud<PointIndex>>> clouds(segments.size());
     std::vector<std::vector<Detection>> per_segment(segments.size());
+    const IndexedCloud<PointIndex> scene = scene_cloud(segments);
+    std::vector<SegmentRecord> seg_records(explain ? segments.size() : 0);
+    std::vector<std::vector<HypothesisRecord>> hyp_records(explain ? segments.size() : 0);
     std::mutex progress_mutex;
     auto report = [&](std::size_t s, const char* stage, std::size_t hyps) {
       if (!progress) return;
@@ -336,31 +379,122 @@ class Recognizer {
     detail::parallel_for(segments.size(), threads, [&](std::size_t s) {
       if (segments[s].points.cols() == 0) return;
       clouds[s] = std::make_unique<IndexedCloud<PointIndex>>(segments[s].points, segments[s].normals);
-      per_segment[s] = recognize_segment(segments[s], *clouds[s], s, inner, report, depth);
+      per_segment[s] =
+          recognize_segment(segments[s], *clouds[s], s, inner, report, depth, explain ? &seg_records[s] : nullptr,
+                            explain ? &hyp_records[s] : nullptr, scene.size() > 0 ? &scene : nullptr, support_plane);
       report(s, "done", per_segment[s].size());
     });
+    HypothesisRecord none;
+    auto rec = [&](const Detection& d) -> HypothesisRecord& {
+      return explain && d.hypothesis < explain->hypotheses.size() ? explain->hypotheses[d.hypothesis] : none;
+    };
+    if (explain) {
+      explain->segments.clear();
+      explain->hypotheses.clear();
+      for (std::size_t s = 0; s < segments.size(); ++s) {
+        if (segments[s].points.cols() == 0) continue;
+        const std::size_t offset = explain->hypotheses.size();
+        for (auto& d : per_segment[s]) d.hypothesis += offset;
+        explain->segments.push_back(std::move(seg_records[s]));
+        for (auto& h : hyp_records[s]) explain->hypotheses.push_back(std::move(h));
+      }
+    }
     // hypotheses that fail validation go first, so that they cannot suppress a valid one below
     std::vector<Detection> all;
     for (auto& v : per_segment)
-      for (auto& d : v)
-        if (valid(d) && free_space_ok(d, depth) && colour_ok(d, segments)) all.push_back(std::move(d));
+      for (auto& d : v) {
+        if (!valid(d)) {
+          end_invalid(rec(d), d);
+          continue;
+        }
+        if (!free_space_ok(d, depth)) {
+          rec(d).free_space_violation = d.stats.free_space_violation;
+          close_record(rec(d), Stage::free_space, "free-space violations ", d.stats.free_space_violation,
+                       " > max_free_space_violation ", params_.max_free_space_violation);
+          continue;
+        }
+        rec(d).free_space_violation = d.stats.free_space_violation;
+        if (!plane_ok(d, support_plane)) {
+          close_record(rec(d), Stage::support_plane, "model points below the support plane ", d.stats.below_plane,
+                       " > max_below_plane ", params_.max_below_plane);
+          continue;
+        }
+        if (!colour_ok(d, segments)) {
+          rec(d).colour_correlation = d.stats.colour_correlation;
+          close_record(rec(d), Stage::colour, "colour correlation ", d.stats.colour_correlation, " < colour_veto ",
+                       params_.colour_veto);
+          continue;
+        }
+        rec(d).colour_correlation = d.stats.colour_correlation;
+        all.push_back(std::move(d));
+      }
     auto box_of = [&](std::size_t object) { return models_[object].box(); };
+    // the hypotheses a step dropped end at that step, beside the best kept one of the same object
+    auto ended = [&](const std::vector<Detection>& before, const std::vector<Detection>& after, Stage stage,
+                     const char* why) {
+      if (!explain) return;
+      for (const Detection& b : before) {
+        if (std::any_of(after.begin(), after.end(), [&](const Detection& a) { return a.hypothesis == b.hypothesis; }))
+          continue;
+        const Detection* by = nullptr;  // NMS, support: the best of its object; consistency: the nearest kept
+        auto dist = [&](const Detection& a) {
+          return (a.T_scene_model.topRightCorner<3, 1>() - b.T_scene_model.topRightCorner<3, 1>()).norm();
+        };
+        for (const Detection& a : after)
+          if (stage == Stage::consistency ? (!by || dist(a) < dist(*by))
+                                          : (a.object == b.object && (!by || a.score > by->score)))
+            by = &a;
+        close_record(rec(b), stage, why, by ? by->name : std::string("?"), " (score ", by ? by->score : 0.0, ")");
+      }
+    };
+    std::vector<Detection> before = explain ? all : std::vector<Detection>{};
     all = drop_outsupported(
         std::move(all), box_of, [](const Detection& d) { return d.stats.ransac_inliers; },
         SupportParams{params_.support_margin, params_.support_ratio}, params_.nms, params_.consistency.min_overlap);
+    ended(before, all, Stage::outsupported, "a competing pose with more RANSAC inliers: ");
+    if (explain) before = all;
     all = non_maximum_suppression(std::move(all), params_.nms);
+    ended(before, all, Stage::nms, "a duplicate of ");
+    if (explain) before = all;
     auto merge = [&](const Detection& kept, const Detection& weaker) {
-      return merge_detections(kept, weaker, segments, threads, depth);
+      return merge_detections(kept, weaker, segments, threads, depth, scene.size() > 0 ? &scene : nullptr);
     };
     all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
+    ended(before, all, Stage::consistency, "overlaps (or merged into) ");
     std::vector<Detection> out;
-    for (auto& d : all)
-      if (valid(d)) out.push_back(std::move(d));
+    for (auto& d : all) {
+      if (!valid(d)) {
+        end_invalid(rec(d), d);
+        continue;
+      }
+      HypothesisRecord& h = rec(d);
+      h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio, h.T_scene_model = d.T_scene_model;
+      h.stage = Stage::detected;
+      h.reason.clear();
+      out.push_back(std::move(d));
+    }
     return out;
   }
 
  private:
   using Clock = detail::Clock;
+  template <class... Parts>
+  static void close_record(HypothesisRecord& h, Stage stage, const Parts&... parts) {
+    h.stage = stage;
+    std::ostringstream os;
+    os.precision(3);
+    (os << ... << parts);
+    h.reason = os.str();
+  }
+  void end_invalid(HypothesisRecord& h, const Detection& d) const {
+    h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio, h.T_scene_model = d.T_scene_model;
+    if (d.score < min_score_of(d))
+      close_record(h, Stage::score, "score ", d.score, d.stats.ppf_votes > 0 ? " < ppf_min_score " : " < min_score ",
+                   min_score_of(d));
+    else
+      close_record(h, Stage::model_inliers, "model inliers ", d.stats.model_inlier_ratio, " < min_model_inlier_ratio ",
+                   params_.min_model_inlier_ratio);
+  }
   void check_segment(const SceneSegment& s, std::size_t i) const {
     const char* fn = "Recognizer::recognize: ";
     detail::require(s.normals.cols() == s.points.cols(), fn, "segment ", i, " has ", s.points.cols(), " points but ",
@@ -453,11 +587,17 @@ class Recognizer {
 
   template <class Report>
   std::vector<Detection> recognize_segment(const SceneSegment& seg, const IndexedCloud<PointIndex>& cloud,
-                                           std::size_t s, std::size_t threads, Report& report,
-                                           const DepthImage* depth) const {
+                                           std::size_t s, std::size_t threads, Report& report, const DepthImage* depth,
+                                           SegmentRecord* srec, std::vector<HypothesisRecord>* hrec,
+                                           const IndexedCloud<PointIndex>* scene, const Eigen::Vector4f* plane) const {
     std::vector<Detection> out;
     std::size_t num_keypoints = std::size_t(seg.keypoints.cols());
     for (const auto& f : seg.extra) num_keypoints += std::size_t(f.keypoints.cols());
+    if (srec) {
+      srec->segment = s;
+      srec->points = std::size_t(seg.points.cols());
+      srec->keypoints = num_keypoints;
+    }
     if (num_keypoints == 0) return out;
     // min_keypoint_support counts the primary type's keypoints (so extra types never raise the bar for
     // a pose the primary alone supports), or all of them when the primary has none
@@ -492,13 +632,59 @@ class Recognizer {
         }
       }
       tm.matching_ms = detail::ms_since(t0);
-      if (!passes_match_number(matches, params_.matching)) continue;
+      CandidateRecord* crec = nullptr;
+      if (srec) {
+        srec->candidates.push_back({cand.object, db_.object_name(cand.object), cand.vote_share, candidate_surfaces,
+                                    matches.size(), std::max<std::size_t>(3, params_.matching.min_matches), 0, 0});
+        crec = &srec->candidates.back();
+      }
+      // point-pair-feature hypotheses where the descriptors gave this candidate no acceptable pose
+      const std::size_t first_of_candidate = out.size();
+      auto ppf_fallback = [&]() {
+        if (ci >= params_.ppf_candidates || cand.object >= ppf_.size() || ppf_[cand.object].size() == 0) return;
+        for (std::size_t k = first_of_candidate; k < out.size(); ++k) {
+          Detection probe = out[k];
+          if (valid(probe) && free_space_ok(probe, depth) && plane_ok(probe, plane)) return;
+        }
+        t0 = Clock::now();
+        const std::vector<PpfHypothesis> ph = ppf_[cand.object].hypotheses(seg.points, seg.normals);
+        tm.ransac_ms = detail::ms_since(t0);
+        for (std::size_t pi = 0; pi < ph.size(); ++pi) {
+          Detection d;
+          d.object = cand.object;
+          d.name = db_.object_name(cand.object);
+          d.segments = {s};
+          d.stats.candidate_surfaces = candidate_surfaces;
+          d.stats.vote_share = cand.vote_share;
+          d.stats.matches = matches.size();
+          d.stats.ppf_votes = ph[pi].votes;
+          d.T_scene_model = ph[pi].T_scene_model;
+          HypothesisRecord h;
+          if (hrec) {
+            h.segment = s, h.object = cand.object, h.group = pi, h.name = d.name + " (ppf)";
+            h.T_scene_model = d.T_scene_model;
+            if (crec) ++crec->hypotheses;
+          }
+          TurnEvidence evidence;
+          evidence.depth = depth;
+          evidence.free_space = params_.free_space;
+          with_colours(evidence, seg.colours, cand.object);
+          refine_and_verify(d, seg.points, cloud, threads, tm, evidence, scene);
+          d.timings = tm;
+          keep_hypothesis(std::move(d), std::move(h), out, hrec);
+        }
+      };
+      if (!passes_match_number(matches, params_.matching)) {
+        ppf_fallback();
+        continue;
+      }
       Eigen::Matrix3Xf Q(3, Eigen::Index(matches.size())), M(3, Eigen::Index(matches.size()));
       for (std::size_t k = 0; k < matches.size(); ++k)
         Q.col(Eigen::Index(k)) = scene_pts[k], M.col(Eigen::Index(k)) = model_pts[k];
       t0 = Clock::now();
       const std::vector<CorrespondenceGroup> groups = group_correspondences(matches, Q, M, params_.grouping);
       tm.grouping_ms = detail::ms_since(t0);
+      if (crec) crec->groups = groups.size();
       for (std::size_t gi = 0; gi < groups.size(); ++gi) {
         const auto& members = groups[gi].members;
         Eigen::Matrix3Xf src(3, Eigen::Index(members.size())), dst(3, Eigen::Index(members.size()));
@@ -512,7 +698,26 @@ class Recognizer {
         rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(s) << 32) ^ (ci << 16) ^ gi).next();
         const RansacResult rr = ransac(src, dst, rp);
         tm.ransac_ms = detail::ms_since(t0);
-        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(support_base)) continue;
+        const std::size_t required = std::size_t(std::ceil(params_.min_keypoint_support * double(support_base) - 1e-9));
+        HypothesisRecord h;
+        if (hrec) {
+          h.segment = s, h.object = cand.object, h.group = gi, h.name = db_.object_name(cand.object);
+          h.group_size = members.size(), h.ransac_inliers = rr.num_inliers, h.required_inliers = required;
+          h.T_scene_model = rr.T_target_source;
+          if (crec) ++crec->hypotheses;
+        }
+        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(support_base)) {
+          if (hrec) {
+            if (!rr.converged)
+              close_record(h, Stage::ransac, "no consensus among ", members.size(), " pairs");
+            else
+              close_record(h, Stage::keypoint_support, rr.num_inliers, " RANSAC inliers < ", required,
+                           " (min_keypoint_support ", params_.min_keypoint_support, " of ", support_base,
+                           " keypoints)");
+            hrec->push_back(std::move(h));
+          }
+          continue;
+        }
         Detection d;
         d.object = cand.object;
         d.name = db_.object_name(cand.object);
@@ -540,17 +745,53 @@ class Recognizer {
         evidence.scene_keypoints = &Q;
         evidence.model_keypoints = &M;
         with_colours(evidence, seg.colours, cand.object);
-        refine_and_verify(d, seg.points, cloud, threads, tm, evidence);
+        refine_and_verify(d, seg.points, cloud, threads, tm, evidence, scene);
         d.timings = tm;
-        // Groups come largest first: a smaller group that lands on a pose already found is the same
-        // instance with less evidence (its score differs by noise only), so the larger one stands.
-        if (std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(d, f, params_.nms); }))
-          continue;
-        out.push_back(std::move(d));
+        keep_hypothesis(std::move(d), std::move(h), out, hrec);
       }
+      ppf_fallback();
       report(s, "fine", out.size());
     }
     return out;
+  }
+
+  // A verified hypothesis joins the segment's unless it repeats one: groups come largest first, so a smaller
+  // group that lands on a pose already found is the same instance with less evidence (its score differs by
+  // noise only), and the larger one stands.
+  void keep_hypothesis(Detection d, HypothesisRecord h, std::vector<Detection>& out,
+                       std::vector<HypothesisRecord>* hrec) const {
+    if (hrec) {
+      h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio;
+      h.scene_inlier_ratio = d.stats.scene_inlier_ratio, h.T_scene_model = d.T_scene_model;
+    }
+    if (std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(d, f, params_.nms); })) {
+      if (hrec) {
+        close_record(h, Stage::duplicate, "the pose of an earlier hypothesis of the segment");
+        hrec->push_back(std::move(h));
+      }
+      return;
+    }
+    if (hrec) {
+      d.hypothesis = hrec->size();
+      hrec->push_back(std::move(h));
+    }
+    out.push_back(std::move(d));
+  }
+
+  // every segment's points in one cloud (empty with fewer than two segments: the segment is the scene)
+  static IndexedCloud<PointIndex> scene_cloud(const std::vector<SceneSegment>& segments) {
+    Eigen::Index n = 0;
+    std::size_t used = 0;
+    for (const auto& sg : segments) n += sg.points.cols(), used += sg.points.cols() > 0;
+    if (used < 2) return {};
+    Eigen::Matrix3Xf P(3, n), N(3, n);
+    n = 0;
+    for (const auto& sg : segments) {
+      P.middleCols(n, sg.points.cols()) = sg.points;
+      N.middleCols(n, sg.points.cols()) = sg.normals;
+      n += sg.points.cols();
+    }
+    return IndexedCloud<PointIndex>(std::move(P), std::move(N));
   }
 
   // the segment's and the model's colours into the turn evidence, when both have them
@@ -570,6 +811,22 @@ class Recognizer {
                                                *depth, params_.free_space);
     d.stats.free_space_violation = r.violation_ratio();
     return d.stats.free_space_violation <= params_.max_free_space_violation;
+  }
+
+  // the support-plane check, recorded in the statistics; true without a plane
+  bool plane_ok(Detection& d, const Eigen::Vector4f* plane) const {
+    if (!plane || !plane->allFinite() || plane->head<3>().norm() < 1e-6f) return true;
+    const Eigen::Vector3f n = plane->head<3>().normalized();
+    const float off = (*plane)(3) / plane->head<3>().norm();
+    const Eigen::Matrix3Xf& P = models_[d.object].points();
+    const Eigen::Index step = std::max<Eigen::Index>(1, P.cols() / 2000);
+    const Eigen::Matrix3f R = d.T_scene_model.topLeftCorner<3, 3>();
+    const Eigen::Vector3f t = d.T_scene_model.topRightCorner<3, 1>();
+    std::size_t below = 0, total = 0;
+    for (Eigen::Index i = 0; i < P.cols(); i += step, ++total)
+      if (n.dot(R * P.col(i) + t) + off < -params_.plane_tolerance) ++below;
+    d.stats.below_plane = total ? double(below) / double(total) : 0.0;
+    return d.stats.below_plane <= params_.max_below_plane;
   }
 
   // the colour check, recorded in the statistics; true without colours or where the print says nothing
@@ -594,14 +851,18 @@ class Recognizer {
     return !(d.stats.colour_correlation < params_.colour_veto);  // NaN passes
   }
 
+  double min_score_of(const Detection& d) const {
+    return d.stats.ppf_votes > 0 ? std::max(params_.min_score, params_.ppf_min_score) : params_.min_score;
+  }
   bool valid(const Detection& d) const {
-    return d.score >= params_.min_score && d.stats.model_inlier_ratio >= params_.min_model_inlier_ratio;
+    return d.score >= min_score_of(d) && d.stats.model_inlier_ratio >= params_.min_model_inlier_ratio;
   }
 
   // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics.
   template <class SegmentIndex>
   void refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
-                         std::size_t threads, StageTimings& tm, const TurnEvidence& evidence) const {
+                         std::size_t threads, StageTimings& tm, const TurnEvidence& evidence,
+                         const IndexedCloud<PointIndex>* scene) const {
     const IndexedCloud<PointIndex>& model = models_[d.object];
     auto t0 = Clock::now();
     IcpParams ip = params_.icp;
@@ -614,8 +875,17 @@ class Recognizer {
     if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
     t0 = Clock::now();
     record(d, verify_pose(model, cloud, d.T_scene_model, params_.verification));
+    scene_model_inliers(d, scene);
     tm.verification_ms = detail::ms_since(t0);
-    if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence);
+    if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence, scene);
+  }
+
+  // An object cut in two by occlusion or split by the segmentation spans several segments: the model points
+  // that the whole scene (every segment) explains count, not only those of the hypothesis' segment.
+  void scene_model_inliers(Detection& d, const IndexedCloud<PointIndex>* scene) const {
+    if (!scene || scene->size() == 0) return;
+    const VerificationResult g = verify_pose(models_[d.object], *scene, d.T_scene_model, params_.verification);
+    d.stats.model_inlier_ratio = std::max(d.stats.model_inlier_ratio, g.model_inlier_ratio);
   }
 
   static void record(Detection& d, const IcpResult& ir) {
@@ -635,7 +905,8 @@ class Recognizer {
   // the winning turn runs without the anchors, which hold the turn that lost.
   template <class SegmentIndex>
   void try_turns(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
-                 std::size_t threads, StageTimings& tm, const TurnEvidence& evidence) const {
+                 std::size_t threads, StageTimings& tm, const TurnEvidence& evidence,
+                 const IndexedCloud<PointIndex>* scene) const {
     if (!axes_[d.object].found) return;  // also when revolution.turns == 0: no axis was looked for
     const auto t0 = Clock::now();
     IcpParams ip = params_.icp;
@@ -648,6 +919,7 @@ class Recognizer {
     t.T_scene_model = r.T_scene_model;
     record(t, r.icp);
     record(t, r.verification);
+    scene_model_inliers(t, scene);
     t.stats.turn = (d.stats.turn + r.turn) % params_.revolution.turns;  // a merge turns an already turned pose
     t.anchors = IcpAnchors{};                                           // they pinned the turn that lost
     if (valid(t)) d = std::move(t);                                     // a turn never makes a valid detection invalid
@@ -656,7 +928,8 @@ class Recognizer {
   // Scene consistency: one instance seen in two segments. The pose is re-estimated on both segments'
   // points from the stronger pose; the merged result replaces the stronger one when it scores at least as well.
   Detection merge_detections(const Detection& kept, const Detection& weaker, const std::vector<SceneSegment>& segments,
-                             std::size_t threads, const DepthImage* depth) const {
+                             std::size_t threads, const DepthImage* depth,
+                             const IndexedCloud<PointIndex>* scene) const {
     std::vector<std::size_t> segs = kept.segments;
     for (std::size_t s : weaker.segments)
       if (std::find(segs.begin(), segs.end(), s) == segs.end()) segs.push_back(s);
@@ -683,7 +956,7 @@ class Recognizer {
     evidence.depth = depth;
     evidence.free_space = params_.free_space;
     with_colours(evidence, C, m.object);
-    refine_and_verify(m, P, cloud, threads, tm, evidence);
+    refine_and_verify(m, P, cloud, threads, tm, evidence, scene);
     m.timings = tm;
     m.stats.colour_correlation = std::numeric_limits<double>::quiet_NaN();
     const bool print_ok = colour_ok(m, segments);  // the merged pose's own print agreement, and the veto
@@ -699,6 +972,7 @@ class Recognizer {
   Params params_;
   std::vector<IndexedCloud<PointIndex>> models_;
   std::vector<RevolutionAxis> axes_;             // by object; found == false where none (or revolution is off)
+  std::vector<PpfModel> ppf_;                    // by object where ppf_candidates > 0 (empty models: no normals)
   std::vector<Eigen::Matrix3Xf> model_colours_;  // by object (or shorter); empty where none
 };
 

@@ -15,6 +15,7 @@
 #include <limits>
 #include <random>
 
+#include "c2f/bop/dataset.hpp"
 #include "c2f/c2f.hpp"
 #include "c2f/pcl/cloud.hpp"
 #include "c2f/pcl/features.hpp"
@@ -597,3 +598,117 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
   fs::remove_all(dir);
 }
 #endif
+
+namespace {
+// True when the point model maps onto itself, to 2.5% of its diameter (mean distance to the nearest point), under a
+// half or quarter turn about one of its principal axes through the centre of its extent along them: its shape alone
+// then fixes the pose only up to that turn (a box, a brick, a can), and ADD-S is the error the shape can be held to.
+// Measured on the 21 YCB-Video models: 0.9-2.4% for all but the pitcher (4.0%), the drill (5.5%) and the mug (6.1%,
+// its handle); the points' own spacing is 1-2% of the diameter.
+bool geometrically_symmetric(const Eigen::Matrix3Xf& points) {
+  const Eigen::Vector3f mean = points.rowwise().mean();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3f> es((points.colwise() - mean) *
+                                                          (points.colwise() - mean).transpose());
+  Eigen::Matrix3Xf q = es.eigenvectors().transpose() * (points.colwise() - mean);  // principal frame
+  q = q.colwise() - Eigen::Vector3f(0.5f * (q.rowwise().minCoeff() + q.rowwise().maxCoeff()));
+  const IndexedCloud<> cloud(q);
+  const double tolerance = 0.025 * approximate_diameter(points);
+  for (int axis = 0; axis < 3; ++axis)
+    for (const float angle : {float(M_PI), float(M_PI / 2)}) {
+      const Eigen::Matrix3Xf turned = Eigen::AngleAxisf(angle, Eigen::Vector3f::Unit(axis)).toRotationMatrix() * q;
+      double sum = 0;
+      for (Eigen::Index i = 0; i < turned.cols(); ++i) {
+        std::size_t idx = 0;
+        float sq = 0;
+        cloud.index().knn_search(turned.col(i).data(), 1, &idx, &sq);
+        sum += std::sqrt(double(sq));
+      }
+      if (sum / double(turned.cols()) < tolerance) return true;
+    }
+  return false;
+}
+}  // namespace
+
+TEST_CASE("BOP: the YCB-Video frame's three objects from its 21 bare point models, at the defaults", "[pcl][bop]") {
+  REQUIRE_DATA(data);
+#ifndef C2F_TEST_OPENCV
+  WARN("skipped: BOP images need the OpenCV adapter");
+  return;
+#endif
+  const std::string bop_dir = data + "/ycbv_bop";
+  std::vector<workflow::ModelSource> sources = workflow::model_sources(bop_dir + "/models");
+  REQUIRE(sources.size() == 21);
+  CHECK(sources[7].name == "obj_000008");
+  CHECK(sources[7].scale == 1e-3);
+  workflow::FeatureSettings fs_;
+  if (kSanitized) {  // under ASan: the three objects and three look-alike boxes, from fewer views
+    sources.erase(std::remove_if(sources.begin(), sources.end(),
+                                 [](const workflow::ModelSource& s) {
+                                   return s.bop_id != 3 && s.bop_id != 7 && s.bop_id != 8 && s.bop_id != 14 &&
+                                          s.bop_id != 16 && s.bop_id != 21;
+                                 }),
+                  sources.end());
+    fs_.model_views = 20;
+  }
+  const TrainedModels m = workflow::train(sources, fs_);
+  REQUIRE(m.objects.size() == sources.size());
+  for (const auto& o : m.objects) CHECK(o.surfaces.size() == (kSanitized ? 20u : 42u));  // rendered views
+  const workflow::SceneRecognizer rec(m);
+  CHECK(rec.settings().shot_radius > 0.03f);  // a quarter of the models' median diameter (0.17 m)
+  CHECK(rec.settings().shot_radius < 0.05f);
+  const std::string scene_dir = bop_dir + "/test/000001";
+  const workflow::Scene scene = workflow::Scene::load_bop(scene_dir, 1);
+  CHECK(scene.width() == 640);
+  const workflow::SceneResult r = rec.recognize(scene);
+  // the results CSV, read back and scored as `c2f evaluate` does
+  std::vector<bop::Result> rows;
+  for (const Detection& d : r.detections)
+    rows.push_back(
+        {1, 1, bop::object_id(d.name).value_or(0), d.score, d.T_scene_model.cast<double>(), r.timings.total / 1000.0});
+  const std::string csv = scratch("ycbv_results.csv").string();
+  bop::write_results_csv(csv, rows);
+  const std::vector<eval::GtScene> truth = eval::load_bop_ground_truth(bop_dir + "/test");
+  REQUIRE(truth.size() == 1);
+  REQUIRE(truth[0].objects.size() == 3);
+  const std::vector<eval::DetScene> dets = eval::load_bop_results(csv);
+  const eval::BopScores scores = eval::bop_scores(truth, dets);
+  CHECK(scores.instances == 3);
+  std::size_t found = 0;
+  std::vector<bool> used(r.detections.size(), false);
+  for (const eval::GtObject& g : truth[0].objects) {
+    const auto model = pcl_adapter::load_cloud<pcl::PointXYZ>(g.mesh);
+    Eigen::Matrix3Xf pts(3, Eigen::Index(model->size()));
+    for (std::size_t i = 0; i < model->size(); ++i) pts.col(Eigen::Index(i)) = 1e-3f * (*model)[i].getVector3fMap();
+    const bool symmetric = geometrically_symmetric(pts);
+    bool ok = false;
+    std::string seen;
+    for (std::size_t k = 0; k < r.detections.size() && !ok; ++k) {
+      if (used[k] || r.detections[k].name != g.object) continue;
+      const eval::PoseErrors e = eval::pose_errors(r.detections[k].T_scene_model.cast<double>(), g);
+      seen += " " + std::to_string(1e3 * e.translation) + " mm / " + std::to_string(e.rotation_deg) + " deg / ADD-S " +
+              std::to_string(1e3 * e.adds) + " mm;";
+      ok = (e.translation < 0.02 && e.rotation_deg < 10.0) || (symmetric && e.adds < 0.01);
+      used[k] = ok;
+    }
+    INFO(g.object << (symmetric ? " (symmetric shape)" : "") << ", its detections:" << seen);
+    CHECK(ok);
+    found += ok;
+  }
+  CHECK(found == 3);
+  const std::size_t false_positives = std::size_t(std::count(used.begin(), used.end(), false));
+  CHECK(false_positives <= 1);
+}
+
+TEST_CASE("geometric symmetry of the YCB-Video point models: the boxes are, the mug is not", "[pcl][bop]") {
+  REQUIRE_DATA(data);
+  auto points = [&](int id) {
+    const auto c = pcl_adapter::load_cloud<pcl::PointXYZ>(data + "/ycbv_bop/models/" + bop::object_name(id) + ".ply");
+    Eigen::Matrix3Xf p(3, Eigen::Index(c->size()));
+    for (std::size_t i = 0; i < c->size(); ++i) p.col(Eigen::Index(i)) = 1e-3f * (*c)[i].getVector3fMap();
+    return p;
+  };
+  CHECK(geometrically_symmetric(points(8)));    // gelatin box
+  CHECK(geometrically_symmetric(points(21)));   // foam brick
+  CHECK(!geometrically_symmetric(points(14)));  // mug: its handle
+  CHECK(!geometrically_symmetric(points(15)));  // power drill
+}

@@ -1,0 +1,253 @@
+#pragma once
+/// @file
+/// Pose hypotheses from point pair features (Drost, Ulrich, Navab and Ilic, "Model Globally, Match Locally:
+/// Efficient and Robust 3D Object Recognition", CVPR 2010). Every pair of oriented points (m1, n1), (m2, n2)
+/// of the model gets the feature F = (|d|, angle(n1, d), angle(n2, d), angle(n1, n2)), d = m2 - m1 (Eq. 1),
+/// quantised and stored with the angle alpha_m that turns the pair, once m1 is moved to the origin and n1
+/// onto the x axis, into the half-plane y > 0, z = 0 (Section 3.3). A scene reference point s_r paired with
+/// every scene point near it looks its features up; each model pair found votes for (m_r, alpha = alpha_m -
+/// alpha_s) in an accumulator over the model points and the angle (Section 3.4): the peak is a pose,
+/// T_scene_model = T_s^-1 R_x(alpha) T_m (Eq. 2). Poses of all reference points are clustered by
+/// translation and rotation, and the clusters with the most votes are the hypotheses (Section 3.5).
+///
+/// It needs no descriptor that repeats between training and scene, only points with normals: the pose
+/// hypotheses of c2f for objects whose surfaces (planes, cylinders) look alike everywhere to a local
+/// descriptor, such as colourless box and can models seen by a noisy depth sensor.
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <numeric>
+#include <vector>
+
+#include "c2f/core/error.hpp"
+#include "c2f/core/sampling.hpp"
+#include "c2f/core/types.hpp"
+
+namespace c2f {
+
+/// The largest distance between two points, approximately: the farthest point from the farthest point from
+/// the bounding box's centre, three times over (exact for boxes and most convex shapes, never more than ~15%
+/// short) [m]. 0 for fewer than two points.
+inline double approximate_diameter(const Eigen::Matrix3Xf& points) {
+  if (points.cols() < 2) return 0.0;
+  const Eigen::Vector3f centre = 0.5f * (points.rowwise().minCoeff() + points.rowwise().maxCoeff());
+  Eigen::Index a = 0;
+  (points.colwise() - centre).colwise().squaredNorm().maxCoeff(&a);
+  double diameter = 0.0;
+  for (int it = 0; it < 3; ++it) {
+    Eigen::Index b = 0;
+    diameter =
+        std::max(diameter, double(std::sqrt((points.colwise() - points.col(a)).colwise().squaredNorm().maxCoeff(&b))));
+    a = b;
+  }
+  return diameter;
+}
+
+/// Parameters of PpfModel and ppf_hypotheses().
+struct PpfParams {
+  /// Sampling distance of model and scene points, and the distance step of the feature, as a share of the
+  /// model's diameter (Drost's tau_d, 0.05 there).
+  double sampling_ratio = 0.05;
+  std::size_t angle_steps = 30;      ///< steps of the three feature angles and of alpha over 2 pi (12 degrees)
+  std::size_t reference_step = 2;    ///< every n-th sampled scene point is a reference point (Drost: 5)
+  std::size_t max_hypotheses = 3;    ///< clusters returned at most, most votes first
+  double cluster_rotation = 0.35;    ///< poses within this rotation [rad] (20 degrees) ...
+  double cluster_translation = 0.1;  ///< ... and this share of the diameter form one cluster
+  std::size_t min_votes = 3;         ///< a reference point's peak needs at least this many votes to give a pose
+};
+
+/// One pose hypothesis: the pose and the votes of its cluster.
+struct PpfHypothesis {
+  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< model -> scene
+  double votes = 0.0;                                           ///< summed peak votes of the cluster
+};
+
+namespace detail {
+
+/// The rigid transform that moves p to the origin and turns n onto +x.
+inline Eigen::Isometry3f ppf_frame(const Eigen::Vector3f& p, const Eigen::Vector3f& n) {
+  const Eigen::Quaternionf q = Eigen::Quaternionf::FromTwoVectors(n, Eigen::Vector3f::UnitX());
+  Eigen::Isometry3f T = Eigen::Isometry3f::Identity();
+  T.linear() = q.toRotationMatrix();
+  T.translation() = -(T.linear() * p);
+  return T;
+}
+
+/// The angle about +x that brings a point (in a ppf_frame) into the half-plane y > 0, z = 0.
+inline float ppf_alpha(const Eigen::Vector3f& q) { return std::atan2(-q.z(), q.y()); }
+
+inline float angle_between(const Eigen::Vector3f& a, const Eigen::Vector3f& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b));
+}
+
+}  // namespace detail
+
+/// The point pair features of one model, hashed for lookup (built once per object).
+class PpfModel {
+ public:
+  PpfModel() = default;
+
+  /// @param points   3 x N model points [m] with `normals` (unit), model frame
+  /// @param diameter the model's diameter [m] (> 0): sets the sampling distance and the pair range
+  /// @throws c2f::invalid_argument on mismatched sizes, NaN, a diameter <= 0 or parameters out of range
+  PpfModel(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals, double diameter,
+           const PpfParams& params = {})
+      : params_(params), diameter_(diameter) {
+    const char* fn = "PpfModel: ";
+    detail::require(points.cols() == normals.cols() && points.cols() > 0, fn, "points has ", points.cols(),
+                    " columns but normals has ", normals.cols());
+    detail::require(points.allFinite() && normals.allFinite(), fn, "a point or normal is NaN or infinite");
+    detail::require(diameter > 0.0 && std::isfinite(diameter), fn, "the diameter must be > 0 [m]");
+    detail::require(params.sampling_ratio > 0.0 && params.sampling_ratio <= 1.0, fn,
+                    "sampling_ratio must be in (0, 1]");
+    detail::require(params.angle_steps >= 4 && params.angle_steps <= 180, fn, "angle_steps must be in [4, 180]");
+    detail::require(params.reference_step >= 1, fn, "reference_step must be >= 1");
+    step_ = float(params.sampling_ratio * diameter);
+    const std::vector<std::size_t> kept = uniform_sample(points, step_);
+    points_.resize(3, Eigen::Index(kept.size()));
+    normals_.resize(3, Eigen::Index(kept.size()));
+    for (std::size_t k = 0; k < kept.size(); ++k) {
+      points_.col(Eigen::Index(k)) = points.col(Eigen::Index(kept[k]));
+      normals_.col(Eigen::Index(k)) = normals.col(Eigen::Index(kept[k])).normalized();
+    }
+    const std::size_t n = kept.size();
+    frames_.resize(n);
+    for (std::size_t i = 0; i < n; ++i)
+      frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
+    entries_.reserve(n * (n - 1));
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j = 0; j < n; ++j) {
+        if (i == j) continue;
+        const std::uint64_t key = feature_key(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)),
+                                              points_.col(Eigen::Index(j)), normals_.col(Eigen::Index(j)));
+        if (key == no_key) continue;
+        const float alpha = detail::ppf_alpha(frames_[i] * Eigen::Vector3f(points_.col(Eigen::Index(j))));
+        entries_.push_back({key, std::uint32_t(i), alpha});
+      }
+    std::sort(entries_.begin(), entries_.end(), [](const Entry& a, const Entry& b) {
+      return a.key != b.key ? a.key < b.key : (a.ref != b.ref ? a.ref < b.ref : a.alpha < b.alpha);
+    });
+  }
+
+  std::size_t size() const { return std::size_t(points_.cols()); }  ///< sampled model points
+  std::size_t num_pairs() const { return entries_.size(); }
+  double diameter() const { return diameter_; }
+  float step() const { return step_; }  ///< sampling distance [m]
+  const PpfParams& params() const { return params_; }
+
+  /// Pose hypotheses of this model in a scene region (points with unit normals, scene frame), best first.
+  /// Reference points are every reference_step-th point of the region sampled at step(); each is paired with
+  /// every sampled point of the region within the diameter. Thread-safe.
+  /// @throws c2f::invalid_argument on mismatched sizes or NaN
+  std::vector<PpfHypothesis> hypotheses(const Eigen::Matrix3Xf& scene_points,
+                                        const Eigen::Matrix3Xf& scene_normals) const {
+    const char* fn = "PpfModel::hypotheses: ";
+    detail::require(scene_points.cols() == scene_normals.cols(), fn, "points has ", scene_points.cols(),
+                    " columns but normals has ", scene_normals.cols());
+    detail::require(scene_points.allFinite() && scene_normals.allFinite(), fn, "a point or normal is NaN or infinite");
+    std::vector<PpfHypothesis> out;
+    if (entries_.empty() || scene_points.cols() < 2) return out;
+    const std::vector<std::size_t> kept = uniform_sample(scene_points, step_);
+    const std::size_t ns = kept.size(), nm = size(), na = params_.angle_steps;
+    const float max_d = float(diameter_), two_pi = float(2.0 * M_PI);
+    std::vector<std::uint32_t> acc(nm * na);
+    struct Pose {
+      Eigen::Isometry3f T;
+      std::uint32_t votes;
+    };
+    std::vector<Pose> poses;
+    for (std::size_t r = 0; r < ns; r += params_.reference_step) {
+      const Eigen::Vector3f sr = scene_points.col(Eigen::Index(kept[r]));
+      const Eigen::Vector3f nr = scene_normals.col(Eigen::Index(kept[r])).normalized();
+      const Eigen::Isometry3f Ts = detail::ppf_frame(sr, nr);
+      std::fill(acc.begin(), acc.end(), 0u);
+      for (std::size_t i = 0; i < ns; ++i) {
+        if (i == r) continue;
+        const Eigen::Vector3f si = scene_points.col(Eigen::Index(kept[i]));
+        if ((si - sr).squaredNorm() > max_d * max_d) continue;
+        const Eigen::Vector3f ni = scene_normals.col(Eigen::Index(kept[i])).normalized();
+        const std::uint64_t key = feature_key(sr, nr, si, ni);
+        if (key == no_key) continue;
+        const float alpha_s = detail::ppf_alpha(Ts * si);
+        auto lo = std::lower_bound(entries_.begin(), entries_.end(), key,
+                                   [](const Entry& e, std::uint64_t k) { return e.key < k; });
+        for (; lo != entries_.end() && lo->key == key; ++lo) {
+          float a = lo->alpha - alpha_s;
+          a -= two_pi * std::floor(a / two_pi);
+          const std::size_t bin = std::min(na - 1, std::size_t(a / two_pi * float(na)));
+          ++acc[std::size_t(lo->ref) * na + bin];
+        }
+      }
+      const auto best = std::max_element(acc.begin(), acc.end());
+      if (*best < params_.min_votes) continue;
+      const std::size_t mr = std::size_t(best - acc.begin()) / na, bin = std::size_t(best - acc.begin()) % na;
+      const float alpha = (float(bin) + 0.5f) * two_pi / float(na);
+      const Eigen::Isometry3f T = Ts.inverse() * Eigen::AngleAxisf(alpha, Eigen::Vector3f::UnitX()) * frames_[mr];
+      poses.push_back({T, *best});
+    }
+    // clusters, strongest poses first (Section 3.5): a pose joins the first cluster whose seed it is near. The
+    // sorts go through indices: std::stable_sort's buffer would not be aligned for Eigen's fixed-size types.
+    std::vector<std::size_t> order(poses.size());
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return poses[a].votes > poses[b].votes; });
+    std::vector<std::size_t> seeds;  // into poses
+    std::vector<double> votes;       // per cluster
+    const double max_t = params_.cluster_translation * diameter_;
+    for (std::size_t o : order) {
+      const Pose& p = poses[o];
+      bool joined = false;
+      for (std::size_t c = 0; c < seeds.size() && !joined; ++c) {
+        const Eigen::Isometry3f& seed = poses[seeds[c]].T;
+        const double dt = double((p.T.translation() - seed.translation()).norm());
+        const double dr = double(Eigen::AngleAxisf(Eigen::Matrix3f(seed.linear().transpose() * p.T.linear())).angle());
+        if (dt <= max_t && std::min(dr, 2.0 * M_PI - dr) <= params_.cluster_rotation) {
+          votes[c] += p.votes;
+          joined = true;
+        }
+      }
+      if (!joined) seeds.push_back(o), votes.push_back(double(p.votes));
+    }
+    std::vector<std::size_t> best(seeds.size());
+    std::iota(best.begin(), best.end(), std::size_t{0});
+    std::stable_sort(best.begin(), best.end(), [&](std::size_t a, std::size_t b) { return votes[a] > votes[b]; });
+    for (std::size_t c = 0; c < best.size() && c < params_.max_hypotheses; ++c)
+      out.push_back({poses[seeds[best[c]]].T.matrix(), votes[best[c]]});
+    return out;
+  }
+
+ private:
+  static constexpr std::uint64_t no_key = ~std::uint64_t{0};
+  // Eq. 1, quantised: distance in steps of step_, angles in angle_steps over pi
+  std::uint64_t feature_key(const Eigen::Vector3f& p1, const Eigen::Vector3f& n1, const Eigen::Vector3f& p2,
+                            const Eigen::Vector3f& n2) const {
+    const Eigen::Vector3f d = p2 - p1;
+    const float len = d.norm();
+    if (!(len > 1e-9f) || len > float(diameter_)) return no_key;
+    const Eigen::Vector3f u = d / len;
+    const float a = float(M_PI) / float(params_.angle_steps);
+    auto q = [&](float angle) { return std::uint64_t(std::min<float>(float(params_.angle_steps - 1), angle / a)); };
+    const std::uint64_t f1 = std::uint64_t(len / step_);
+    const std::uint64_t f2 = q(detail::angle_between(n1, u)), f3 = q(detail::angle_between(n2, u)),
+                        f4 = q(detail::angle_between(n1, n2));
+    const std::uint64_t s = params_.angle_steps;
+    return ((f1 * s + f2) * s + f3) * s + f4;
+  }
+  struct Entry {
+    std::uint64_t key;
+    std::uint32_t ref;
+    float alpha;
+  };
+  PpfParams params_;
+  double diameter_ = 0.0;
+  float step_ = 0.0f;
+  Eigen::Matrix3Xf points_, normals_;
+  std::vector<Eigen::Isometry3f> frames_;
+  std::vector<Entry> entries_;
+};
+
+}  // namespace c2f
