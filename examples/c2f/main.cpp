@@ -602,6 +602,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0));
   recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
   bool explain = false;
+  std::string scene_units = "auto";
+  recog
+      ->add_option("--units", scene_units,
+                   "units of the scene files: m, mm, or auto (mm when the points lie over 20 units from the sensor)")
+      ->check(CLI::IsMember({"auto", "m", "mm"}));
   recog->add_flag("--explain", explain,
                   "print why: per segment the candidates with their votes and matches, per hypothesis the stage that "
                   "ended it and the number that did; also OUT.explain.json beside --out");
@@ -630,6 +635,9 @@ int main(int argc, char** argv) {
   bmodel->add_option("--ratio", bo.ratio, "SIFT ratio test")->check(CLI::Range(0.1, 1.0));
 #endif
   CLI11_PARSE(app, argc, argv);
+#ifdef C2F_HAVE_PCL
+  const double scene_scale = scene_units == "m" ? 1.0 : scene_units == "mm" ? 1e-3 : 0.0;
+#endif
 
   try {
 #ifdef C2F_HAVE_OPENCV
@@ -660,7 +668,10 @@ int main(int argc, char** argv) {
     }
     if (*recog) {
       const wf::SceneRecognizer rec(db_file, rparams, index_kind);
-      const wf::Scene scene = wf::Scene::load(scene_file);
+      const wf::Scene scene = wf::Scene::load(scene_file, scene_scale);
+      if (scene.scale() != 1.0)
+        std::fprintf(stderr, "c2f: '%s' read in millimetres (its points lie %s from the sensor; --units m to refuse)\n",
+                     scene_file.c_str(), scene_scale == 0.0 ? "over 20 units" : "as --units says");
       c2f::RecognitionExplanation why;
       const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log(), explain ? &why : nullptr);
       const nlohmann::json out = detections_json(scene_file, r);

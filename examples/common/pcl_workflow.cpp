@@ -239,66 +239,29 @@ class SourceViews {
  public:
   SourceViews(const ModelSource& src, const FeatureSettings& settings, const Log& log) : src_(src) {
     if (src.views.size() != 1 || src.views.front().label >= 0) return;
-    const ModelView& only = src.views.front();
-    const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(only.file);
-    cloud_ = blob.to_cloud<PointT>();
-    const pcl_adapter::FinitePoints finite = pcl_adapter::finite_points(*cloud_, ("model '" + only.file + "'").c_str());
-    double scale = src.scale;
-    if (scale <= 0.0) {
-      const Eigen::Vector3f extent = finite.points.rowwise().maxCoeff() - finite.points.rowwise().minCoeff();
-      scale = extent.norm() > 10.0f ? 1e-3 : 1.0;
-      if (scale != 1.0 && log)
-        log("  '" + only.file + "' spans " + std::to_string(extent.norm()) +
-            " units: read as millimetres (no object to grasp is 10 m long)");
-    }
-    if (scale != 1.0) {
-      for (auto& p : *cloud_) p.getVector3fMap() *= float(scale);
-      cloud_->sensor_origin_.head<3>() *= float(scale);
-    }
-    const bool organized = cloud_->isOrganized() && cloud_->height > 1;
-    if (organized || settings.model_views == 0 || finite.points.cols() < 13) return;
-    const Eigen::Matrix3Xf pts = finite.points * float(scale);
-    const double coverage = surface_coverage(pts, std::size_t(std::max(0, settings.threads)));
-    if (settings.model_views < 0 && coverage < 0.9) {
-      if (log)
-        log("  '" + only.file + "': faces " + std::to_string(int(std::lround(42 * coverage))) +
-            " of 42 directions: trained as one recorded view");
-      return;
-    }
+    const std::string& file = src.views.front().file;
     ModelViewParams vp;
-    if (settings.model_views > 0) vp.num_views = std::size_t(settings.model_views);
     vp.num_threads = std::size_t(std::max(0, settings.threads));
-    Eigen::Matrix3Xf normals, colours;
-    if (blob.has_field("normal_x")) {
-      const auto n = blob.to_cloud<pcl::Normal>();
-      normals.resize(3, Eigen::Index(finite.index.size()));
-      for (std::size_t k = 0; k < finite.index.size(); ++k)
-        normals.col(Eigen::Index(k)) = (*n)[finite.index[k]].getNormalVector3fMap();
-      if (!normals.allFinite() || (normals.colwise().norm().array() < 1e-6f).any()) normals.resize(3, 0);
-    }
-    if (blob.has_field("rgb") || blob.has_field("rgba") || blob.has_field("red")) {
-      colours.resize(3, Eigen::Index(finite.index.size()));
-      for (std::size_t k = 0; k < finite.index.size(); ++k) {
-        const PointT& p = (*cloud_)[finite.index[k]];
-        colours.col(Eigen::Index(k)) = Eigen::Vector3f(p.r, p.g, p.b) / 255.0f;
-      }
-    }
-    renderer_ = std::make_unique<ModelViewRenderer>(pts, normals, vp, colours);
-    if (log)
-      log("  '" + only.file + "': a complete model (faces " + std::to_string(int(std::lround(42 * coverage))) +
-          " of 42 directions, " + std::to_string(pts.cols()) + " points, diameter " +
-          std::to_string(renderer_->geometry().diameter) + " m, spacing " +
-          std::to_string(renderer_->geometry().spacing) + " m): " + std::to_string(renderer_->size()) +
-          " views rendered from " + std::to_string(renderer_->distance()) + " m");
+    file_ = std::make_unique<pcl_adapter::ModelFileViews<PointT>>(file, src.scale, settings.model_views, vp);
+    if (!log) return;
+    if (src.scale <= 0.0 && file_->scale() != 1.0)
+      log("  '" + file + "' spans more than 10 units: read as millimetres (no object to grasp is 10 m long)");
+    const std::string faces = "faces " + std::to_string(int(std::lround(42 * file_->coverage()))) + " of 42 directions";
+    if (const ModelViewRenderer* r = file_->renderer())
+      log("  '" + file + "': a complete model (" + faces + ", diameter " + std::to_string(r->geometry().diameter) +
+          " m, spacing " + std::to_string(r->geometry().spacing) + " m): " + std::to_string(r->size()) +
+          " views rendered from " + std::to_string(r->distance()) + " m");
+    else if (file_->coverage() >= 0)
+      log("  '" + file + "': " + faces + ": trained as one recorded view");
   }
-  std::size_t size() const { return renderer_ ? renderer_->size() : src_.views.size(); }
+  std::size_t size() const { return file_ ? file_->size() : src_.views.size(); }
   /// The model's diameter [m] (approximate_diameter): of the model file, or of the first, middle and last
   /// recorded views together in the model frame.
   double diameter() const {
-    if (renderer_) return renderer_->geometry().diameter;
+    if (file_) return file_->diameter();
     std::vector<std::size_t> picks{0};
-    if (!cloud_ && size() > 2) picks.push_back(size() / 2);
-    if (!cloud_ && size() > 1) picks.push_back(size() - 1);
+    if (size() > 2) picks.push_back(size() / 2);
+    if (size() > 1) picks.push_back(size() - 1);
     std::vector<Eigen::Vector3f> pts;
     for (std::size_t i : picks) {
       const auto [c, T] = view(i);
@@ -311,21 +274,20 @@ class SourceViews {
     for (std::size_t k = 0; k < pts.size(); ++k) P.col(Eigen::Index(k)) = pts[k];
     return approximate_diameter(P);
   }
-  std::string name(std::size_t i) const {
-    return renderer_ ? src_.views.front().file + " (rendered view " + std::to_string(i) + ")" : src_.views[i].file;
-  }
   /// The cloud of view i [m] and its pose T_view_model.
   std::pair<pcl::PointCloud<PointT>::Ptr, Eigen::Matrix4f> view(std::size_t i) const {
-    if (renderer_) return {pcl_adapter::view_cloud<PointT>(renderer_->render(i)), renderer_->pose(i).matrix()};
-    if (cloud_) return {cloud_, src_.views.front().T_view_model};
+    if (file_) return file_->view(i);
     const ModelView& v = src_.views[i];
     return {v.label < 0 ? pcl_adapter::load_cloud<PointT>(v.file) : labelled_view(v), v.T_view_model};
+  }
+  std::string name(std::size_t i) const {
+    return file_ && file_->rendered() ? src_.views.front().file + " (rendered view " + std::to_string(i) + ")"
+                                      : src_.views[i].file;
   }
 
  private:
   const ModelSource& src_;
-  pcl::PointCloud<PointT>::Ptr cloud_;  ///< a model file, read once, in metres
-  std::unique_ptr<ModelViewRenderer> renderer_;
+  std::unique_ptr<pcl_adapter::ModelFileViews<PointT>> file_;  ///< a model file
 };
 }  // namespace
 
@@ -342,18 +304,17 @@ FeatureSettings resolve_scale(FeatureSettings s, const std::vector<double>& diam
                       std::isfinite(s.shot_radius),
                   "train: the keypoint and SHOT radii must be finite and >= 0 [m] (0: from the models' size)");
   if (s.model_keypoint_radius > 0 && s.scene_keypoint_radius > 0 && s.shot_radius > 0) return s;
-  std::vector<double> d;
-  for (double x : diameters)
-    if (x > 0 && std::isfinite(x)) d.push_back(x);
-  detail::require(!d.empty(),
-                  "train: no model has a size to derive the radii from; give --shot-radius and --keypoint-radius");
-  std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(d.size() / 2), d.end());
-  const double median = d[d.size() / 2];
-  auto mm = [](double x) { return float(std::max(1.0, std::round(x * 1000.0)) / 1000.0); };
+  bool any = false;
+  for (double x : diameters) any = any || (x > 0 && std::isfinite(x));
+  detail::require(any, "train: no model has a size to derive the radii from; give --shot-radius and --keypoint-radius");
+  const SizeRadii r = radii_for_size(diameters);
+  const double median = r.median_diameter;
   const bool shot_given = s.shot_radius > 0;
-  if (!shot_given) s.shot_radius = mm(std::clamp(0.25 * median, 0.01, 0.1));
-  if (s.model_keypoint_radius <= 0) s.model_keypoint_radius = mm(s.shot_radius / 4.0);
-  if (s.scene_keypoint_radius <= 0) s.scene_keypoint_radius = mm(s.shot_radius / 4.0);
+  if (!shot_given) s.shot_radius = r.shot_radius;
+  const float keypoints =  // a quarter of the SHOT radius, given or derived, to the millimetre (at least 1 mm)
+      shot_given ? float(std::max(1.0, std::round(250.0 * double(s.shot_radius))) / 1000.0) : r.keypoint_radius;
+  if (s.model_keypoint_radius <= 0) s.model_keypoint_radius = keypoints;
+  if (s.scene_keypoint_radius <= 0) s.scene_keypoint_radius = keypoints;
   if (log)
     log("radii from the models' median diameter " + std::to_string(median) + " m: SHOT " +
         std::to_string(s.shot_radius) + (shot_given ? " m (given)" : " m (a quarter of it)") + ", keypoints every " +
@@ -475,12 +436,28 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
   return m;
 }
 
-Scene Scene::load(const std::string& file) {
+Scene Scene::load(const std::string& file, double scale) {
   const auto t0 = Clock::now();
+  detail::require(scale >= 0.0 && std::isfinite(scale), "scene '", file, "': the scale must be >= 0 (0: auto)");
   const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(file);
   Scene s;
   s.file_ = file;
-  s.cloud_ = std::make_shared<const Cloud>(Cloud{blob.to_cloud<PointT>()});
+  const pcl::PointCloud<PointT>::Ptr cloud = blob.to_cloud<PointT>();
+  if (scale == 0.0) {  // the median distance from the sensor of up to 10^4 finite points
+    std::vector<float> d;
+    const std::size_t step = std::max<std::size_t>(1, cloud->size() / 10000);
+    const Eigen::Vector3f o = cloud->sensor_origin_.head<3>();
+    for (std::size_t i = 0; i < cloud->size(); i += step)
+      if ((*cloud)[i].getVector3fMap().allFinite()) d.push_back(((*cloud)[i].getVector3fMap() - o).norm());
+    if (!d.empty()) std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(d.size() / 2), d.end());
+    scale = !d.empty() && d[d.size() / 2] > 20.0f ? 1e-3 : 1.0;
+  }
+  if (scale != 1.0) {
+    for (auto& p : *cloud) p.getVector3fMap() *= float(scale);
+    cloud->sensor_origin_.head<3>() *= float(scale);
+  }
+  s.scale_ = scale;
+  s.cloud_ = std::make_shared<const Cloud>(Cloud{cloud});
   if (blob.has_field("label")) {
     const auto labelled = blob.to_cloud<pcl::Label>();
     s.labels_.reserve(labelled->size());

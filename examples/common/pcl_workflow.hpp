@@ -86,8 +86,12 @@ TrainedModels train(const std::vector<std::string>& model_files, const FeatureSe
 /// A scene cloud read once, shared by recognition, segmentation and the files drawn from it.
 class Scene {
  public:
-  /// @throws c2f::invalid_argument on a missing or unreadable file, no points, no x, y, z
-  static Scene load(const std::string& file);
+  /// @param scale metres per unit of the file: 1 (metres), 1e-3 (millimetres), or 0 (auto): millimetres when the
+  ///        median distance of its points from the sensor exceeds 20 units (no depth camera sees 20 m)
+  /// @throws c2f::invalid_argument on a missing or unreadable file, no points, no x, y, z, or a scale < 0
+  static Scene load(const std::string& file, double scale = 0.0);
+  /// Metres per unit the file was read with (1 unless it was in millimetres).
+  double scale() const { return scale_; }
   /// Image `im_id` of a BOP scene folder (depth/, rgb/, scene_camera.json) as an organized coloured cloud
   /// in metres, named SCENE/IMAGE. @throws c2f::invalid_argument on missing or bad files, or without OpenCV
   static Scene load_bop(const std::string& scene_dir, int im_id);
@@ -107,6 +111,7 @@ class Scene {
   std::shared_ptr<const Cloud> cloud_;
   std::vector<std::uint32_t> labels_;
   double load_ms_ = 0;
+  double scale_ = 1.0;
 };
 
 /// The depth image of an organized scene with its fitted pinhole intrinsics (DepthImage::from_organized);

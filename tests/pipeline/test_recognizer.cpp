@@ -265,3 +265,75 @@ TEST_CASE("extra descriptor types: candidates of either type are tried, correspo
     CHECK_THROWS_WITH(primary_only.recognize(segs), Catch::Contains("has 0"));
   }
 }
+
+TEST_CASE("the explanation records every segment's candidates and where each hypothesis ended", "[pipeline][explain]") {
+  const examples::SyntheticSceneWorld world;
+  const auto rec = make_recognizer(world);
+  const examples::SyntheticScene sc = world.scene({0, 1, 2}, 3);
+  RecognitionExplanation why;
+  const std::vector<Detection> dets = rec.recognize(sc.segments, {}, nullptr, &why);
+  REQUIRE(dets.size() == 3);
+  CHECK(why.segments.size() == sc.segments.size());
+  for (const SegmentRecord& s : why.segments) {
+    CHECK(s.points == std::size_t(sc.segments[s.segment].points.cols()));
+    CHECK(s.candidates.size() <= rec.params().voting.max_objects);
+    for (const CandidateRecord& c : s.candidates) CHECK(c.min_matches == rec.params().matching.min_matches);
+  }
+  // each detection names its own record, which says "detected" with the detection's score and pose
+  std::size_t detected = 0;
+  for (const HypothesisRecord& h : why.hypotheses) detected += h.stage == Stage::detected;
+  CHECK(detected == dets.size());
+  for (const Detection& d : dets) {
+    REQUIRE(d.hypothesis < why.hypotheses.size());
+    const HypothesisRecord& h = why.hypotheses[d.hypothesis];
+    CHECK(h.stage == Stage::detected);
+    CHECK(h.object == d.object);
+    CHECK(h.segment == d.segments.front());
+    CHECK(h.score == Approx(d.score));
+    CHECK(h.T_scene_model.isApprox(d.T_scene_model));
+    CHECK(h.ransac_inliers == d.stats.ransac_inliers);
+  }
+  // every other hypothesis ended somewhere before, with the number that ended it
+  for (const HypothesisRecord& h : why.hypotheses)
+    if (h.stage != Stage::detected) CHECK(!h.reason.empty());
+  CHECK(explanation_text(why).find("detected") != std::string::npos);
+  // a verifier bar nothing reaches: every hypothesis that RANSAC kept ends at the score, and says so
+  RecognizerParams strict;
+  strict.min_score = 1.0;
+  const auto none = make_recognizer(world, strict);
+  RecognitionExplanation why_none;
+  CHECK(none.recognize(sc.segments, {}, nullptr, &why_none).empty());
+  std::size_t scored = 0;
+  for (const HypothesisRecord& h : why_none.hypotheses) {
+    CHECK(h.stage != Stage::detected);
+    if (h.stage == Stage::score) {
+      ++scored;
+      CHECK(h.reason.find("min_score 1") != std::string::npos);
+    }
+  }
+  CHECK(scored >= 3);
+  // without an explanation the detections are the same and name no record
+  for (const Detection& d : rec.recognize(sc.segments)) CHECK(d.hypothesis == invalid_index);
+}
+
+TEST_CASE("a support plane drops hypotheses that sink into it", "[pipeline][plane]") {
+  const examples::SyntheticSceneWorld world;
+  const auto rec = make_recognizer(world);
+  const examples::SyntheticScene sc = world.scene({0, 1, 2}, 4);
+  const std::vector<Detection> free = rec.recognize(sc.segments);
+  REQUIRE(free.size() == 3);
+  // a plane through the middle of object 0, facing the camera (n . p + d > 0 on the camera's side)
+  const Eigen::Vector3f c = sc.T_scene_model[0].topRightCorner<3, 1>();
+  const Eigen::Vector4f through(0, 0, -1, c.z());
+  RecognitionExplanation why;
+  const std::vector<Detection> cut = rec.recognize(sc.segments, {}, nullptr, &why, &through);
+  CHECK(std::none_of(cut.begin(), cut.end(), [](const Detection& d) { return d.object == 0; }));
+  CHECK(std::any_of(why.hypotheses.begin(), why.hypotheses.end(),
+                    [](const HypothesisRecord& h) { return h.object == 0 && h.stage == Stage::support_plane; }));
+  // far behind everything: nothing changes
+  const Eigen::Vector4f behind(0, 0, -1, 100.0f);
+  CHECK(rec.recognize(sc.segments, {}, nullptr, nullptr, &behind).size() == 3);
+  RecognizerParams bad;
+  bad.max_below_plane = 2.0;
+  CHECK_THROWS_AS(make_recognizer(world, bad), c2f::invalid_argument);
+}

@@ -1,6 +1,7 @@
 // Point pair features (PpfModel) and rendered views of complete point models (model_views.hpp), against
 // synthetic shapes with known poses.
 #include <catch2/catch.hpp>
+#include <limits>
 #include <random>
 
 #include "c2f/core/pose.hpp"
@@ -176,4 +177,19 @@ TEST_CASE("model views refuse bad input", "[pipeline][model_views]") {
   pts(1, 7) = std::numeric_limits<float>::infinity();
   CHECK_THROWS_AS(render_model_views(pts), c2f::invalid_argument);
   CHECK_THROWS_AS(sphere_directions(0), c2f::invalid_argument);
+}
+
+TEST_CASE("radii that follow the models' size, and millimetre models told from metre ones", "[pipeline][model_views]") {
+  // YCB-Video's median diameter is 0.174 m: SHOT 4.4 cm (a quarter), keypoints 1.1 cm (a quarter of that)
+  const SizeRadii r = radii_for_size({0.172, 0.267, 0.174, 0.12, 0.089, -1.0});
+  CHECK(r.median_diameter == Approx(0.172));
+  CHECK(r.shot_radius == Approx(0.043f));
+  CHECK(r.keypoint_radius == Approx(0.011f));
+  CHECK(radii_for_size({0.01}).shot_radius == Approx(0.01f));  // at least 1 cm
+  CHECK(radii_for_size({5.0}).shot_radius == Approx(0.1f));    // at most 10 cm
+  CHECK_THROWS_AS(radii_for_size({0.0, std::numeric_limits<double>::quiet_NaN()}), c2f::invalid_argument);
+  Eigen::Matrix3Xf mm = 100.0f * Eigen::Matrix3Xf::Random(3, 50);  // +-100 units
+  CHECK(model_units(mm) == 1e-3);
+  CHECK(model_units(Eigen::Matrix3Xf(1e-3f * mm)) == 1.0);
+  CHECK(model_units(Eigen::Matrix3Xf(3, 0)) == 1.0);
 }

@@ -359,4 +359,37 @@ inline double surface_coverage(const Eigen::Matrix3Xf& points, std::size_t num_t
   return double(faced) / double(dirs.size());
 }
 
+/// Feature radii that follow the models' size (the defaults of `c2f train`): SHOT's support is a quarter of the
+/// models' median diameter (to the millimetre, within 1-10 cm): it sees a box's edges and corners, where a
+/// smaller one sees a plane on every face; keypoints are a quarter of that apart, which keeps SHOT's cost per
+/// segment about the same whatever the radius (a support holds ~r^2 points, a segment ~1/r^2 keypoints).
+struct SizeRadii {
+  double median_diameter = 0.0;  ///< [m]
+  float shot_radius = 0.0f;      ///< [m]
+  float keypoint_radius = 0.0f;  ///< [m]
+};
+/// @param diameters the models' diameters [m] (non-positive and non-finite ones are skipped)
+/// @throws c2f::invalid_argument when none is left
+inline SizeRadii radii_for_size(const std::vector<double>& diameters) {
+  std::vector<double> d;
+  for (double x : diameters)
+    if (x > 0.0 && std::isfinite(x)) d.push_back(x);
+  detail::require(!d.empty(), "radii_for_size: no model has a size to derive the radii from");
+  std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(d.size() / 2), d.end());
+  auto mm = [](double x) { return float(std::max(1.0, std::round(x * 1000.0)) / 1000.0); };
+  SizeRadii r;
+  r.median_diameter = d[d.size() / 2];
+  r.shot_radius = mm(std::clamp(0.25 * r.median_diameter, 0.01, 0.1));
+  r.keypoint_radius = mm(r.shot_radius / 4.0);
+  return r;
+}
+
+/// Metres per unit of a model given in unknown units: 1e-3 (millimetres) when its points span more than
+/// `max_extent` units (10: no object to grasp is 10 m long), else 1.
+inline double model_units(const Eigen::Matrix3Xf& points, double max_extent = 10.0) {
+  if (points.cols() == 0) return 1.0;
+  const double extent = double((points.rowwise().maxCoeff() - points.rowwise().minCoeff()).norm());
+  return extent > max_extent ? 1e-3 : 1.0;
+}
+
 }  // namespace c2f

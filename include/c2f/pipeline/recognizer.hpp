@@ -638,6 +638,16 @@ class Recognizer {
                                     matches.size(), std::max<std::size_t>(3, params_.matching.min_matches), 0, 0});
         crec = &srec->candidates.back();
       }
+      auto new_detection = [&]() {  // a hypothesis of this candidate in this segment, before its pose
+        Detection d;
+        d.object = cand.object;
+        d.name = db_.object_name(cand.object);
+        d.segments = {s};
+        d.stats.candidate_surfaces = candidate_surfaces;
+        d.stats.vote_share = cand.vote_share;
+        d.stats.matches = matches.size();
+        return d;
+      };
       // point-pair-feature hypotheses where the descriptors gave this candidate no acceptable pose
       const std::size_t first_of_candidate = out.size();
       auto ppf_fallback = [&]() {
@@ -650,13 +660,7 @@ class Recognizer {
         const std::vector<PpfHypothesis> ph = ppf_[cand.object].hypotheses(seg.points, seg.normals);
         tm.ransac_ms = detail::ms_since(t0);
         for (std::size_t pi = 0; pi < ph.size(); ++pi) {
-          Detection d;
-          d.object = cand.object;
-          d.name = db_.object_name(cand.object);
-          d.segments = {s};
-          d.stats.candidate_surfaces = candidate_surfaces;
-          d.stats.vote_share = cand.vote_share;
-          d.stats.matches = matches.size();
+          Detection d = new_detection();
           d.stats.ppf_votes = ph[pi].votes;
           d.T_scene_model = ph[pi].T_scene_model;
           HypothesisRecord h;
@@ -718,13 +722,7 @@ class Recognizer {
           }
           continue;
         }
-        Detection d;
-        d.object = cand.object;
-        d.name = db_.object_name(cand.object);
-        d.segments = {s};
-        d.stats.candidate_surfaces = candidate_surfaces;
-        d.stats.vote_share = cand.vote_share;
-        d.stats.matches = matches.size();
+        Detection d = new_detection();
         d.stats.extra_matches = extra_matches;
         d.stats.group_size = members.size();
         d.stats.ransac_iterations = rr.iterations;
@@ -869,7 +867,15 @@ class Recognizer {
     ip.num_threads = threads;
     if (!model.has_normals()) ip.method = IcpMethod::point_to_point;
     const bool anchored = params_.icp_anchor_weight > 0.0 && d.anchors.source.cols() > 0;
-    const IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
+    IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
+    if (anchored && ir.converged && ip.method == IcpMethod::point_to_plane && !axes_[d.object].found) {
+      // The anchors are keypoint pairs, true only to the keypoint spacing. They hold what the surface leaves
+      // loose; a model with no axis of near symmetry (find_revolution_axis: not a mug, not a can) leaves the
+      // surface nothing to hold, so the surface alone finishes (docs/real_data.md has the figures). A mug or a
+      // can keeps its anchors: without them it may slide about its axis onto a wrong turn.
+      const IcpResult fine = icp(points, model, ir.T_target_source, ip);
+      if (fine.converged) ir = fine;
+    }
     tm.icp_ms = detail::ms_since(t0);
     record(d, ir);
     if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);

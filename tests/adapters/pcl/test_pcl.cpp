@@ -23,6 +23,7 @@
 #include "c2f/pcl/io.hpp"
 #include "common/evaluate.hpp"
 #include "common/pcl_workflow.hpp"
+#include "common/scene_cloud.hpp"
 #include "common/synth.hpp"
 #ifdef C2F_TEST_OPENCV
 #include "c2f/opencv/model_building.hpp"
@@ -711,4 +712,25 @@ TEST_CASE("geometric symmetry of the YCB-Video point models: the boxes are, the 
   CHECK(geometrically_symmetric(points(21)));   // foam brick
   CHECK(!geometrically_symmetric(points(14)));  // mug: its handle
   CHECK(!geometrically_symmetric(points(15)));  // power drill
+}
+
+TEST_CASE("a scene file in millimetres is read as millimetres, unless the units are given", "[pcl][units]") {
+  pcl::PointCloud<pcl::PointXYZRGBA> c;
+  for (int i = 0; i < 200; ++i) {
+    pcl::PointXYZRGBA p;
+    p.x = float(i % 20) * 5.0f, p.y = float(i / 20) * 5.0f, p.z = 850.0f;  // a patch 0.85 m away, in mm
+    c.push_back(p);
+  }
+  const std::string file = scratch("mm_scene.pcd").string();
+  REQUIRE(pcl::io::savePCDFileBinary(file, c) == 0);
+  const workflow::Scene a = workflow::Scene::load(file);
+  CHECK(a.scale() == 1e-3);
+  CHECK((*a.cloud().points)[0].z == Approx(0.85f));
+  const workflow::Scene b = workflow::Scene::load(file, 1.0);  // told: metres
+  CHECK(b.scale() == 1.0);
+  CHECK((*b.cloud().points)[0].z == Approx(850.0f));
+  CHECK_THROWS_AS(workflow::Scene::load(file, -1.0), c2f::invalid_argument);
+  for (auto& p : c) p.getVector3fMap() *= 1e-3f;  // the same in metres stays
+  REQUIRE(pcl::io::savePCDFileBinary(file, c) == 0);
+  CHECK(workflow::Scene::load(file).scale() == 1.0);
 }
