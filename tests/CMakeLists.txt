@@ -1,13 +1,17 @@
 find_package(Catch2 2.13 REQUIRED)
 include(Catch)
 
+# Catch2's main, compiled once for the three test binaries (it is one of the slower translation units).
+add_library(c2f_catch_main OBJECT main.cpp)
+target_link_libraries(c2f_catch_main PUBLIC Catch2::Catch2)
+
 # One test binary for the core (few binaries: link and discovery time), adapters appended when found.
-add_executable(c2f_tests main.cpp core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
+add_executable(c2f_tests core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
                          recognition/test_voting.cpp recognition/test_fine.cpp registration/test_registration.cpp
                          verification/test_verification.cpp pipeline/test_recognizer.cpp io/test_database_file.cpp
                          registration/test_ppf.cpp)
 target_include_directories(c2f_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
-target_link_libraries(c2f_tests PRIVATE c2f::c2f Catch2::Catch2 c2f_project_options)
+target_link_libraries(c2f_tests PRIVATE c2f::c2f c2f_catch_main c2f_project_options)
 if(TARGET c2f::hnswlib)
   target_sources(c2f_tests PRIVATE adapters/test_hnswlib.cpp)
   target_link_libraries(c2f_tests PRIVATE c2f::hnswlib)
@@ -34,19 +38,19 @@ catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
 # library c2f_synth they test (Eigen's fixed-size types must have one layout across translation units).
 if(TARGET c2f_synth)
   find_package(nlohmann_json 3 REQUIRED)
-  add_executable(c2f_tool_tests main.cpp tools/test_synth.cpp tools/test_evaluate.cpp tools/test_plot.cpp)
+  add_executable(c2f_tool_tests tools/test_synth.cpp tools/test_evaluate.cpp tools/test_plot.cpp)
   target_include_directories(c2f_tool_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
   target_compile_definitions(c2f_tool_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_link_libraries(c2f_tool_tests PRIVATE c2f_synth nlohmann_json::nlohmann_json Catch2::Catch2 c2f_warnings)
+  target_link_libraries(c2f_tool_tests PRIVATE c2f_synth nlohmann_json::nlohmann_json c2f_catch_main c2f_warnings)
   catch_discover_tests(c2f_tool_tests TEST_PREFIX "c2f/tool/" PROPERTIES TIMEOUT 600)
 endif()
 
 # PCL tests: a second binary (PCL headers compile slowly), built without -march=native like PCL itself.
 if(TARGET c2f_pcl_workflow)
-  add_executable(c2f_pcl_tests main.cpp adapters/pcl/test_pcl.cpp)
+  add_executable(c2f_pcl_tests adapters/pcl/test_pcl.cpp)
   target_include_directories(c2f_pcl_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
   target_compile_definitions(c2f_pcl_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f_synth c2f_model_files c2f::pcl c2f::bop Catch2::Catch2 c2f_warnings)
+  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f_synth c2f_model_files c2f::pcl c2f::bop c2f_catch_main c2f_warnings)
   if(TARGET c2f::opencv)  # a model built from rendered frames, trained and recognised
     target_link_libraries(c2f_pcl_tests PRIVATE c2f::opencv)
     target_compile_definitions(c2f_pcl_tests PRIVATE C2F_TEST_OPENCV)

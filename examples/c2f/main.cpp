@@ -249,10 +249,11 @@ std::string explain_file(const std::string& out) {
 void print_scene_result(const wf::SceneResult& r) {
   const auto& t = r.timings;
   std::fprintf(stderr,
-               "time [ms]: load %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | segmentation %.0f "
+               "time [ms]: load %.0f | thinning %.0f | normals %.0f | keypoints %.0f | SHOT %.0f | SIFT %.0f | "
+               "segmentation %.0f "
                "(plane %.0f, supervoxels %.0f, merge %.0f) | recognition %.0f (of which coarse %.0f, fine %.0f in the "
                "segments with detections) | total %.0f\n",
-               t.load, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.segmentation_plane,
+               t.load, t.thinning, t.normals, t.keypoints, t.shot, t.sift, t.segmentation, t.segmentation_plane,
                t.segmentation_supervoxels, t.segmentation_merge, t.recognition, t.coarse, t.fine, t.total);
   std::fprintf(stderr, "%zu segments, %zu keypoints (%zu descriptors dropped), %zu detections\n", r.num_segments,
                r.num_keypoints, r.dropped_descriptors, r.detections.size());
@@ -498,6 +499,14 @@ int main(int argc, char** argv) {
                   "models as bare point clouds (NAME.ply: points only, mm, origin 0.3-0.6 m away) instead of views");
   synth->add_option("--point-model-points", sp.point_model_points, "points of each point model")
       ->check(CLI::Range(100, 10000000));
+  synth
+      ->add_option("--clutter", sp.clutter, "pieces of clutter on the table besides the distractors (50: 50+ segments)")
+      ->check(CLI::Range(0, 500));
+  synth->add_flag("--laser", sp.laser,
+                  "scenes as a laser scanner gives them: unorganized, no colour, sub-millimetre spacing, cropped to "
+                  "the objects");
+  synth->add_option("--laser-factor", sp.laser_factor, "the laser's resolution over the camera's (1-8)")
+      ->check(CLI::Range(1, 8));
   EvaluateOptions eo;
   auto* evalc = app.add_subcommand("evaluate", "score detections against ground truth (Table 1, per-axis errors)");
   evalc->add_option("--gt", eo.gt, "ground-truth JSON, a folder of them, or BOP scenes (BOP/test, BOP/test/SCENE)")

@@ -41,7 +41,8 @@ std::string FeatureSettings::to_json() const {
                    {"model_keypoint_radius", model_keypoint_radius},
                    {"scene_keypoint_radius", scene_keypoint_radius},
                    {"shot_radius", shot_radius},
-                   {"sift", sift}};
+                   {"sift", sift},
+                   {"model_spacing", model_spacing}};
   return j.dump();
 }
 
@@ -97,6 +98,9 @@ FeatureSettings FeatureSettings::from_json(const std::string& text) {
     s.scene_keypoint_radius = j.at("scene_keypoint_radius").get<float>();
     s.shot_radius = j.at("shot_radius").get<float>();
     s.sift = j.value("sift", false);
+    s.model_spacing = j.value("model_spacing", 0.0f);
+    detail::require(std::isfinite(s.model_spacing) && s.model_spacing >= 0.0f && s.model_spacing < 1.0f,
+                    "the database's model spacing is ", s.model_spacing, " m (0 to 1 m expected)");
   } catch (const nlohmann::json::exception& e) {
     detail::throw_invalid("the database's feature settings are unreadable: ", e.what());
   }
@@ -333,9 +337,9 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
     if (given.model_keypoint_radius <= 0 || given.scene_keypoint_radius <= 0 || given.shot_radius <= 0)
       diameters.push_back(sources.back()->diameter());
   }
-  const FeatureSettings settings = resolve_scale(given, diameters, log);
+  FeatureSettings settings = resolve_scale(given, diameters, log);
   TrainedModels m;
-  m.metadata = settings.to_json();
+  std::vector<float> spacings;  // of the first views of each model
   if (settings.sift) m.extra_types = {"sift"};
   const pcl_adapter::FeatureParams params = feature_params(settings, false);
   for (std::size_t si = 0; si < models.size(); ++si) {
@@ -381,6 +385,7 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
       for (Eigen::Index k = 0; k < dense_rgb.back().cols(); ++k)
         dense_rgb.back().col(k) = f.colours.col(Eigen::Index(f.dense[std::size_t(k)]));
       keypoints += f.keypoints.size();
+      if (vi < 3) spacings.push_back(pcl_adapter::cloud_resolution(f.surface.points, 500));
       PointNormalCloud sk;
       DescriptorMatrix sd;
       if (settings.sift && organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
@@ -433,6 +438,12 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
           std::to_string(approximate_diameter(o.dense.points)) + " m), " + std::to_string(int(ms_since(t0))) + " ms");
     m.objects.push_back(std::move(o));
   }
+  spacings.erase(std::remove_if(spacings.begin(), spacings.end(), [](float x) { return !(x > 0.0f); }), spacings.end());
+  if (!spacings.empty()) {
+    std::nth_element(spacings.begin(), spacings.begin() + std::ptrdiff_t(spacings.size() / 2), spacings.end());
+    settings.model_spacing = spacings[spacings.size() / 2];
+  }
+  m.metadata = settings.to_json();
   return m;
 }
 
@@ -553,12 +564,44 @@ DepthImage depth_image(const Scene& sc) {
   }
 }
 
+std::vector<std::size_t> thinned_points(const Scene& sc, float spacing) {
+  const pcl::PointCloud<PointT>& cloud = *sc.cloud().points;
+  if (!(spacing > 0.0f) || (cloud.isOrganized() && cloud.height > 1) || cloud.size() < 1000) return {};
+  Eigen::Matrix3Xf points(3, Eigen::Index(cloud.size()));
+  for (std::size_t i = 0; i < cloud.size(); ++i) points.col(Eigen::Index(i)) = cloud[i].getVector3fMap();
+  std::vector<std::size_t> kept = uniform_sample(points, spacing);
+  if (kept.size() * 2 > cloud.size()) return {};
+  return kept;
+}
+
+namespace {
+// thinned_points() as a cloud (null where the scene is not thinned), logged
+pcl::PointCloud<PointT>::Ptr thin_scene(const Scene& sc, float spacing, std::vector<std::size_t>& kept,
+                                        const Log& log) {
+  kept = thinned_points(sc, spacing);
+  if (kept.empty()) return nullptr;
+  const pcl::PointCloud<PointT>& cloud = *sc.cloud().points;
+  auto out = pcl::make_shared<pcl::PointCloud<PointT>>();
+  out->reserve(kept.size());
+  for (std::size_t i : kept) out->push_back(cloud[i]);
+  out->sensor_origin_ = cloud.sensor_origin_;
+  out->sensor_orientation_ = cloud.sensor_orientation_;
+  if (log)
+    log("thinned the scene from " + std::to_string(cloud.size()) + " to " + std::to_string(kept.size()) +
+        " points, the models' spacing (" + std::to_string(1e3 * spacing) + " mm)");
+  return out;
+}
+}  // namespace
+
 SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, RecognitionExplanation* explain) const {
   SceneResult r;
   const auto t_all = Clock::now();
-  const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
   r.timings.load = sc.load_ms();
   auto t0 = Clock::now();
+  const pcl::PointCloud<PointT>::Ptr thinned = thin_scene(sc, settings_.model_spacing, r.kept, log);
+  const pcl::PointCloud<PointT>& scene = thinned ? *thinned : *sc.cloud().points;
+  r.timings.thinning = thinned ? ms_since(t0) : 0.0;
+  t0 = Clock::now();
   const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(scene);
   r.timings.segmentation = ms_since(t0);
   r.timings.segmentation_plane = seg.plane_ms;

@@ -32,6 +32,9 @@ struct FeatureSettings {
   /// as one recorded view; 0 trains every file as it is; N > 0 renders every unorganized model file from N
   /// viewpoints.
   int model_views = -1;
+  /// The trained views' mean point spacing [m], measured by train() (0: unknown). An unorganized scene far denser
+  /// than that (a laser scan) is thinned to it before its normals (SceneRecognizer::recognize).
+  float model_spacing = 0.0f;
   int threads = 0;
   std::string to_json() const;
   static FeatureSettings from_json(const std::string& text);  ///< throws c2f::invalid_argument
@@ -114,13 +117,18 @@ class Scene {
   double scale_ = 1.0;
 };
 
+/// An unorganized scene far denser than `spacing` [m] (a laser scan; the trained views' FeatureSettings::model_spacing)
+/// thinned to it: the points uniform_sample() keeps at that cube edge, indices into the scene. Empty (not thinned)
+/// where the scene is organized, has fewer than 1000 points, or keeps more than half of them; or spacing <= 0.
+std::vector<std::size_t> thinned_points(const Scene& scene, float spacing);
+
 /// The depth image of an organized scene with its fitted pinhole intrinsics (DepthImage::from_organized);
 /// empty for an unorganized scene or one whose points fix no pinhole (too few, or not in a camera frame).
 DepthImage depth_image(const Scene& scene);
 
 /// Per-stage timings of SceneRecognizer::recognize [ms].
 struct SceneTimings {
-  double load = 0, normals = 0, keypoints = 0, shot = 0, sift = 0, segmentation = 0, coarse = 0, fine = 0,
+  double load = 0, thinning = 0, normals = 0, keypoints = 0, shot = 0, sift = 0, segmentation = 0, coarse = 0, fine = 0,
          segmentation_plane = 0, segmentation_supervoxels = 0, segmentation_merge = 0,  ///< parts of segmentation
       recognition = 0,
          total = 0;  ///< coarse / fine: summed over the segments that gave detections; recognition: all of it
@@ -128,7 +136,9 @@ struct SceneTimings {
 
 struct SceneResult {
   std::vector<Detection> detections;
-  std::vector<std::uint32_t> labels;  ///< segmentation, one per scene point
+  /// segmentation, one per scene point (of the thinned scene where it was thinned: one per `kept` point)
+  std::vector<std::uint32_t> labels;
+  std::vector<std::size_t> kept;  ///< a thinned scene's points (indices into the scene); empty: not thinned
   std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0, num_sift_keypoints = 0;
   SceneTimings timings;
 };

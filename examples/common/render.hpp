@@ -129,7 +129,7 @@ struct SensorModel {
   float sigma_base = 0.0012f;       ///< [m]
   float sigma_quadratic = 0.0019f;  ///< [m / m^2], times (z - 0.4)^2
   float baseline = 0.075f;          ///< [m]
-  float disparity_step = 0.125f;    ///< [pixel]
+  float disparity_step = 0.125f;    ///< [pixel]; 0: no quantisation (a laser scanner)
   float grazing_cosine = 0.17f;     ///< below: always a hole (80 degrees)
   float grazing_ramp = 0.12f;       ///< holes with a probability falling to 0 over this many cosine units above
   float edge_jump = 0.03f;          ///< depth edge [m]
@@ -138,6 +138,17 @@ struct SensorModel {
   float max_range = 3.5f;           ///< [m]
   float colour_sigma = 0.015f;
 };
+
+/// A laser scanner's noise as SensorModel: a fifth of a millimetre, no disparity steps, holes only at grazing
+/// angles and behind depth edges.
+inline SensorModel laser_sensor() {
+  SensorModel s;
+  s.sigma_base = 0.0002f;
+  s.sigma_quadratic = 0.0f;
+  s.disparity_step = 0.0f;
+  s.colour_sigma = 0.0f;
+  return s;
+}
 
 namespace detail_render {
 inline float gaussian(detail::SplitMix64& rng) {
@@ -189,9 +200,13 @@ inline void apply_sensor(RenderBuffers& b, const Camera& cam, const SensorModel&
       }
       const float sigma = s.sigma_base + s.sigma_quadratic * (z - 0.4f) * (z - 0.4f);
       const float zn = z + sigma * g;
-      const float bf = s.baseline * cam.fx;
-      const float disparity = std::round(bf / zn / s.disparity_step) * s.disparity_step;
-      depth[k] = disparity > 0 ? bf / disparity : nan;
+      if (s.disparity_step > 0.0f) {  // a structured-light camera: depth from quantised disparity
+        const float bf = s.baseline * cam.fx;
+        const float disparity = std::round(bf / zn / s.disparity_step) * s.disparity_step;
+        depth[k] = disparity > 0 ? bf / disparity : nan;
+      } else {
+        depth[k] = zn;
+      }
       b.colour[k] = (b.colour[k] + s.colour_sigma * Eigen::Vector3f(gc0, gc1, gc2)).cwiseMax(0.0f).cwiseMin(1.0f);
     }
   b.depth = std::move(depth);

@@ -153,35 +153,43 @@ std::string lzf_compress(const std::string& in) {
 }
 
 void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& cam,
-               const std::vector<std::uint32_t>& labels, const std::vector<int>& crop) {
+               const std::vector<std::uint32_t>& labels, const std::vector<int>& crop, bool scan) {
   const int u0 = crop.empty() ? 0 : crop[0], v0 = crop.empty() ? 0 : crop[1];
   const int u1 = crop.empty() ? b.width - 1 : crop[2], v1 = crop.empty() ? b.height - 1 : crop[3];
-  const int w = u1 - u0 + 1, h = v1 - v0 + 1;
   const bool with_label = !labels.empty();
-  const std::size_t n = std::size_t(w) * std::size_t(h);
+  std::vector<std::size_t> pixels;  // the pixels written, row by row
+  for (int v = v0; v <= v1; ++v)
+    for (int u = u0; u <= u1; ++u) {
+      const std::size_t k = std::size_t(v) * std::size_t(b.width) + std::size_t(u);
+      if (!scan || std::isfinite(b.depth[k])) pixels.push_back(k);
+    }
+  const std::size_t n = pixels.size();
+  const std::size_t w = scan ? n : std::size_t(u1 - u0 + 1), h = scan ? 1 : std::size_t(v1 - v0 + 1);
   std::ostringstream head;
   head << "# .PCD v0.7 - Point Cloud Data file format (c2f synth)\nVERSION 0.7\n"
-       << "FIELDS x y z rgba" << (with_label ? " label" : "") << "\nSIZE 4 4 4 4" << (with_label ? " 4" : "")
-       << "\nTYPE F F F U" << (with_label ? " U" : "") << "\nCOUNT 1 1 1 1" << (with_label ? " 1" : "") << "\nWIDTH "
+       << "FIELDS x y z" << (scan ? "" : " rgba") << (with_label ? " label" : "") << "\nSIZE 4 4 4"
+       << (scan ? "" : " 4") << (with_label ? " 4" : "") << "\nTYPE F F F" << (scan ? "" : " U")
+       << (with_label ? " U" : "") << "\nCOUNT 1 1 1" << (scan ? "" : " 1") << (with_label ? " 1" : "") << "\nWIDTH "
        << w << "\nHEIGHT " << h << "\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " << n << "\nDATA binary_compressed\n";
   // binary_compressed holds the fields one after the other (all x, then all y, ...), LZF-compressed
-  const std::size_t fields = with_label ? 5 : 4;
+  const std::size_t colour_field = scan ? 0 : 1, fields = 3 + colour_field + (with_label ? 1 : 0);
   std::string data(n * fields * 4, '\0');
   const float nan = std::numeric_limits<float>::quiet_NaN();
-  std::size_t i = 0;
-  for (int v = v0; v <= v1; ++v)
-    for (int u = u0; u <= u1; ++u, ++i) {
-      const std::size_t k = std::size_t(v) * std::size_t(b.width) + std::size_t(u);
-      const bool valid = std::isfinite(b.depth[k]);
-      const Eigen::Vector3f p = valid ? b.point(cam, u, v) : Eigen::Vector3f(nan, nan, nan);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t k = pixels[i];
+    const int u = int(k % std::size_t(b.width)), v = int(k / std::size_t(b.width));
+    const bool valid = std::isfinite(b.depth[k]);
+    const Eigen::Vector3f p = valid ? b.point(cam, u, v) : Eigen::Vector3f(nan, nan, nan);
+    for (int f = 0; f < 3; ++f) std::memcpy(&data[(std::size_t(f) * n + i) * 4], &p[f], 4);
+    if (!scan) {
       const Eigen::Vector3f c = b.colour[k];
       const std::uint32_t rgba = 0xFF000000u | (std::uint32_t(std::lround(c.x() * 255)) << 16) |
                                  (std::uint32_t(std::lround(c.y() * 255)) << 8) |
                                  std::uint32_t(std::lround(c.z() * 255));
-      for (int f = 0; f < 3; ++f) std::memcpy(&data[(std::size_t(f) * n + i) * 4], &p[f], 4);
       std::memcpy(&data[(3 * n + i) * 4], &rgba, 4);
-      if (with_label) std::memcpy(&data[(4 * n + i) * 4], &labels[k], 4);
     }
+    if (with_label) std::memcpy(&data[((3 + colour_field) * n + i) * 4], &labels[k], 4);
+  }
   const std::string packed = lzf_compress(data);
   const auto sizes = std::array<std::uint32_t, 2>{std::uint32_t(packed.size()), std::uint32_t(data.size())};
   const std::string tmp = file + ".tmp";
@@ -252,6 +260,7 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
   detail::require(p.gap >= 0.0f && p.gap <= 1.0f, "synth: the gap between objects must be in [0, 1] m");
   detail::require(!p.point_models || (p.point_model_points >= 100 && p.point_model_points <= 10000000),
                   "synth: a point model needs 100 to 10^7 points");
+  detail::require(!p.laser || (p.laser_factor >= 1 && p.laser_factor <= 8), "synth: the laser factor must be 1-8");
   std::vector<Mesh> objects = dataset_objects(p);
   if (p.point_models) {  // each model's frame moved so that its origin lies 0.3-0.6 m from its points
     detail::SplitMix64 rng(p.seed, 0x0ff5e7);
@@ -329,6 +338,9 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
   std::vector<Mesh> blobs;
   for (std::size_t j = 0; j < 6; ++j)
     blobs.push_back(make_blob("distractor_" + std::to_string(j), 0.03f + 0.008f * float(j), p.seed * 31 + j));
+  std::vector<Mesh> pebbles;  // clutter: smaller shapes, radius 1.2-2.5 cm
+  for (std::size_t j = 0; j < 8 && p.clutter > 0; ++j)
+    pebbles.push_back(make_blob("clutter_" + std::to_string(j), 0.012f + 0.0018f * float(j), p.seed * 37 + j));
   for (std::size_t s = 0; s < p.scenes; ++s) {
     detail::SplitMix64 rng(p.seed, 1000 + s);
     struct Placed {
@@ -352,6 +364,7 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
       std::vector<const Mesh*> todo;
       for (std::size_t i = 0; i < n_obj; ++i) todo.push_back(&objects[order[i]]);
       for (std::size_t j = 0; j < n_dis; ++j) todo.push_back(&blobs[rng.below(blobs.size())]);
+      for (std::size_t j = 0; j < p.clutter; ++j) todo.push_back(&pebbles[rng.below(pebbles.size())]);
       bool ok = true;
       for (std::size_t i = 0; i < todo.size() && ok; ++i) {
         const Mesh& m = *todo[i];
@@ -366,7 +379,7 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
           bool free = true;
           for (const Placed& q : placed)
             if ((q.T_world_model * q.mesh->bounds().center()).head<2>().operator-(xy).norm() <
-                q.radius + radius + p.gap)
+                q.radius + radius + (i < n_obj + n_dis ? p.gap : 0.015f))
               free = false;
           if (!free) continue;
           const float yaw = float(rng.uniform() * 2 * M_PI);
@@ -379,6 +392,7 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
           placed.push_back({&m, T, id, radius});
           ok = true;
         }
+        if (!ok && i >= n_obj + n_dis) ok = true;  // no room left for this piece of clutter: without it
       }
       if (!ok) continue;
       // viewpoints around the table
@@ -419,20 +433,42 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
     detail::require(!best.empty(), "synth: could not place the objects of scene ", s, " on the table");
     std::size_t n_obj = 0;
     for (const Placed& q : best) n_obj += q.id < 100 ? 1 : 0;
+    Camera scam = cam;  // the scenes' camera: the laser's resolution is laser_factor times as fine
+    SensorModel sensor = p.sensor;
+    if (p.laser) {
+      const float f = float(p.laser_factor);
+      scam.width *= p.laser_factor, scam.height *= p.laser_factor;
+      scam.fx *= f, scam.fy *= f, scam.cx = (cam.cx + 0.5f) * f - 0.5f, scam.cy = (cam.cy + 0.5f) * f - 0.5f;
+      sensor = laser_sensor();
+      sensor.noise = p.sensor.noise;
+    }
     for (std::size_t v = 0; v < best_cams.size(); ++v) {
       std::vector<Instance> inst{{&table, best_cams[v], 0}};
       for (const Placed& q : best) inst.push_back({q.mesh, best_cams[v] * q.T_world_model, q.id});
-      RenderBuffers b(cam.width, cam.height);
-      render(inst, cam, b);
+      RenderBuffers b(scam.width, scam.height);
+      render(inst, scam, b);
       std::vector<std::uint32_t> labels(b.id.size());
       for (std::size_t k = 0; k < labels.size(); ++k) labels[k] = b.id[k] < 0 ? 0u : std::uint32_t(b.id[k]);
-      apply_sensor(b, cam, p.sensor,
+      apply_sensor(b, scam, sensor,
                    detail::SplitMix64(p.seed, (std::uint64_t(1) << 62) | (std::uint64_t(s) << 20) | v).next());
       for (std::size_t k = 0; k < labels.size(); ++k)
         if (!std::isfinite(b.depth[k])) labels[k] = 0;
+      std::vector<int> crop;  // a scan: the objects' pixels and a margin of a fortieth of the image around them
+      if (p.laser) {
+        int u0 = scam.width, v0 = scam.height, u1 = -1, v1 = -1;
+        for (std::size_t k = 0; k < labels.size(); ++k)
+          if (labels[k] >= 10) {
+            const int u = int(k % std::size_t(scam.width)), vv = int(k / std::size_t(scam.width));
+            u0 = std::min(u0, u), u1 = std::max(u1, u), v0 = std::min(v0, vv), v1 = std::max(v1, vv);
+          }
+        const int m = scam.width / 40;
+        if (u1 >= 0)
+          crop = {std::max(0, u0 - m), std::max(0, v0 - m), std::min(scam.width - 1, u1 + m),
+                  std::min(scam.height - 1, v1 + m)};
+      }
       char stem[64];
       std::snprintf(stem, sizeof stem, "scene_%03zu_%zu", s, v);
-      write_pcd((out / "scenes" / (std::string(stem) + ".pcd")).string(), b, cam, labels);
+      write_pcd((out / "scenes" / (std::string(stem) + ".pcd")).string(), b, scam, labels, crop, p.laser);
       nlohmann::ordered_json gt;
       gt["scene"] = std::string(stem) + ".pcd";
       gt["units"] = "m";
@@ -459,8 +495,8 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
           gt["distractors"].push_back({{"shape", q.mesh->name}, {"label", q.id}, {"T_scene_model", row_major(T)}});
         }
       }
-      gt["camera"] = {{"width", cam.width}, {"height", cam.height}, {"fx", cam.fx},
-                      {"fy", cam.fy},       {"cx", cam.cx},         {"cy", cam.cy}};
+      gt["camera"] = {{"width", scam.width}, {"height", scam.height}, {"fx", scam.fx},
+                      {"fy", scam.fy},       {"cx", scam.cx},         {"cy", scam.cy}};
       std::ofstream js(out / "scenes" / (std::string(stem) + ".json"));
       js << gt.dump(2) << '\n';
       detail::require(bool(js), "writing the ground truth of '", stem, "' failed");
@@ -493,6 +529,8 @@ void write_dataset(const std::string& out_dir, const SynthParams& p, const Log& 
   d["sensor_noise"] = p.sensor.noise;
   d["gap"] = p.gap;
   d["point_models"] = p.point_models;
+  if (p.clutter) d["clutter"] = p.clutter;
+  if (p.laser) d["laser_factor"] = p.laser_factor;
   std::ofstream js(out / "dataset.json");
   js << d.dump(2) << '\n';
 }

@@ -35,6 +35,9 @@ struct SynthParams {
   std::size_t training_views = 37;
   std::size_t min_per_scene = 3, max_per_scene = 6;  ///< database objects per scene
   std::size_t max_distractors = 2;                   ///< 1..max distractors (shapes in no database)
+  /// Pieces of clutter besides the distractors (smaller shapes in no database, radius 1.2-2.5 cm, 1.5 cm apart; as
+  /// many as fit): 50 give scenes of 50+ segments.
+  std::size_t clutter = 0;
   double min_visible = 0.35;        ///< layouts are redrawn until every object shows this share in every view
   float training_distance = 0.75f;  ///< turntable camera distance [m]
   /// Smallest gap between the footprint circles of two objects on the table [m]; 0 puts them side by side,
@@ -45,6 +48,11 @@ struct SynthParams {
   /// frame whose origin lies 0.3-0.6 m from the points; meshes/ and the ground truth use the same frame.
   bool point_models = false;
   std::size_t point_model_points = 2621;
+  /// Scenes as a laser scanner records them instead of depth-camera frames: `laser_factor` times the camera's
+  /// resolution (4: 0.4-0.5 mm apart at the scenes' 0.85-1.1 m), laser_sensor()'s noise, no colour,
+  /// unorganized (the finite points only), cropped to the objects' part of the image.
+  bool laser = false;
+  int laser_factor = 4;
   std::uint64_t seed = 1;
   Camera camera;
   SensorModel sensor;
@@ -72,9 +80,10 @@ void write_dataset(const std::string& out_dir, const SynthParams& params, const 
 std::string lzf_compress(const std::string& data);
 
 /// Writes an organized binary_compressed PCD (x y z rgba, and label when `labels` is not empty);
-/// `crop` = {u0, v0, u1, v1} inclusive (all of it when empty).
+/// `crop` = {u0, v0, u1, v1} inclusive (all of it when empty). `scan`: a laser scan's file instead, unorganized
+/// (the finite points only, row by row) and without colour.
 void write_pcd(const std::string& file, const RenderBuffers& b, const Camera& cam,
-               const std::vector<std::uint32_t>& labels = {}, const std::vector<int>& crop = {});
+               const std::vector<std::uint32_t>& labels = {}, const std::vector<int>& crop = {}, bool scan = false);
 
 /// A pose file: 4 lines of 4 numbers, row-major.
 void write_pose(const std::string& file, const Eigen::Matrix4f& T);

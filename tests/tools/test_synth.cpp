@@ -1,13 +1,17 @@
 // Tests of `c2f synth` (examples/common/synth.hpp, render.hpp, mesh.hpp): same seed, same bytes; the
 // ground truth puts the meshes onto the rendered depth; the sensor model's noise; mesh readers.
 #include <unistd.h>
+#include <algorithm>
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -42,7 +46,7 @@ std::string lzf_decompress(const std::string& in, std::size_t out_size) {
   while (i < in.size()) {
     const unsigned c = std::uint8_t(in[i++]);
     if (c < 32) {
-      REQUIRE(i + c + 1 <= in.size());
+      if (i + c + 1 > in.size()) throw std::runtime_error("LZF: a literal run past the end");
       out.append(in, i, c + 1);
       i += c + 1;
       continue;
@@ -50,7 +54,7 @@ std::string lzf_decompress(const std::string& in, std::size_t out_size) {
     std::size_t len = c >> 5;
     if (len == 7) len += std::uint8_t(in[i++]);
     const std::size_t off = ((c & 31u) << 8) + std::uint8_t(in[i++]) + 1;
-    REQUIRE(off <= out.size());
+    if (off > out.size()) throw std::runtime_error("LZF: a back reference before the start");
     for (std::size_t k = 0, from = out.size() - off; k < len + 2; ++k) out.push_back(out[from + k]);
   }
   REQUIRE(out.size() == out_size);
@@ -62,6 +66,7 @@ struct Pcd {
   int width = 0, height = 0;
   std::vector<Eigen::Vector3f> xyz;
   std::vector<std::uint32_t> label;
+  bool colour = false;  ///< an rgba field
 };
 Pcd read_pcd(const fs::path& p) {
   const std::string s = slurp(p);
@@ -72,12 +77,18 @@ Pcd read_pcd(const fs::path& p) {
   std::string line;
   Pcd out;
   bool has_label = false;
+  std::size_t fields = 0;
   while (std::getline(head, line)) {
     if (line.rfind("WIDTH", 0) == 0) out.width = std::stoi(line.substr(6));
     if (line.rfind("HEIGHT", 0) == 0) out.height = std::stoi(line.substr(7));
-    if (line.rfind("FIELDS", 0) == 0) has_label = line.find("label") != std::string::npos;
+    if (line.rfind("FIELDS", 0) == 0) {
+      has_label = line.find("label") != std::string::npos;
+      out.colour = line.find("rgba") != std::string::npos;
+      fields = std::size_t(std::count(line.begin(), line.end(), ' '));
+    }
   }
-  const std::size_t n = std::size_t(out.width) * std::size_t(out.height), fields = has_label ? 5 : 4;
+  REQUIRE(fields == 3 + std::size_t(out.colour) + std::size_t(has_label));
+  const std::size_t n = std::size_t(out.width) * std::size_t(out.height);
   std::uint32_t sizes[2];
   std::memcpy(sizes, s.data() + data + tag.size(), 8);
   REQUIRE(s.size() == data + tag.size() + 8 + sizes[0]);
@@ -87,7 +98,7 @@ Pcd read_pcd(const fs::path& p) {
     Eigen::Vector3f v;
     for (int f = 0; f < 3; ++f) std::memcpy(&v[f], raw.data() + (std::size_t(f) * n + i) * 4, 4);
     std::uint32_t l = 0;
-    if (has_label) std::memcpy(&l, raw.data() + (4 * n + i) * 4, 4);
+    if (has_label) std::memcpy(&l, raw.data() + ((fields - 1) * n + i) * 4, 4);
     out.xyz.push_back(v);
     out.label.push_back(l);
   }
@@ -203,6 +214,77 @@ TEST_CASE("c2f synth: ground-truth poses put the meshes onto the rendered depth 
     CHECK(n > 100);
     CHECK(w < 0.001f);
   }
+  fs::remove_all(out);
+}
+
+TEST_CASE("c2f synth --laser: unorganized scans without colour, sub-millimetre spacing, on the meshes", "[synth]") {
+  SynthParams p = small_params();
+  p.views_per_scene = 1;
+  p.sensor.noise = false;
+  p.laser = true;
+  p.laser_factor = 3;  // 0.5-0.7 mm apart at the scenes' distances
+  const fs::path out = scratch("laser");
+  write_dataset(out.string(), p);
+  std::ifstream js(out / "scenes" / "scene_000_0.json");
+  const nlohmann::json gt = nlohmann::json::parse(js);
+  const Pcd pcd = read_pcd(out / "scenes" / "scene_000_0.pcd");
+  CHECK(pcd.height == 1);  // unorganized: the finite points only
+  CHECK(!pcd.colour);
+  CHECK(gt["camera"]["width"].get<int>() == 3 * 640);
+  REQUIRE(pcd.xyz.size() > 100000);
+  Eigen::Matrix3Xf pts(3, Eigen::Index(pcd.xyz.size()));
+  for (std::size_t i = 0; i < pcd.xyz.size(); ++i) pts.col(Eigen::Index(i)) = pcd.xyz[i];
+  REQUIRE(pts.allFinite());
+  // the spacing: the median distance to the nearest other point, on a sample
+  const c2f::IndexedCloud<> cloud(pts);
+  std::vector<float> nn;
+  for (Eigen::Index i = 0; i < pts.cols(); i += 997) {
+    std::size_t idx[2];
+    float sq[2];
+    if (c2f::traits::knn_search(cloud.index(), pts.col(i).data(), 2, idx, sq) == 2) nn.push_back(std::sqrt(sq[1]));
+  }
+  REQUIRE(nn.size() > 100);
+  std::nth_element(nn.begin(), nn.begin() + std::ptrdiff_t(nn.size() / 2), nn.end());
+  INFO("median spacing " << nn[nn.size() / 2] * 1e3 << " mm");
+  CHECK(nn[nn.size() / 2] < 0.0008f);
+  // the ground truth puts each mesh onto its labelled points
+  REQUIRE(gt["objects"].size() == 4);
+  for (const auto& o : gt["objects"]) {
+    const Mesh m = load_ply((out / "meshes" / (o["object"].get<std::string>() + ".ply")).string(), "m");
+    const MeshDistance dist(m);
+    const Eigen::Isometry3f T_model_scene(Eigen::Isometry3f(matrix(o["T_scene_model"])).inverse());
+    std::size_t n = 0;
+    float worst = 0;
+    for (std::size_t i = 0; i < pcd.xyz.size(); i += 13)
+      if (pcd.label[i] == o["label"].get<std::uint32_t>()) {
+        worst = std::max(worst, dist(T_model_scene * pcd.xyz[i]));
+        ++n;
+      }
+    INFO(o["object"] << ": " << n << " points, largest distance " << worst * 1e3 << " mm");
+    CHECK(n > 100);
+    CHECK(worst < 0.001f);
+  }
+  fs::remove_all(out);
+}
+
+TEST_CASE("c2f synth --clutter: many small shapes on the table besides the objects, as many as fit", "[synth]") {
+  SynthParams p = small_params();
+  p.views_per_scene = 1;
+  p.clutter = 60;
+  const fs::path out = scratch("clutter");
+  write_dataset(out.string(), p);
+  std::ifstream js(out / "scenes" / "scene_000_0.json");
+  const nlohmann::json gt = nlohmann::json::parse(js);
+  CHECK(gt["objects"].size() == 4);
+  const std::size_t pieces = gt["distractors"].size();
+  CHECK(pieces > 30);   // a distractor or two, and most of the clutter
+  CHECK(pieces <= 62);  // no more than asked for
+  const Pcd pcd = read_pcd(out / "scenes" / "scene_000_0.pcd");
+  std::set<std::uint32_t> seen;
+  for (std::uint32_t l : pcd.label)
+    if (l >= 100) seen.insert(l);
+  INFO(pieces << " shapes placed, " << seen.size() << " of them in view");
+  CHECK(seen.size() > 20);
   fs::remove_all(out);
 }
 

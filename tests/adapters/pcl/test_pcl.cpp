@@ -734,3 +734,27 @@ TEST_CASE("a scene file in millimetres is read as millimetres, unless the units 
   REQUIRE(pcl::io::savePCDFileBinary(file, c) == 0);
   CHECK(workflow::Scene::load(file).scale() == 1.0);
 }
+
+TEST_CASE("an unorganized scene far denser than the models is thinned to their spacing, others are not",
+          "[pcl][units]") {
+  pcl::PointCloud<pcl::PointXYZRGBA> c;  // a curved patch 9 x 9 cm at 0.3 mm spacing, as a laser scans it
+  for (int i = 0; i < 300; ++i)
+    for (int j = 0; j < 300; ++j) {
+      pcl::PointXYZRGBA p;
+      p.x = 3e-4f * float(i), p.y = 3e-4f * float(j), p.z = 0.8f + 0.5f * p.x * p.x;
+      c.push_back(p);
+    }
+  const std::string file = scratch("dense_scene.pcd").string();
+  REQUIRE(pcl::io::savePCDFileBinary(file, c) == 0);
+  const workflow::Scene dense = workflow::Scene::load(file);
+  const std::vector<std::size_t> kept = workflow::thinned_points(dense, 0.001f);
+  INFO(kept.size() << " of " << c.size() << " points kept");
+  CHECK(kept.size() > 90 * 90 / 2);  // about one per square millimetre
+  CHECK(kept.size() < 90 * 90 * 2);
+  CHECK(std::is_sorted(kept.begin(), kept.end()));
+  CHECK(workflow::thinned_points(dense, 0.0004f).empty());  // not much denser than that: as it is
+  CHECK(workflow::thinned_points(dense, 0.0f).empty());     // spacing unknown (an older database)
+  c.width = 300, c.height = 300;                            // the same points as an organized frame
+  REQUIRE(pcl::io::savePCDFileBinary(file, c) == 0);
+  CHECK(workflow::thinned_points(workflow::Scene::load(file), 0.001f).empty());
+}
