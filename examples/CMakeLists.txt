@@ -1,3 +1,7 @@
+# The sanitizer preset builds the libraries the tests link and leaves the programs out: their code runs in-process
+# in the tests (the rendered-scenes test is the demo's four stages), and the tool and the examples are some of the
+# slowest translation units under ASan.
+option(C2F_BUILD_PROGRAMS "Build the c2f tool and the example programs (with C2F_BUILD_EXAMPLES)" ON)
 find_package(CLI11 CONFIG REQUIRED)
 
 # The tool and the PCL example link PCL, so they are built without -march=native (see c2f_project_options).
@@ -69,7 +73,9 @@ if(TARGET c2f::opencv)
   endif()
 endif()
 set_target_properties(c2f_tool PROPERTIES OUTPUT_NAME c2f RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
-install(TARGETS c2f_tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+if(C2F_BUILD_PROGRAMS)
+  install(TARGETS c2f_tool RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
 
 # `cmake --workflow --preset demo` builds this target: the main job, on data the tool generates itself.
 if(TARGET c2f::pcl)
@@ -97,7 +103,11 @@ if(C2F_BUILD_BENCHMARKS)
   endif()
 endif()
 
-if(C2F_BUILD_TESTS)
+if(NOT C2F_BUILD_PROGRAMS)
+  set_target_properties(c2f_tool 01_minimal 03_custom_index PROPERTIES EXCLUDE_FROM_ALL ON)
+endif()
+
+if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
   add_test(NAME c2f/example_01_minimal COMMAND 01_minimal)
   add_test(NAME c2f/example_03_custom_index COMMAND 03_custom_index)
   add_test(NAME c2f/tool_features_demo_small COMMAND c2f_tool features-demo --objects 4 --scenes 2)

@@ -271,6 +271,7 @@ TEST_CASE("c2f synth --clutter: many small shapes on the table besides the objec
   SynthParams p = small_params();
   p.views_per_scene = 1;
   p.clutter = 60;
+  p.min_visible = 0.0;  // the first layout: no redraws for the objects the clutter hides
   const fs::path out = scratch("clutter");
   write_dataset(out.string(), p);
   std::ifstream js(out / "scenes" / "scene_000_0.json");
