@@ -20,6 +20,16 @@ constexpr bool kSanitized = true;
 constexpr bool kSanitized = false;
 #endif
 
+/// A cloud of points and their normals, given as vectors.
+inline PointNormalCloud cloud_of(const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>& n) {
+  PointNormalCloud c;
+  c.points.resize(3, Eigen::Index(p.size()));
+  c.normals.resize(3, Eigen::Index(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i)
+    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
+  return c;
+}
+
 inline DescriptorMatrix random_rows(std::size_t n, std::size_t d, std::uint64_t seed) {
   std::mt19937 rng{std::uint32_t(seed)};
   std::uniform_real_distribution<float> u(0.f, 1.f);

@@ -55,18 +55,7 @@ Symmetry detect_symmetry(const Mesh& mesh, float tolerance) {
   sym.centre.z() = 0;
   auto residual = [&](float angle) {
     const Eigen::Matrix3f R = Eigen::AngleAxisf(angle, Eigen::Vector3f::UnitZ()).toRotationMatrix();
-    double sum = 0;
-    const std::size_t stride = 1;
-    std::size_t n = 0;
-    for (Eigen::Index i = 0; i < pts.cols(); i += Eigen::Index(stride)) {
-      const Eigen::Vector3f q = R * (pts.col(i) - sym.centre) + sym.centre;
-      std::size_t idx = 0;
-      float sq = 0;
-      cloud.index().knn_search(q.data(), 1, &idx, &sq);
-      sum += std::sqrt(double(sq));
-      ++n;
-    }
-    return sum / double(n);
+    return mean_nearest_distance(cloud, (R * (pts.colwise() - sym.centre)).colwise() + sym.centre);
   };
   const float pi = float(M_PI);
   if (residual(pi) > tolerance) return sym;  // order 0

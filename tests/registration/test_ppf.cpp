@@ -7,6 +7,7 @@
 #include "c2f/core/pose.hpp"
 #include "c2f/pipeline/model_views.hpp"
 #include "c2f/registration/ppf.hpp"
+#include "test_helpers.hpp"
 
 using namespace c2f;
 
@@ -36,12 +37,7 @@ PointNormalCloud l_shape(float step) {
             p.push_back(q), n.push_back(nn);
           }
       }
-  PointNormalCloud c;
-  c.points.resize(3, Eigen::Index(p.size()));
-  c.normals.resize(3, Eigen::Index(p.size()));
-  for (std::size_t i = 0; i < p.size(); ++i)
-    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
-  return c;
+  return test::cloud_of(p, n);
 }
 
 // the points of `model` that face a camera at the origin once posed by T, posed, with noise [m]

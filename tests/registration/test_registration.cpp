@@ -5,6 +5,7 @@
 
 #include "../examples/common/synthetic_scene.hpp"
 #include "c2f/c2f.hpp"
+#include "test_helpers.hpp"
 
 using namespace c2f;
 
@@ -285,14 +286,7 @@ TEST_CASE("icp and IndexedCloud reject bad input", "[registration][icp][errors]"
 
 namespace {
 
-PointNormalCloud cloud_of(const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>& n) {
-  PointNormalCloud c;
-  c.points.resize(3, Eigen::Index(p.size()));
-  c.normals.resize(3, Eigen::Index(p.size()));
-  for (std::size_t i = 0; i < p.size(); ++i)
-    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
-  return c;
-}
+using test::cloud_of;
 
 // A mug in its own frame: a cylinder of radius 4 cm from z = 0 to 10 cm about the z axis (outer wall and
 // bottom), and a handle, the outer half of a torus (major radius 2.5 cm, minor 6 mm) centred on the wall at

@@ -65,4 +65,17 @@ class IndexedCloud {
   std::unique_ptr<Data> data_;
 };
 
+/// Mean distance from each of `queries` to its nearest point of `cloud` [m] (0 without queries): ADD-S, and how
+/// far a turned shape lies from itself.
+template <class Index>
+double mean_nearest_distance(const IndexedCloud<Index>& cloud, const Eigen::Matrix3Xf& queries) {
+  double sum = 0.0;
+  for (Eigen::Index i = 0; i < queries.cols(); ++i) {
+    std::size_t idx = 0;
+    float sq = 0.0f;
+    if (traits::knn_search(cloud.index(), queries.col(i).data(), 1, &idx, &sq) == 1) sum += std::sqrt(double(sq));
+  }
+  return queries.cols() ? sum / double(queries.cols()) : 0.0;
+}
+
 }  // namespace c2f

@@ -617,14 +617,7 @@ bool geometrically_symmetric(const Eigen::Matrix3Xf& points) {
   for (int axis = 0; axis < 3; ++axis)
     for (const float angle : {float(M_PI), float(M_PI / 2)}) {
       const Eigen::Matrix3Xf turned = Eigen::AngleAxisf(angle, Eigen::Vector3f::Unit(axis)).toRotationMatrix() * q;
-      double sum = 0;
-      for (Eigen::Index i = 0; i < turned.cols(); ++i) {
-        std::size_t idx = 0;
-        float sq = 0;
-        cloud.index().knn_search(turned.col(i).data(), 1, &idx, &sq);
-        sum += std::sqrt(double(sq));
-      }
-      if (sum / double(turned.cols()) < tolerance) return true;
+      if (mean_nearest_distance(cloud, turned) < tolerance) return true;
     }
   return false;
 }

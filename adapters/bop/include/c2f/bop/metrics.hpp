@@ -91,15 +91,7 @@ inline double adi(const Eigen::Matrix4d& T_e, const Eigen::Matrix4d& T_g, const 
       ((T_g.topLeftCorner<3, 3>() * points).colwise() + T_g.topRightCorner<3, 1>()).cast<float>();
   const Eigen::Matrix3Xf pe =
       ((T_e.topLeftCorner<3, 3>() * points).colwise() + T_e.topRightCorner<3, 1>()).cast<float>();
-  const IndexedCloud<> truth(pg);
-  double sum = 0.0;
-  for (Eigen::Index i = 0; i < pe.cols(); ++i) {
-    std::size_t idx = 0;
-    float sq = 0.0f;
-    truth.index().knn_search(pe.col(i).data(), 1, &idx, &sq);
-    sum += std::sqrt(double(sq));
-  }
-  return pe.cols() ? sum / double(pe.cols()) : 0.0;
+  return mean_nearest_distance(IndexedCloud<>(pg), pe);
 }
 
 /// The thresholds of the BOP recalls: MSSD as shares of the diameter, MSPD in pixels at width 640.
