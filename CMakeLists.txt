@@ -102,8 +102,10 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake ${CMAKE_CURRENT_BINARY
 if(C2F_BUILD_TESTS OR C2F_BUILD_EXAMPLES)
   # strict warnings on our own targets only, never exported
   add_library(c2f_warnings INTERFACE)
-  target_compile_options(c2f_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor
-                                          -Wno-maybe-uninitialized)  # GCC 12 false positives inside Eigen AVX-512 code
+  target_compile_options(c2f_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")  # GCC 12 false positives inside Eigen AVX-512 code
+    target_compile_options(c2f_warnings INTERFACE -Wno-maybe-uninitialized)
+  endif()
   # -march=native only where no PCL library is linked: PCL's binaries were built for generic x86-64,
   # and Eigen objects laid out for AVX-512 alignment crash inside them.
   add_library(c2f_project_options INTERFACE)

@@ -125,6 +125,35 @@ if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
       message(STATUS "c2f: ../shared/data absent: the 02_recognize_pcl test on the milk scene is skipped")
     endif()
     set_tests_properties(c2f/tool_refuses_missing_model PROPERTIES PASS_REGULAR_EXPRESSION "c2f: --models .*no such file or directory")
+    # untrusted input through the tool: each kind exits 2 with a message that names the problem (the same
+    # inputs in-process, under the sanitizers: tests/io/test_cloud_file.cpp, tests/adapters/pcl/test_pcl.cpp)
+    set(bad ${PROJECT_SOURCE_DIR}/tests/data/bad)
+    function(c2f_tool_refuses name regex)
+      add_test(NAME c2f/tool_refuses/${name}
+               COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:c2f_tool>;${ARGN}" -DEXIT=2 "-DREGEX=${regex}"
+                       -DWORK=${CMAKE_CURRENT_BINARY_DIR}/refuses/${name}
+                       -P ${PROJECT_SOURCE_DIR}/tests/tools/expect_error.cmake)
+    endfunction()
+    c2f_tool_refuses(empty_pcd "zero.pcd' is not a PCD file" train --models ${bad}/zero.pcd --out db.c2f)
+    c2f_tool_refuses(text_pcd "text.pcd' is not a PCD file" train --models ${bad}/text.pcd --out db.c2f)
+    c2f_tool_refuses(nan_option "--scene-keypoint-radius nan is not a finite number"
+                     train --models ${bad}/text.pcd --out db.c2f --scene-keypoint-radius nan)
+    c2f_tool_refuses(database_into_missing_folder "the folder '/nonexistent_c2f' does not exist"
+                     train --models ${bad}/text.pcd --out /nonexistent_c2f/db.c2f)
+    c2f_tool_refuses(image_into_missing_folder "--image .*the folder '/nonexistent_c2f' does not exist"
+                     recognize --db db.c2f --scene ${bad}/text.pcd --image /nonexistent_c2f/o.png)
+    c2f_tool_refuses(detections_into_missing_folder "--out .*the folder '/nonexistent_c2f' does not exist"
+                     recognize --db db.c2f --scene ${bad}/text.pcd --out /nonexistent_c2f/o.json)
+    c2f_tool_refuses(symmetry_centre_empty "symmetry centre of 'a' must be 3 numbers"
+                     evaluate --gt ${bad}/gt_centre_empty.json --detections ${bad}/detections.json)
+    c2f_tool_refuses(symmetry_centre_short "symmetry centre of 'a' must be 3 numbers"
+                     evaluate --gt ${bad}/gt_centre_short.json --detections ${bad}/detections.json)
+    c2f_tool_refuses(symmetry_order_huge "symmetry order of 'a' must be -1 .*got 2000000000"
+                     evaluate --gt ${bad}/gt_order_huge.json --detections ${bad}/detections.json)
+    c2f_tool_refuses(ply_count_not_a_number "element vertex count '1e11' is not a whole number"
+                     evaluate --gt ${bad}/gt_bad_mesh.json --detections ${bad}/detections.json)
+    c2f_tool_refuses(ply_count_huge "element junk count 1000000000000000000 is over the limit"
+                     synth --meshes ${bad}/junk_1e18 --out synth --scenes 1 --views 1 --training-views 1)
     # the demo's four stages end to end on a tiny rendered set (its quality: the PCL test "rendered scenes");
     # the exact index: building the graph (the demo's default) doubles the test's time under ASan
     add_test(NAME c2f/tool_demo_tiny COMMAND c2f_tool demo --objects 2 --scenes 1 --views 1 --index brute_force

@@ -9,7 +9,7 @@ target_link_libraries(c2f_catch_main PUBLIC Catch2::Catch2)
 add_executable(c2f_tests core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
                          recognition/test_voting.cpp recognition/test_fine.cpp registration/test_registration.cpp
                          verification/test_verification.cpp pipeline/test_recognizer.cpp io/test_database_file.cpp
-                         registration/test_ppf.cpp)
+                         registration/test_ppf.cpp io/test_cloud_file.cpp)
 target_include_directories(c2f_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(c2f_tests PRIVATE c2f::c2f c2f_catch_main c2f_project_options)
 if(TARGET c2f::hnswlib)
@@ -70,4 +70,11 @@ if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES)
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}/examples/consumer
                    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.cmake)
   set_tests_properties(c2f/consumer_find_package PROPERTIES TIMEOUT 600)
+endif()
+
+# libFuzzer harnesses (clang): each also runs as a test for a fixed budget (docs/fuzzing.md says how to run
+# them longer). The sanitizer preset turns them on.
+option(C2F_BUILD_FUZZERS "Build the libFuzzer harnesses of the file readers (clang) and run each as a test" OFF)
+if(C2F_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()

@@ -14,8 +14,10 @@ namespace c2f::test {
 
 // Under AddressSanitizer (5-10x slower) the longest tests run on less data, to keep CI within its
 // time; the code they run is the same.
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(__SANITIZE_ADDRESS__)  // GCC
 constexpr bool kSanitized = true;
+#elif defined(__has_feature)  // clang
+constexpr bool kSanitized = __has_feature(address_sanitizer);
 #else
 constexpr bool kSanitized = false;
 #endif

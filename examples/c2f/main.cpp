@@ -7,9 +7,14 @@
 //   c2f segment    scene cloud -> the scene with a label per point; --eval: IoU against ground truth
 //   c2f features-demo  coarse + fine + validation on synthetic descriptors (no PCL needed)
 //   c2f build-model  RGB-D frames of an object -> model PCD (a surface per view) + trajectory (with OpenCV)
+#include <unistd.h>
 #include <CLI/CLI.hpp>
+
 #include <chrono>
+#include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -160,14 +165,72 @@ nlohmann::json pose_json(const Eigen::Matrix4f& T) {
   return a;
 }
 
+// The temporary file being written, removed by the SIGINT/SIGTERM handler (a plain buffer: the handler may
+// only call async-signal-safe functions).
+char g_pending_tmp[4096] = {};
+
+extern "C" void remove_pending_tmp_and_exit(int sig) {
+  if (g_pending_tmp[0] != '\0') ::unlink(g_pending_tmp);
+  ::_exit(128 + sig);
+}
+
+/// Marks `tmp` as the file a signal must remove (empty: none) for as long as it lives.
+struct PendingTmp {
+  explicit PendingTmp(const std::string& tmp) {
+    if (tmp.size() < sizeof(g_pending_tmp)) std::memcpy(g_pending_tmp, tmp.c_str(), tmp.size() + 1);
+  }
+  ~PendingTmp() { g_pending_tmp[0] = '\0'; }
+  PendingTmp(const PendingTmp&) = delete;
+  PendingTmp& operator=(const PendingTmp&) = delete;
+};
+
 void write_text_atomically(const std::string& path, const std::string& text) {
   const std::string tmp = path + ".tmp";
+  const PendingTmp pending(tmp);
+  auto fail = [&](const std::string& why) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw std::runtime_error(why);
+  };
   {
     std::ofstream f(tmp, std::ios::trunc);
+    if (!f) fail("cannot write '" + path + "'");
     f << text;
-    if (!f) throw std::runtime_error("cannot write '" + path + "'");
+    f.close();
+    if (!f) fail("cannot write '" + path + "' (disk full?)");
   }
-  std::filesystem::rename(tmp, path);
+  if (!c2f::detail::sync_file(tmp)) fail("cannot sync '" + tmp + "' to disk");
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) fail("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
+}
+
+/// Refuses an output path whose folder does not exist, before any work is done for it.
+void require_output_folder(const std::string& file, const char* option) {
+  if (file.empty()) return;
+  const std::filesystem::path parent = std::filesystem::path(file).parent_path();
+  c2f::detail::require(parent.empty() || std::filesystem::is_directory(parent), option, " '", file, "': the folder '",
+                       parent.string(), "' does not exist");
+}
+
+/// Refuses NaN and infinite values of every floating-point option given (CLI11's range checks let NaN
+/// through: every comparison with NaN is false).
+void require_finite_options(const CLI::App& app) {
+  for (const CLI::App* sub : app.get_subcommands()) {
+    for (const CLI::Option* o : sub->get_options()) {
+      if (o->get_type_name().find("FLOAT") == std::string::npos) continue;  // "FLOAT", "FLOAT:POSITIVE", ...
+      for (const std::string& v : o->results()) {
+        double x = 0;
+        c2f::detail::require(CLI::detail::lexical_cast(v, x) && std::isfinite(x), sub->get_name(), ": ", o->get_name(),
+                             " ", v, " is not a finite number");
+      }
+    }
+  }
+}
+
+/// The scene result's warnings on standard error, one line each, naming the scene.
+void print_warnings(const std::string& scene, const wf::SceneResult& r) {
+  for (const std::string& w : r.warnings) std::fprintf(stderr, "c2f: warning: '%s': %s\n", scene.c_str(), w.c_str());
 }
 
 nlohmann::json detections_json(const std::string& scene_file, const wf::SceneResult& r) {
@@ -191,6 +254,7 @@ double recognize_folder(const wf::SceneRecognizer& rec, const std::string& scene
   for (std::size_t i = 0; i < files.size(); ++i) {
     const wf::Scene scene = wf::Scene::load(files[i]);
     const wf::SceneResult r = rec.recognize(scene);
+    print_warnings(files[i], r);
     const std::string stem = fs::path(files[i]).stem().string();
     write_text_atomically((fs::path(det_dir) / (stem + ".json")).string(), detections_json(files[i], r).dump(2) + "\n");
     if (!image_dir.empty()) rec.write_overlay(scene, r, (fs::path(image_dir) / (stem + ".png")).string());
@@ -303,6 +367,7 @@ void recognize_bop(const wf::SceneRecognizer& rec, const std::string& scenes, co
       const wf::Scene scene = wf::Scene::load_bop(dirs[s], im);
       c2f::RecognitionExplanation why;
       const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log(), explain ? &why : nullptr);
+      if (!verbose) print_warnings(dirs[s] + " image " + std::to_string(im), r);
       if (verbose) print_scene_result(r);
       if (explain) {
         std::fprintf(stderr, "scene %d image %d:\n%s", scene_id, im, c2f::explanation_text(why).c_str());
@@ -644,11 +709,21 @@ int main(int argc, char** argv) {
   bmodel->add_option("--ratio", bo.ratio, "SIFT ratio test")->check(CLI::Range(0.1, 1.0));
 #endif
   CLI11_PARSE(app, argc, argv);
+  std::signal(SIGINT, remove_pending_tmp_and_exit);
+  std::signal(SIGTERM, remove_pending_tmp_and_exit);
 #ifdef C2F_HAVE_PCL
   const double scene_scale = scene_units == "m" ? 1.0 : scene_units == "mm" ? 1e-3 : 0.0;
 #endif
 
   try {
+    require_finite_options(app);
+#ifdef C2F_HAVE_PCL
+    if (*train) require_output_folder(db_file, "--out");
+    if (*recog && !std::filesystem::is_directory(scene_file) && !is_bop_scenes(scene_file)) {
+      require_output_folder(out_file, "--out");
+      require_output_folder(image_file, "--image");
+    }
+#endif
 #ifdef C2F_HAVE_OPENCV
     if (*bmodel) return c2f::workflow::run_build_model(bo, log_line);
 #endif
@@ -659,6 +734,7 @@ int main(int argc, char** argv) {
       const auto sources = wf::model_sources(models_dir, "--models");
       std::fprintf(stderr, "training %zu model(s)\n", sources.size());
       const c2f::TrainedModels m = wf::train(sources, fs, log_line);
+      const PendingTmp pending(db_file + ".tmp");
       c2f::save_trained_models(db_file, m);
       std::fprintf(stderr, "wrote '%s' (%zu objects) in %.1f s\n", db_file.c_str(), m.objects.size(),
                    seconds_since(t0));
@@ -683,6 +759,7 @@ int main(int argc, char** argv) {
                      scene_file.c_str(), scene_scale == 0.0 ? "over 20 units" : "as --units says");
       c2f::RecognitionExplanation why;
       const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log(), explain ? &why : nullptr);
+      if (!verbose) print_warnings(scene_file, r);
       const nlohmann::json out = detections_json(scene_file, r);
       if (explain) {
         std::fprintf(stderr, "%s", c2f::explanation_text(why).c_str());

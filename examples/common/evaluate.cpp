@@ -59,7 +59,8 @@ std::pair<std::string, Eigen::Matrix4d> named_pose(const json& o, const std::str
 }
 
 std::string scene_stem(const json& j, const std::string& file) {
-  if (j.contains("scene") && j["scene"].is_string()) return fs::path(j["scene"].get<std::string>()).stem().string();
+  if (j.is_object() && j.contains("scene") && j["scene"].is_string())
+    return fs::path(j["scene"].get<std::string>()).stem().string();
   return fs::path(file).stem().string();
 }
 
@@ -99,43 +100,86 @@ std::vector<std::string> json_files(const std::string& path, const char* option)
   return files;
 }
 
+namespace {
+/// The ground truth's symmetry of an object: a turn order (-1: revolution, 0: none, 2-360: discrete) and the
+/// centre of its axis, three finite numbers.
+void read_symmetry(const json& sym, GtObject& g, const std::string& file) {
+  detail::require(sym.is_object(), "'", file, "': \"symmetry\" of '", g.object, "' must be an object");
+  if (sym.contains("order")) {
+    const json& o = sym["order"];
+    detail::require(o.is_number_integer() && o.get<long long>() >= -1 && o.get<long long>() <= 360, "'", file,
+                    "': symmetry order of '", g.object, "' must be -1 (revolution), 0 (none) or 2-360, got ",
+                    o.dump().substr(0, 40));
+    g.symmetry_order = o.get<int>();
+  }
+  if (sym.contains("centre")) {
+    const json& c = sym["centre"];
+    detail::require(c.is_array() && c.size() == 3, "'", file, "': symmetry centre of '", g.object,
+                    "' must be 3 numbers");
+    for (std::size_t k = 0; k < 3; ++k) {
+      detail::require(c[k].is_number() && std::isfinite(c[k].get<double>()), "'", file, "': symmetry centre of '",
+                      g.object, "' holds a value that is not a finite number");
+      g.symmetry_centre[Eigen::Index(k)] = c[k].get<double>();
+    }
+  }
+}
+
+/// Runs `read`, turning the JSON library's type errors (a string where a number belongs, say) into
+/// c2f::invalid_argument naming the file.
+template <class Read>
+auto naming_file(const std::string& file, Read read) {
+  try {
+    return read();
+  } catch (const json::exception& e) {
+    detail::throw_invalid("'", file, "': ", e.what());
+  }
+}
+}  // namespace
+
 GtScene load_ground_truth(const std::string& file) {
   const json j = read_json(file);
-  GtScene s;
-  s.scene = scene_stem(j, file);
-  detail::require(j.contains("objects") && j["objects"].is_array(), "'", file,
-                  "': no \"objects\" array (ground truth)");
-  for (const json& o : j["objects"]) {
-    GtObject g;
-    std::tie(g.object, g.T_scene_model) = named_pose(o, file, "an object");
-    if (o.contains("visible_fraction")) g.visible_fraction = o["visible_fraction"].get<double>();
-    if (o.contains("symmetry")) {
-      g.symmetry_order = o["symmetry"].value("order", 0);
-      if (o["symmetry"].contains("centre"))
-        for (int k = 0; k < 3; ++k) g.symmetry_centre[k] = o["symmetry"]["centre"][std::size_t(k)].get<double>();
+  return naming_file(file, [&] {
+    GtScene s;
+    s.scene = scene_stem(j, file);
+    detail::require(j.is_object() && j.contains("objects") && j["objects"].is_array(), "'", file,
+                    "': no \"objects\" array (ground truth)");
+    for (const json& o : j["objects"]) {
+      detail::require(o.is_object(), "'", file, "': an entry of \"objects\" is not an object");
+      GtObject g;
+      std::tie(g.object, g.T_scene_model) = named_pose(o, file, "an object");
+      if (o.contains("visible_fraction")) {
+        g.visible_fraction = o["visible_fraction"].get<double>();
+        detail::require(g.visible_fraction >= 0 && g.visible_fraction <= 1, "'", file, "': visible_fraction of '",
+                        g.object, "' must be in [0, 1]");
+      }
+      if (o.contains("symmetry")) read_symmetry(o["symmetry"], g, file);
+      if (o.contains("mesh")) {
+        const fs::path mesh = fs::path(file).parent_path() / o["mesh"].get<std::string>();
+        if (fs::exists(mesh)) g.mesh = mesh.lexically_normal().string();
+      }
+      s.objects.push_back(g);
     }
-    if (o.contains("mesh")) {
-      const fs::path mesh = fs::path(file).parent_path() / o["mesh"].get<std::string>();
-      if (fs::exists(mesh)) g.mesh = mesh.lexically_normal().string();
-    }
-    s.objects.push_back(g);
-  }
-  return s;
+    return s;
+  });
 }
 
 DetScene load_detections(const std::string& file) {
   const json j = read_json(file);
-  DetScene s;
-  s.scene = scene_stem(j, file);
-  detail::require(j.contains("detections") && j["detections"].is_array(), "'", file,
-                  "': no \"detections\" array (c2f recognize --out writes one)");
-  for (const json& o : j["detections"]) {
-    DetObject d;
-    std::tie(d.object, d.T_scene_model) = named_pose(o, file, "a detection");
-    d.score = o.value("score", 0.0);
-    s.detections.push_back(d);
-  }
-  return s;
+  return naming_file(file, [&] {
+    DetScene s;
+    s.scene = scene_stem(j, file);
+    detail::require(j.is_object() && j.contains("detections") && j["detections"].is_array(), "'", file,
+                    "': no \"detections\" array (c2f recognize --out writes one)");
+    for (const json& o : j["detections"]) {
+      detail::require(o.is_object(), "'", file, "': an entry of \"detections\" is not an object");
+      DetObject d;
+      std::tie(d.object, d.T_scene_model) = named_pose(o, file, "a detection");
+      d.score = o.value("score", 0.0);
+      detail::require(std::isfinite(d.score), "'", file, "': the score of '", d.object, "' is not finite");
+      s.detections.push_back(d);
+    }
+    return s;
+  });
 }
 
 namespace {

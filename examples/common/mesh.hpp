@@ -20,6 +20,7 @@
 
 #include "c2f/core/detail/random.hpp"
 #include "c2f/core/error.hpp"
+#include "c2f/io/cloud_file.hpp"
 
 namespace c2f::synth {
 
@@ -439,51 +440,15 @@ inline Mesh load_obj(const std::string& file, const std::string& name) {
 /// Reads a PLY mesh (ascii or binary_little_endian; vertex x, y, z as float or double; face vertex
 /// indices as a list). @throws c2f::invalid_argument on anything else
 inline Mesh load_ply(const std::string& file, const std::string& name, bool require_faces = true) {
+  // The header checked against the file's size first: no element can claim more records than the file holds.
+  const io::PlyHeader header = io::check_ply(file);
   std::ifstream in(file, std::ios::binary);
   detail::require(bool(in), "cannot read mesh '", file, "': no such file or unreadable");
-  struct Prop {
-    std::string type, name, list_count, list_item;
-  };
-  struct Element {
-    std::string name;
-    std::size_t count = 0;
-    std::vector<Prop> props;
-  };
-  std::vector<Element> elements;  // in file order: vertex, face and any other (skipped)
-  std::string line, format;
-  std::getline(in, line);
-  detail::require(line.rfind("ply", 0) == 0, "mesh '", file, "' is not a PLY file");
-  while (std::getline(in, line)) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    std::istringstream s(line);
-    std::string tag;
-    s >> tag;
-    if (tag == "format") s >> format;
-    if (tag == "element") {
-      Element e;
-      s >> e.name >> e.count;
-      detail::require(bool(s), "mesh '", file, "': bad element line '", line, "'");
-      elements.push_back(e);
-    }
-    if (tag == "property") {
-      detail::require(!elements.empty(), "mesh '", file, "': a property before any element");
-      Prop p;
-      s >> p.type;
-      if (p.type == "list") s >> p.list_count >> p.list_item;
-      s >> p.name;
-      elements.back().props.push_back(p);
-    }
-    if (tag == "end_header") break;
-  }
+  in.seekg(std::streamoff(header.data_offset));
+  const std::string& format = header.format;
   detail::require(format == "ascii" || format == "binary_little_endian", "mesh '", file, "': PLY format '", format,
                   "' is not supported (ascii, binary_little_endian)");
-  auto size_of = [&](const std::string& t) -> std::size_t {
-    if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
-    if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-    if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" || t == "float32") return 4;
-    if (t == "double" || t == "float64") return 8;
-    detail::throw_invalid("mesh '", file, "': unknown PLY type '", t, "'");
-  };
+  auto size_of = [](const std::string& t) { return io::detail::ply_type_size(t); };
   auto read_bin = [&](const std::string& t) -> double {
     unsigned char b[8] = {};
     in.read(reinterpret_cast<char*>(b), std::streamsize(size_of(t)));
@@ -537,17 +502,17 @@ inline Mesh load_ply(const std::string& file, const std::string& name, bool requ
   Mesh m;
   m.name = name;
   std::size_t nv = 0;
-  for (const Element& e : elements) {
+  for (const io::PlyElement& e : header.elements) {
     const bool is_vertex = e.name == "vertex", is_face = e.name == "face";
     if (is_vertex) nv = e.count;
     for (std::size_t i = 0; i < e.count; ++i) {
       Eigen::Vector3f v = Eigen::Vector3f::Zero();
-      for (const Prop& p : e.props) {
-        if (p.type == "list") {
-          const std::size_t n = index(value(p.list_count), 1e6, "list length");
+      for (const io::PlyProperty& p : e.properties) {
+        if (p.list) {
+          const std::size_t n = index(value(p.type), 1e6, "list length");
           std::vector<std::uint32_t> ids;
           for (std::size_t k = 0; k < n; ++k) {
-            const double x = value(p.list_item);
+            const double x = value(p.item_type);
             if (is_face && (p.name == "vertex_indices" || p.name == "vertex_index"))
               ids.push_back(std::uint32_t(index(x, double(nv), "face vertex index")));
           }

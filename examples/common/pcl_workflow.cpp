@@ -98,6 +98,9 @@ FeatureSettings FeatureSettings::from_json(const std::string& text) {
     s.scene_keypoint_radius = j.at("scene_keypoint_radius").get<float>();
     s.shot_radius = j.at("shot_radius").get<float>();
     s.sift = j.value("sift", false);
+    for (const float r : {s.model_keypoint_radius, s.scene_keypoint_radius, s.shot_radius})
+      detail::require(std::isfinite(r) && r > 0.0f && r <= 10.0f, "the database's radii must be in (0, 10] m, one is ",
+                      r);
     s.model_spacing = j.value("model_spacing", 0.0f);
     detail::require(std::isfinite(s.model_spacing) && s.model_spacing >= 0.0f && s.model_spacing < 1.0f,
                     "the database's model spacing is ", s.model_spacing, " m (0 to 1 m expected)");
@@ -302,6 +305,21 @@ TrainedModels train(const std::vector<std::string>& files, const FeatureSettings
   return train(sources, settings, log);
 }
 
+namespace {
+/// Refuses radii out of proportion to the models: a SHOT support over twice the largest model's diameter
+/// (every scene keypoint's neighbourhood would hold most of the scene: 48 s and 1.5 GB per scene at 50 m),
+/// or keypoints farther apart than the largest model is wide (an object would get none).
+void check_radii(const FeatureSettings& s, double max_diameter, const char* what) {
+  if (!(max_diameter > 0)) return;
+  detail::require(s.shot_radius <= 2 * max_diameter, what, ": a SHOT radius of ", s.shot_radius, " m is ",
+                  double(s.shot_radius) / max_diameter, " times the largest model's diameter (", max_diameter,
+                  " m); at most twice it");
+  const float keypoints = std::max(s.model_keypoint_radius, s.scene_keypoint_radius);
+  detail::require(keypoints <= max_diameter, what, ": keypoints ", keypoints,
+                  " m apart are farther apart than the largest model is wide (", max_diameter, " m)");
+}
+}  // namespace
+
 FeatureSettings resolve_scale(FeatureSettings s, const std::vector<double>& diameters, const Log& log) {
   detail::require(s.model_keypoint_radius >= 0 && s.scene_keypoint_radius >= 0 && s.shot_radius >= 0 &&
                       std::isfinite(s.model_keypoint_radius) && std::isfinite(s.scene_keypoint_radius) &&
@@ -334,10 +352,10 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
   std::vector<double> diameters;
   for (const ModelSource& src : models) {
     sources.push_back(std::make_unique<SourceViews>(src, given, log));
-    if (given.model_keypoint_radius <= 0 || given.scene_keypoint_radius <= 0 || given.shot_radius <= 0)
-      diameters.push_back(sources.back()->diameter());
+    diameters.push_back(sources.back()->diameter());
   }
   FeatureSettings settings = resolve_scale(given, diameters, log);
+  check_radii(settings, *std::max_element(diameters.begin(), diameters.end()), "train");
   TrainedModels m;
   std::vector<float> spacings;  // of the first views of each model
   if (settings.sift) m.extra_types = {"sift"};
@@ -522,6 +540,9 @@ SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams
 
 SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params, const std::string& index) {
   settings_ = FeatureSettings::from_json(m.metadata);
+  double max_diameter = 0;
+  for (const TrainedObject& o : m.objects) max_diameter = std::max(max_diameter, approximate_diameter(o.dense.points));
+  check_radii(settings_, max_diameter, "the database");
   detail::require(index == "brute_force" || index == "hnsw", "unknown index '", index, "' (brute_force or hnsw)");
   detail::require(index != "hnsw" || have_hnsw(),
                   "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
@@ -552,14 +573,15 @@ SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams&
   }
 }
 
-DepthImage depth_image(const Scene& sc) {
+DepthImage depth_image(const Scene& sc, std::string* why) {
   const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
   if (scene.height <= 1) return {};
   Eigen::Matrix3Xf xyz(3, Eigen::Index(scene.size()));
   for (std::size_t i = 0; i < scene.size(); ++i) xyz.col(Eigen::Index(i)) = scene[i].getVector3fMap();
   try {
     return DepthImage::from_organized(xyz, int(scene.width), int(scene.height));
-  } catch (const c2f::invalid_argument&) {
+  } catch (const c2f::invalid_argument& e) {
+    if (why) *why = e.what();
     return {};  // too few points to fix the intrinsics, or not a camera frame
   }
 }
@@ -650,8 +672,15 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, Recognit
     }
     r.timings.sift = ms_since(t_sift);
   }
-  const DepthImage depth = depth_image(sc);  // organized scenes: for the free-space check
-  const Eigen::Vector4f plane = seg.plane;   // zero without one: no check
+  std::string no_depth;
+  const DepthImage depth = depth_image(sc, &no_depth);  // organized scenes: for the free-space check
+  if (!no_depth.empty()) r.warnings.push_back("the free-space check is off for this scene: " + no_depth);
+  if (depth.outliers > 0)
+    r.warnings.push_back(std::to_string(depth.outliers) +
+                         " points lie off the camera's rays fitted to the scene; the free-space check skips them");
+  if (log)
+    for (const std::string& w : r.warnings) log("warning: " + w);
+  const Eigen::Vector4f plane = seg.plane;  // zero without one: no check
   r.detections = rec_->recognize(segments, {}, &depth, explain, &plane);
   r.timings.recognition = ms_since(t0);
   // stage times of the segments that gave detections, each segment once
@@ -696,12 +725,14 @@ void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result, 
       for (int c = 0; c < 3; ++c) o[c] = palette[k % 6][c];
     }
   }
-  pcl::io::saveRgbPNGFile(png, rgb.data(), int(scene->width), int(scene->height));
+  write_png(png, rgb, int(scene->width), int(scene->height));
 }
 
 void write_png(const std::string& file, const std::vector<std::uint8_t>& rgb, int width, int height) {
   detail::require(width > 0 && height > 0 && rgb.size() == std::size_t(width) * std::size_t(height) * 3,
                   "write_png: the buffer does not hold ", width, " x ", height, " RGB pixels");
+  std::error_code ec;
+  std::filesystem::remove(file, ec);  // so that a stale file is not taken for the new one
   pcl::io::saveRgbPNGFile(file, rgb.data(), width, height);
   detail::require(std::filesystem::exists(file), "cannot write '", file, "'");
 }

@@ -123,8 +123,9 @@ class Scene {
 std::vector<std::size_t> thinned_points(const Scene& scene, float spacing);
 
 /// The depth image of an organized scene with its fitted pinhole intrinsics (DepthImage::from_organized);
-/// empty for an unorganized scene or one whose points fix no pinhole (too few, or not in a camera frame).
-DepthImage depth_image(const Scene& scene);
+/// empty for an unorganized scene or one whose points fix no pinhole (too few, or not in a camera frame), with
+/// `why` (when given) set to the reason.
+DepthImage depth_image(const Scene& scene, std::string* why = nullptr);
 
 /// Per-stage timings of SceneRecognizer::recognize [ms].
 struct SceneTimings {
@@ -141,6 +142,8 @@ struct SceneResult {
   std::vector<std::size_t> kept;  ///< a thinned scene's points (indices into the scene); empty: not thinned
   std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0, num_sift_keypoints = 0;
   SceneTimings timings;
+  /// What the user should know about this scene's result (a check that could not run, and why).
+  std::vector<std::string> warnings;
 };
 
 /// The Recognizer's parameters for SHOT on scene clouds: min_keypoint_support 0.02 (SHOT from many

@@ -24,6 +24,14 @@
 
 namespace c2f::examples {
 
+/// Three draws of `d` as a vector, each in its own statement (a constructor's arguments are evaluated in an
+/// unspecified order: GCC right to left, clang left to right); in GCC's order, z first.
+template <class Dist, class Rng>
+Eigen::Vector3f draw3(Dist& d, Rng& rng) {
+  const float z = d(rng), y = d(rng), x = d(rng);
+  return Eigen::Vector3f(x, y, z);
+}
+
 struct SyntheticSceneParams {
   std::size_t num_objects = 3;
   std::size_t dense_points = 6000;    ///< dense model points per object
@@ -115,9 +123,12 @@ class SyntheticSceneWorld {
     for (std::size_t i = 0; i < objects.size(); ++i) {
       const SyntheticModel& m = models_.at(objects[i]);
       const float x = (float(i) - 0.5f * float(objects.size() - 1)) * 0.28f;
-      const Eigen::Vector3f axis(g(rng), g(rng), g(rng));
-      const Eigen::Matrix4f T =
-          make_pose(axis, float(M_PI) * u(rng), Eigen::Vector3f(x, 0.02f * g(rng), 0.9f + 0.05f * g(rng)));
+      // each draw in its own statement: the order in which a call's arguments are evaluated is unspecified
+      // (GCC goes right to left, clang left to right); this is GCC's order, so the data sets stay as they were
+      const float az = g(rng), ay = g(rng), ax = g(rng);
+      const Eigen::Vector3f axis(ax, ay, az);
+      const float tz = g(rng), ty = g(rng), angle = float(M_PI) * u(rng);
+      const Eigen::Matrix4f T = make_pose(axis, angle, Eigen::Vector3f(x, 0.02f * ty, 0.9f + 0.05f * tz));
       // a second, independent sampling of the surface, so scene points are not the model's points
       const PointNormalCloud surf = sample_surface(objects[i], p_.dense_points, rng);
       const Eigen::Matrix3Xf P = transform_points(T, surf.points), N = transform_normals(T, surf.normals);
@@ -137,8 +148,7 @@ class SyntheticSceneWorld {
       seg.points.resize(3, Eigen::Index(order.size()));
       seg.normals.resize(3, Eigen::Index(order.size()));
       for (std::size_t k = 0; k < order.size(); ++k) {
-        seg.points.col(Eigen::Index(k)) =
-            P.col(order[k].second) + p_.sensor_noise * Eigen::Vector3f(g(rng), g(rng), g(rng));
+        seg.points.col(Eigen::Index(k)) = P.col(order[k].second) + p_.sensor_noise * draw3(g, rng);
         seg.normals.col(Eigen::Index(k)) = N.col(order[k].second);
       }
       const std::size_t nk = std::min(p_.scene_keypoints, order.size());
@@ -160,9 +170,11 @@ class SyntheticSceneWorld {
     const std::size_t blobs = std::max<std::size_t>(1, objects.size());
     for (std::size_t c = 0; c < blobs && clutter_keypoints > 0; ++c) {
       SyntheticModel junk = make_model(1000 + seed * 16 + c);
-      const Eigen::Matrix4f T =
-          make_pose(Eigen::Vector3f(g(rng), g(rng), g(rng)), float(M_PI) * u(rng),
-                    Eigen::Vector3f((float(c) + 0.5f - 0.5f * float(blobs)) * 0.28f, -0.2f, 1.1f));
+      const Eigen::Matrix4f T = [&] {  // GCC's order of the draws (see above)
+        const float angle = float(M_PI) * u(rng);
+        return make_pose(draw3(g, rng), angle,
+                         Eigen::Vector3f((float(c) + 0.5f - 0.5f * float(blobs)) * 0.28f, -0.2f, 1.1f));
+      }();
       const Eigen::Matrix3Xf P = transform_points(T, junk.dense.points), N = transform_normals(T, junk.dense.normals);
       SceneSegment seg;
       std::vector<Eigen::Index> vis;
@@ -271,7 +283,7 @@ class SyntheticSceneWorld {
     m.W.resize(Eigen::Index(p_.dim), 3);
     m.b.resize(Eigen::Index(p_.dim));
     for (Eigen::Index k = 0; k < m.W.rows(); ++k) {
-      m.W.row(k) = Eigen::Vector3f(g(rng), g(rng), g(rng)).transpose() / p_.length_scale;
+      m.W.row(k) = draw3(g, rng).transpose() / p_.length_scale;
       m.b(k) = 2 * float(M_PI) * u(rng);
     }
     // views: around the object at 45-degree steps and one from above; a keypoint goes to the view

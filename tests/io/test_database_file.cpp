@@ -147,3 +147,60 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
   CHECK_THROWS_WITH(load_trained_models((dir / "missing.c2f").string()), Catch::Contains("no such file"));
   fs::remove_all(dir);
 }
+
+namespace {
+/// A database file's bytes around `payload`, with its size and checksum right (as the fuzzer makes them).
+std::vector<char> database_bytes(const std::vector<char>& payload) {
+  std::vector<char> b(c2f::detail::db_magic, c2f::detail::db_magic + 8);
+  const std::uint32_t version = c2f::detail::db_version;
+  const std::uint64_t size = payload.size(), sum = c2f::detail::fnv1a64(payload.data(), payload.size());
+  b.insert(b.end(), reinterpret_cast<const char*>(&version), reinterpret_cast<const char*>(&version) + 4);
+  b.insert(b.end(), reinterpret_cast<const char*>(&size), reinterpret_cast<const char*>(&size) + 8);
+  b.insert(b.end(), reinterpret_cast<const char*>(&sum), reinterpret_cast<const char*>(&sum) + 8);
+  b.insert(b.end(), payload.begin(), payload.end());
+  return b;
+}
+template <class T>
+void put(std::vector<char>& b, T v) {
+  b.insert(b.end(), reinterpret_cast<const char*>(&v), reinterpret_cast<const char*>(&v) + sizeof(T));
+}
+}  // namespace
+
+TEST_CASE("a small database claiming huge records is refused before anything is allocated", "[io][untrusted]") {
+  // metadata "", no extra types, one object "o" with one surface of n = 2^32 - 1 keypoints of 2^30 dimensions:
+  // n * (6 + dim) * 4 wraps around 64 bits to a small number, which a product check would let through
+  std::vector<char> p;
+  put(p, std::uint32_t(0));  // metadata
+  put(p, std::uint32_t(0));  // extra types
+  put(p, std::uint32_t(1));  // objects
+  put(p, std::uint32_t(1)), p.push_back('o');
+  put(p, std::uint32_t(1));  // surfaces
+  put(p, std::int64_t(0));   // view
+  put(p, std::uint32_t(0xffffffffu)), put(p, std::uint32_t(1u << 16));
+  p.resize(p.size() + 200, '\0');
+  const std::vector<char> b = database_bytes(p);
+  CHECK_THROWS_WITH(parse_trained_models(b.data(), b.size(), "small.c2f"),
+                    Catch::Contains("small.c2f") && Catch::Contains("run past the end"));
+  // a dimension of 2^30 is refused as such
+  std::vector<char> q(p.begin(), p.begin() + std::ptrdiff_t(p.size() - 200 - 8));
+  put(q, std::uint32_t(3)), put(q, std::uint32_t(1u << 30));
+  const std::vector<char> c = database_bytes(q);
+  CHECK_THROWS_WITH(parse_trained_models(c.data(), c.size(), "wide.c2f"), Catch::Contains("1073741824-dimensional"));
+  // a dense model of 2^32 - 1 points in a few bytes
+  std::vector<char> d(p.begin(), p.begin() + std::ptrdiff_t(p.size() - 200 - 8 - 8 - 4));
+  put(d, std::uint32_t(0));            // no surfaces
+  put(d, std::uint32_t(0xffffffffu));  // dense points
+  const std::vector<char> e = database_bytes(d);
+  CHECK_THROWS_WITH(parse_trained_models(e.data(), e.size(), "dense.c2f"), Catch::Contains("run past the end"));
+}
+
+TEST_CASE("a database write that fails leaves no .tmp behind", "[io][untrusted]") {
+  const fs::path dir = fs::temp_directory_path() / ("c2f_db_tmp_" + std::to_string(::getpid()));
+  fs::create_directories(dir / "taken");
+  fs::create_directories(dir / "taken" / "full");  // a non-empty folder where the file should go: the rename fails
+  const std::string target = (dir / "taken").string();
+  CHECK_THROWS_WITH(save_trained_models(target, sample_models()), Catch::Contains("cannot rename"));
+  CHECK_FALSE(fs::exists(target + ".tmp"));
+  CHECK(fs::is_directory(target));
+  fs::remove_all(dir);
+}

@@ -84,7 +84,9 @@ TEST_CASE("geometric consistency separates two instances of one object", "[recog
     instance.push_back(1);
   }
   for (std::size_t i = 0; i < outliers; ++i) {
-    scene.col(Eigen::Index(2 * n + i)) = Eigen::Vector3f(w(rng), w(rng), 1.0f + w(rng));
+    // drawn in sequence (the order in which a constructor's arguments are evaluated differs between compilers)
+    const float z = w(rng), y = w(rng), x = w(rng);
+    scene.col(Eigen::Index(2 * n + i)) = Eigen::Vector3f(x, y, 1.0f + z);
     matches.push_back({2 * n + i, std::size_t(rng() % n), 0.05f});  // outliers even look like good matches
     instance.push_back(-1);
   }

@@ -167,3 +167,29 @@ TEST_CASE("evaluate: ADD and ADD-S from the mesh, files read and refused", "[eva
   CHECK_THROWS_WITH(json_files((dir / "missing").string(), "--gt"), Catch::Contains("no such file"));
   fs::remove_all(dir);
 }
+
+TEST_CASE("evaluate: malformed symmetry, counts and meshes in the ground truth are refused by name",
+          "[evaluate][untrusted]") {
+  using Catch::Contains;
+  const std::string bad = std::string(C2F_SOURCE_DIR) + "/tests/data/bad/";
+  // "centre":[] and [0.0] were read past their end; an order of 2e9 took minutes
+  CHECK_THROWS_WITH(load_ground_truth(bad + "gt_centre_empty.json"),
+                    Contains("symmetry centre of 'a' must be 3 numbers"));
+  CHECK_THROWS_WITH(load_ground_truth(bad + "gt_centre_short.json"),
+                    Contains("symmetry centre of 'a' must be 3 numbers"));
+  CHECK_THROWS_WITH(load_ground_truth(bad + "gt_order_huge.json"), Contains("got 2000000000"));
+  // a string where a number belongs: the JSON library's type error, naming the file
+  const fs::path dir = fs::temp_directory_path() / ("c2f_eval_bad_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "typed.json") << R"({"objects":[{"object":"a","T_scene_model":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],)"
+                                    << R"("visible_fraction":"most"}]})";
+  CHECK_THROWS_WITH(load_ground_truth((dir / "typed.json").string()), Contains("typed.json") && Contains("type"));
+  std::ofstream(dir / "score.json")
+      << R"({"detections":[{"object":"a","T_scene_model":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],)"
+      << R"("score":[1]}]})";
+  CHECK_THROWS_WITH(load_detections((dir / "score.json").string()), Contains("score.json"));
+  fs::remove_all(dir);
+  // PLY meshes whose counts are not numbers, or more than the file holds (a hang, or 3.2 GB)
+  CHECK_THROWS_WITH(c2f::synth::load_ply(bad + "vertex_1e11/a.ply", "a"), Contains("'1e11' is not a whole number"));
+  CHECK_THROWS_WITH(c2f::synth::load_ply(bad + "junk_1e18/a.ply", "a"), Contains("is over the limit"));
+}

@@ -151,6 +151,16 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
   Eigen::Matrix3Xf moved = Eigen::AngleAxisf(0.5f, Eigen::Vector3f::UnitX()).toRotationMatrix() * xyz;
   moved.colwise() += Eigen::Vector3f(0, 0, 0.3f);
   CHECK_THROWS_WITH(c2f::DepthImage::from_organized(moved, w, h), Catch::Contains("not in a pinhole camera"));
+  // one outlier pixel (a point far off its ray) is left out, not taken for a cloud outside a camera frame:
+  // the intrinsics stay exact and the check stays on
+  Eigen::Matrix3Xf flying = xyz;
+  flying.col(60 * w + 40) = Eigen::Vector3f(3.0f, -2.0f, 0.4f);
+  const c2f::DepthImage robust = c2f::DepthImage::from_organized(flying, w, h);
+  CHECK(robust.outliers == 1);
+  CHECK(std::isnan(robust.at(40, 60)));
+  CHECK(robust.fx == Approx(fx).epsilon(1e-4));
+  CHECK(robust.cy == Approx(cy).margin(1e-3));
+  CHECK(img.outliers == 0);
 }
 
 namespace {
@@ -198,4 +208,12 @@ TEST_CASE("drop_outsupported: of competing poses of one instance, clearly better
   apart.T_scene_model = make_pose(Eigen::Vector3f::UnitZ(), 0.0f, Eigen::Vector3f(0.5f, 0.0f, 0.8f));  // no overlap
   CHECK(run({turned, apart}, on).size() == 2);
   CHECK_THROWS_AS(run({turned}, SupportParams{0.1, 0.5}), c2f::invalid_argument);
+}
+
+TEST_CASE("uniform_sample refuses a radius too small for its points' integer cells", "[sampling][untrusted]") {
+  Eigen::Matrix3Xf p = Eigen::Matrix3Xf::Random(3, 10);
+  CHECK(!c2f::uniform_sample(p, 0.01f).empty());
+  CHECK_THROWS_WITH(c2f::uniform_sample(p, 1e-20f), Catch::Contains("too small"));
+  p(0, 3) = 1e30f;  // a far point: p / radius would overflow the 64-bit cell coordinates (undefined behaviour)
+  CHECK_THROWS_WITH(c2f::uniform_sample(p, 0.01f), Catch::Contains("too small"));
 }

@@ -21,6 +21,11 @@ namespace c2f {
 /// @throws c2f::invalid_argument when radius is not > 0
 inline std::vector<std::size_t> uniform_sample(const Eigen::Matrix3Xf& points, float radius) {
   detail::require(radius > 0.0f && std::isfinite(radius), "uniform_sample: radius must be > 0 [m], got ", radius);
+  float extent = 0.0f;  // cells are keyed by 64-bit integer coordinates: p / radius must fit one
+  for (Eigen::Index i = 0; i < points.cols(); ++i)
+    if (points.col(i).allFinite()) extent = std::max(extent, points.col(i).cwiseAbs().maxCoeff());
+  detail::require(double(extent) / double(radius) < 1e15, "uniform_sample: a radius of ", radius,
+                  " is too small for points up to ", extent, " from the origin (over 1e15 cells per axis)");
   struct Best {
     std::size_t index;
     float sq;

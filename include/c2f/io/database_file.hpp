@@ -16,6 +16,10 @@
 /// floats: the RGB of its points in [0, 1]. Version 1 and 2 files still load (without colours).
 
 #include <Eigen/Core>
+#if defined(__unix__) || defined(__APPLE__)
+#include <fcntl.h>
+#include <unistd.h>
+#endif
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
@@ -24,6 +28,7 @@
 #include <iterator>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "c2f/core/error.hpp"
@@ -97,6 +102,20 @@ inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
   return h;
 }
 
+/// Flushes a written file to the disk (fsync), so that a rename after it never leaves a torn file.
+inline bool sync_file(const std::string& file) {
+#if defined(__unix__) || defined(__APPLE__)
+  const int fd = ::open(file.c_str(), O_RDONLY);
+  if (fd < 0) return false;
+  const bool ok = ::fsync(fd) == 0;
+  ::close(fd);
+  return ok;
+#else
+  (void)file;
+  return true;
+#endif
+}
+
 class Writer {
  public:
   template <class T>
@@ -144,6 +163,11 @@ class Reader {
   void need(std::size_t n) const {
     require(std::size_t(end_ - p_) >= n, "corrupt database '", path_, "': a record runs past the end of the file");
   }
+  /// Requires `count` records of `bytes_each` bytes (no product that could wrap around).
+  void need_records(std::uint64_t count, std::uint64_t bytes_each) const {
+    require(bytes_each == 0 || count <= std::uint64_t(end_ - p_) / bytes_each, "corrupt database '", path_,
+            "': ", count, " records of ", bytes_each, " bytes run past the end of the file");
+  }
 
  private:
   const char* p_;
@@ -166,7 +190,8 @@ inline PointNormalCloud read_cloud(Reader& r, std::uint32_t n) {
 }
 }  // namespace detail
 
-/// Writes a database file (to `path`.tmp, then renamed onto `path`).
+/// Writes a database file (to `path`.tmp, synced to the disk, then renamed onto `path`; the .tmp is removed
+/// when any step fails).
 /// @throws c2f::invalid_argument when there is nothing to write or sizes disagree;
 ///         std::runtime_error when the file cannot be written
 inline void save_trained_models(const std::string& path, const TrainedModels& models) {
@@ -207,6 +232,11 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
       write_surfaces(o, t < o.extra.size() ? o.extra[t] : std::vector<TrainedSurface>{});
   }
   const std::string tmp = path + ".tmp";
+  auto fail = [&](const std::string& why) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw std::runtime_error(why);
+  };
   {
     std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
     if (!f) throw std::runtime_error("cannot write '" + tmp + "'");
@@ -217,24 +247,35 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
     f.write(reinterpret_cast<const char*>(&size), sizeof(size));
     f.write(reinterpret_cast<const char*>(&sum), sizeof(sum));
     f.write(w.buf.data(), std::streamsize(w.buf.size()));
-    f.flush();
-    if (!f) {
-      f.close();
-      std::filesystem::remove(tmp);
-      throw std::runtime_error("cannot write '" + tmp + "' (disk full?)");
-    }
+    f.close();
+    if (!f) fail("cannot write '" + tmp + "' (disk full?)");
   }
-  std::filesystem::rename(tmp, path);
+  if (!detail::sync_file(tmp)) fail("cannot sync '" + tmp + "' to disk");
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) fail("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
 }
 
 /// Reads a database file.
 /// @throws c2f::invalid_argument when the file is missing, not a c2f database, of another version,
 ///         truncated, or corrupted (checksum), naming which
+inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path);
+
 inline TrainedModels load_trained_models(const std::string& path) {
   detail::require(std::filesystem::is_regular_file(path), "cannot read database '", path, "': no such file");
   std::ifstream f(path, std::ios::binary);
   detail::require(bool(f), "cannot read database '", path, "'");
-  std::vector<char> all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::uintmax_t n = std::filesystem::file_size(path);
+  std::vector<char> all(static_cast<std::size_t>(n));
+  f.read(all.data(), std::streamsize(n));
+  detail::require(bool(f) || n == 0, "cannot read database '", path, "'");
+  return parse_trained_models(all.data(), all.size(), path);
+}
+
+/// Reads a database from the bytes of a database file; `path` names it in errors.
+/// @throws c2f::invalid_argument as load_trained_models()
+inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path) {
+  const std::string_view all(data, bytes);
   const std::size_t header = sizeof(detail::db_magic) + 4 + 8 + 8;
   detail::require(all.size() >= sizeof(detail::db_magic) &&
                       std::memcmp(all.data(), detail::db_magic, sizeof(detail::db_magic)) == 0,
@@ -256,7 +297,7 @@ inline TrainedModels load_trained_models(const std::string& path) {
   m.metadata = r.str();
   if (version >= 2) {
     const std::uint32_t types = r.pod<std::uint32_t>();
-    r.need(std::size_t(types) * 4);
+    r.need_records(types, 4);
     for (std::uint32_t t = 0; t < types; ++t) m.extra_types.push_back(r.str());
   }
   auto read_surfaces = [&]() {
@@ -265,7 +306,9 @@ inline TrainedModels load_trained_models(const std::string& path) {
     for (std::uint32_t s = 0; s < surfaces; ++s) {
       const std::int64_t view = version >= 2 ? r.pod<std::int64_t>() : -1;
       const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
-      r.need(std::size_t(n) * (6 + std::size_t(dim)) * sizeof(float));
+      detail::require(n == 0 || (dim >= 1 && dim <= (1u << 16)), "corrupt database '", path, "': a surface of ", dim,
+                      "-dimensional descriptors");
+      r.need_records(n, (6 + std::uint64_t(dim)) * sizeof(float));
       TrainedSurface ts;
       ts.view = view;
       ts.keypoints = detail::read_cloud(r, n);
@@ -281,13 +324,13 @@ inline TrainedModels load_trained_models(const std::string& path) {
     obj.name = r.str();
     obj.surfaces = read_surfaces();
     const std::uint32_t n = r.pod<std::uint32_t>();
-    r.need(std::size_t(n) * 6 * sizeof(float));
+    r.need_records(n, 6 * sizeof(float));
     obj.dense = detail::read_cloud(r, n);
     if (version >= 3) {
       const std::uint32_t c = r.pod<std::uint32_t>();
       detail::require(c == 0 || c == n, "corrupt database '", path, "': '", obj.name, "' has ", c, " colours for ", n,
                       " dense points");
-      r.need(std::size_t(c) * 3 * sizeof(float));
+      r.need_records(c, 3 * sizeof(float));
       obj.dense_colours.resize(3, Eigen::Index(c));
       r.floats(obj.dense_colours.data(), 3 * std::size_t(c));
     }

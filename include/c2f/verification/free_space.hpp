@@ -12,8 +12,10 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
 #include <vector>
 
@@ -30,10 +32,15 @@ struct DepthImage {
   bool empty() const { return depth.empty(); }
   float at(int u, int v) const { return depth[std::size_t(v) * std::size_t(width) + std::size_t(u)]; }
 
+  std::size_t outliers = 0;  ///< valid points off the fitted camera's rays, left out (NaN depth)
+
   /// From an organized cloud (point (u, v) in column v * width + u, NaN where invalid); the intrinsics
-  /// are fitted to the points by least squares (u = fx x / z + cx, v = fy y / z + cy).
+  /// are fitted to the points by least squares (u = fx x / z + cx, v = fy y / z + cy), three times, each
+  /// time without the points more than max(0.5 px, 3 x the median) off the last fit: a few outlier pixels
+  /// (a flying point, a corrupt pixel) are left out of the image, not taken for a non-camera frame.
   /// @throws c2f::invalid_argument when sizes disagree, fewer than 100 valid points fix the intrinsics, or
-  ///         the points are not in a camera frame (RMS reprojection of the fit 0.5 px or more)
+  ///         the points are not in a camera frame (over 10% of them off the fit, or an RMS reprojection
+  ///         of 0.5 px or more over the rest)
   static DepthImage from_organized(const Eigen::Matrix3Xf& xyz, int width, int height) {
     detail::require(width > 0 && height > 0 && xyz.cols() == Eigen::Index(width) * height,
                     "DepthImage::from_organized: ", xyz.cols(), " points are not ", width, " x ", height);
@@ -41,36 +48,64 @@ struct DepthImage {
     d.width = width;
     d.height = height;
     d.depth.assign(std::size_t(xyz.cols()), std::numeric_limits<float>::quiet_NaN());
-    // sums for the two 1-D regressions
-    double n = 0, sa = 0, saa = 0, su = 0, sau = 0, sb = 0, sbb = 0, sv = 0, sbv = 0;
+    std::vector<std::uint32_t> valid;  // pixels with a point in front of the camera
     for (int v = 0; v < height; ++v)
       for (int u = 0; u < width; ++u) {
         const Eigen::Vector3f p = xyz.col(Eigen::Index(v) * width + u);
-        if (!p.allFinite() || p.z() <= 0) continue;
-        d.depth[std::size_t(v) * std::size_t(width) + std::size_t(u)] = p.z();
-        const double a = p.x() / p.z(), b = p.y() / p.z();
-        n += 1, sa += a, saa += a * a, su += u, sau += a * u, sb += b, sbb += b * b, sv += v, sbv += b * v;
+        if (p.allFinite() && p.z() > 0) valid.push_back(std::uint32_t(Eigen::Index(v) * width + u));
       }
-    detail::require(n >= 100, "DepthImage::from_organized: only ", n, " valid points");
-    const double da = n * saa - sa * sa, db = n * sbb - sb * sb;
-    detail::require(da > 0 && db > 0, "DepthImage::from_organized: the points do not fix the intrinsics");
-    d.fx = float((n * sau - sa * su) / da);
-    d.cx = float((su - d.fx * sa) / n);
-    d.fy = float((n * sbv - sb * sv) / db);
-    d.cy = float((sv - d.fy * sb) / n);
-    // a cloud moved out of the camera frame (still organized) fits no pinhole: refuse it
-    double sq = 0;
-    for (int v = 0; v < height; ++v)
-      for (int u = 0; u < width; ++u) {
-        const Eigen::Vector3f p = xyz.col(Eigen::Index(v) * width + u);
-        if (!p.allFinite() || p.z() <= 0) continue;
-        const double du = d.fx * p.x() / p.z() + d.cx - u, dv = d.fy * p.y() / p.z() + d.cy - v;
-        sq += du * du + dv * dv;
-      }
-    detail::require(std::sqrt(sq / n) < 0.5,
-                    "DepthImage::from_organized: the points are not in a pinhole camera's frame (", std::sqrt(sq / n),
-                    " px RMS from the best fit)");
+    detail::require(valid.size() >= 100, "DepthImage::from_organized: only ", valid.size(), " valid points");
+    std::vector<float> residual(valid.size(), 0.0f);
+    float keep_below = std::numeric_limits<float>::infinity();
+    std::size_t kept = 0;
+    double rms = 0;
+    for (int round = 0; round < 3; ++round) {
+      detail::require(d.fit(xyz, valid, residual, keep_below),
+                      "DepthImage::from_organized: the points do not fix the intrinsics");
+      std::vector<float> sorted = residual;
+      std::nth_element(sorted.begin(), sorted.begin() + std::ptrdiff_t(sorted.size() / 2), sorted.end());
+      const float limit = std::max(0.5f, 3.0f * sorted[sorted.size() / 2]);
+      kept = 0, rms = 0;
+      for (float r : residual)
+        if (r <= limit) ++kept, rms += double(r) * r;
+      rms = std::sqrt(rms / double(std::max<std::size_t>(kept, 1)));
+      keep_below = limit;
+    }
+    detail::require(double(kept) >= 0.9 * double(valid.size()) && rms < 0.5,
+                    "DepthImage::from_organized: the points are not in a pinhole camera's frame (", rms,
+                    " px RMS from the best fit, ", valid.size() - kept, " of ", valid.size(), " points off it)");
+    for (std::size_t k = 0; k < valid.size(); ++k)
+      if (residual[k] <= keep_below) d.depth[valid[k]] = xyz(2, Eigen::Index(valid[k]));
+    d.outliers = valid.size() - kept;
     return d;
+  }
+
+ private:
+  /// Fits the intrinsics to the valid points whose residual is below `keep_below`, then sets every valid
+  /// point's residual [px] to the new fit. False when the points fix no intrinsics.
+  bool fit(const Eigen::Matrix3Xf& xyz, const std::vector<std::uint32_t>& valid, std::vector<float>& residual,
+           float keep_below) {
+    double n = 0, sa = 0, saa = 0, su = 0, sau = 0, sb = 0, sbb = 0, sv = 0, sbv = 0;
+    for (std::size_t k = 0; k < valid.size(); ++k) {
+      if (!(residual[k] <= keep_below)) continue;
+      const Eigen::Vector3f p = xyz.col(Eigen::Index(valid[k]));
+      const double u = valid[k] % std::uint32_t(width), v = valid[k] / std::uint32_t(width);
+      const double a = p.x() / p.z(), b = p.y() / p.z();
+      n += 1, sa += a, saa += a * a, su += u, sau += a * u, sb += b, sbb += b * b, sv += v, sbv += b * v;
+    }
+    const double da = n * saa - sa * sa, db = n * sbb - sb * sb;
+    if (!(n >= 100 && da > 0 && db > 0)) return false;
+    fx = float((n * sau - sa * su) / da);
+    cx = float((su - fx * sa) / n);
+    fy = float((n * sbv - sb * sv) / db);
+    cy = float((sv - fy * sb) / n);
+    for (std::size_t k = 0; k < valid.size(); ++k) {
+      const Eigen::Vector3f p = xyz.col(Eigen::Index(valid[k]));
+      const double du = fx * p.x() / p.z() + cx - double(valid[k] % std::uint32_t(width)),
+                   dv = fy * p.y() / p.z() + cy - double(valid[k] / std::uint32_t(width));
+      residual[k] = float(std::sqrt(du * du + dv * dv));
+    }
+    return std::isfinite(fx) && std::isfinite(fy) && std::isfinite(cx) && std::isfinite(cy);
   }
 };
 

@@ -186,6 +186,110 @@ TEST_CASE("bad input is refused with a clear message", "[pcl][errors]") {
   CHECK_THROWS_AS(pcl_adapter::load_cloud<pcl::PointXYZ>(empty), c2f::invalid_argument);
 }
 
+namespace {
+/// The message of the c2f::invalid_argument that loading `file` gives (empty when it loads).
+std::string load_error(const std::string& file) {
+  try {
+    pcl_adapter::load_blob(file).to_cloud<pcl::PointXYZRGBA>();
+  } catch (const c2f::invalid_argument& e) {
+    return e.what();
+  }
+  return {};
+}
+std::string write_file(const std::string& name, const std::string& bytes) {
+  const std::string f = scratch(name).string();
+  std::ofstream(f, std::ios::binary) << bytes;
+  return f;
+}
+}  // namespace
+
+TEST_CASE("untrusted cloud files: each bad kind is a clear error naming the file, before PCL's reader sees it",
+          "[pcl][errors][untrusted]") {
+  using Catch::Contains;
+  // 0 bytes, text, random bytes: PCL's reader crashed on these (SIGSEGV)
+  CHECK_THAT(load_error(write_file("zero.pcd", "")), Contains("zero.pcd") && Contains("not a PCD file"));
+  CHECK_THAT(load_error(write_file("text.pcd", "Hello, this is a text file\nnot a cloud\n")),
+             Contains("text.pcd") && Contains("not a PCD file"));
+  std::string random(4096, '\0');
+  std::mt19937 rng(7);
+  for (char& c : random) c = char(rng() & 0xff);
+  CHECK_THAT(load_error(write_file("random.pcd", random)), Contains("random.pcd"));
+  CHECK_THAT(load_error(write_file("random.ply", "ply\n" + random)), Contains("random.ply"));
+  // a PLY of 86 bytes whose vertices hold a list (PCL's PLY reader asserted)
+  const std::string list_ply =
+      "ply\nformat ascii 1.0\nelement vertex 1\nproperty list uchar float x\nend_header\n1 0.5\n";
+  CHECK_THAT(load_error(write_file("list.ply", list_ply)), Contains("list property 'x' in element 'vertex'"));
+  // fields PCL would map silently wrong: x as one byte (reads past the point, or zeros)
+  const std::string head =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 1 4 4\nTYPE U F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n";
+  CHECK_THAT(load_error(write_file("byte_x.pcd", head + "DATA ascii\n1 2 3\n")), Contains("'x' must be one 4-byte"));
+  // memory bombs from small files: a billion points, COUNT 10^9, 4 GB compressed
+  const std::string billion =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1000000000\nHEIGHT 1\nDATA binary\n";
+  CHECK_THAT(load_error(write_file("billion.pcd", billion + std::string(100, '\0'))), Contains("over the limit"));
+  const std::string count =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1000000000\nWIDTH 1\nDATA ascii\n1 2 3\n";
+  CHECK_THAT(load_error(write_file("count.pcd", count)), Contains("COUNT"));
+  std::string bomb = "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 333333333\nDATA binary_compressed\n";
+  const std::uint32_t sizes[2] = {2000, 3999999996u};
+  bomb += std::string(reinterpret_cast<const char*>(sizes), 8) + std::string(2000, '\0');
+  CHECK_THAT(load_error(write_file("bomb.pcd", bomb)), Contains("over the limit"));
+  CHECK_THAT(
+      load_error(write_file("minus.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH -5\nDATA ascii\n")),
+      Contains("'-5' is not a whole number"));
+  // a point at 1e30 (PCL's octree asserted on it in segmentation)
+  pcl::PointCloud<pcl::PointXYZRGBA> far(100, 1);
+  for (std::size_t i = 0; i < far.size(); ++i) far[i].x = 0.01f * float(i), far[i].y = 0, far[i].z = 1;
+  far[42].x = 1e30f;
+  const std::string far_file = scratch("far.pcd").string();
+  pcl::io::savePCDFileBinary(far_file, far);
+  CHECK_THAT(load_error(far_file), Contains("point 42") && Contains("beyond"));
+  CHECK_THROWS_WITH(pcl_adapter::finite_points(far), Contains("point 42"));
+  // and a good file still loads, binary_compressed included
+  far[42].x = 0.5f;
+  pcl::io::savePCDFileBinaryCompressed(far_file, far);
+  CHECK(load_error(far_file).empty());
+}
+
+TEST_CASE("radii out of proportion are refused with what they would cost", "[pcl][errors][untrusted]") {
+  using Catch::Contains;
+  // a keypoint radius far below the spacing: every point a keypoint, 1344 floats each
+  pcl::PointCloud<pcl::PointXYZRGBA> plane(300, 300);
+  for (std::size_t v = 0; v < 300; ++v)
+    for (std::size_t u = 0; u < 300; ++u) {
+      auto& p = plane(u, v);
+      p.z = 1.0f, p.x = (float(u) - 150.0f) / 525.0f, p.y = (float(v) - 150.0f) / 525.0f;
+      p.r = p.g = p.b = std::uint8_t(u + v);
+    }
+  const std::string file = scratch("plane.pcd").string();
+  pcl::io::savePCDFileBinary(file, plane);
+  workflow::FeatureSettings fs_;
+  fs_.color = true;
+  fs_.model_keypoint_radius = fs_.scene_keypoint_radius = 1e-9f;
+  fs_.shot_radius = 0.04f;
+  fs_.model_views = 0;
+  CHECK_THROWS_WITH(workflow::train({file}, fs_), Contains("keypoint radius of 1e-09") && Contains("MB"));
+  // a database whose SHOT radius is 50 m (or 5 m) for a model some 30 cm wide
+  TrainedModels m;
+  TrainedObject o;
+  o.name = "box";
+  TrainedSurface s;
+  s.keypoints.points = Eigen::Matrix3Xf::Random(3, 20) * 0.1f;
+  s.keypoints.normals = Eigen::Matrix3Xf::Random(3, 20);
+  s.descriptors = DescriptorMatrix::Random(20, 352);
+  o.surfaces.push_back(s);
+  o.dense = s.keypoints;
+  m.objects.push_back(o);
+  m.metadata = R"({"descriptor":"SHOT352","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":50})";
+  CHECK_THROWS_WITH(workflow::SceneRecognizer(m), Contains("radii must be in (0, 10] m, one is 50"));
+  m.metadata = R"({"descriptor":"SHOT352","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":5})";
+  CHECK_THROWS_WITH(workflow::SceneRecognizer(m),
+                    Contains("SHOT radius of 5 m") && Contains("largest model's diameter"));
+  m.metadata =
+      R"({"descriptor":"SHOT352","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":0.05})";
+  CHECK_NOTHROW(workflow::SceneRecognizer(m));
+}
+
 TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors dropped", "[pcl][features]") {
   REQUIRE_DATA(data);
   const auto model = pcl_adapter::load_cloud<pcl::PointXYZRGBA>(data + "/milk/milk_model.pcd");

@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
+#include <string>
 #include <type_traits>
 #include <vector>
 
@@ -50,8 +51,26 @@ struct FinitePoints {
   std::vector<std::size_t> index;  ///< index of column i in the original cloud
 };
 
+/// The largest coordinate magnitude c2f accepts: its voxel grids, octrees and hash grids key cells by
+/// integer coordinates, which a point at 1e30 (a corrupt file) would overflow.
+inline constexpr float max_coordinate = 1e6f;
+
+/// Refuses a cloud with a finite point farther than max_coordinate along an axis, naming the first one.
+/// @throws c2f::invalid_argument naming `what`, the point and its coordinates
+template <class PointT>
+void check_coordinates(const ::pcl::PointCloud<PointT>& cloud, const std::string& what) {
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const auto& p = cloud[i];
+    if (std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) &&
+        (std::abs(p.x) > max_coordinate || std::abs(p.y) > max_coordinate || std::abs(p.z) > max_coordinate))
+      detail::throw_invalid(what, ": point ", i, " at (", p.x, ", ", p.y, ", ", p.z, ") lies beyond +-", max_coordinate,
+                            " units, more than c2f's grids can key (a corrupt file?)");
+  }
+}
+
 /// Copies the finite points of any PCL cloud with x, y, z.
-/// @throws c2f::invalid_argument when `what` has no finite point (empty, or only NaNs)
+/// @throws c2f::invalid_argument when `what` has no finite point (empty, or only NaNs), or a point lies
+///         beyond max_coordinate
 template <class PointT>
 FinitePoints finite_points(const ::pcl::PointCloud<PointT>& cloud, const char* what = "cloud") {
   static_assert(::pcl::traits::has_xyz_v<PointT>, "c2f::pcl_adapter: the point type needs x, y, z");
@@ -60,6 +79,7 @@ FinitePoints finite_points(const ::pcl::PointCloud<PointT>& cloud, const char* w
   for (std::size_t i = 0; i < cloud.size(); ++i)
     if (std::isfinite(cloud[i].x) && std::isfinite(cloud[i].y) && std::isfinite(cloud[i].z)) f.index.push_back(i);
   detail::require(!f.index.empty(), what, " has no finite point (", cloud.size(), " points, all NaN or none)");
+  check_coordinates(cloud, what);
   f.points.resize(3, Eigen::Index(f.index.size()));
   for (std::size_t k = 0; k < f.index.size(); ++k) f.points.col(Eigen::Index(k)) = cloud[f.index[k]].getVector3fMap();
   return f;

@@ -243,6 +243,9 @@ struct FeatureParams {
   /// of every keypoint of a flat object (scissors 2 cm tall), so that its descriptors match nothing.
   bool mask_support = false;
   int num_threads = 0;  ///< threads of the normals and of PCL's (OpenMP) estimators (0 = all cores)
+  /// The most the descriptors of one cloud may take [bytes]: a keypoint radius far below the cloud's spacing
+  /// makes every point a keypoint, and 300k SHOT-colour descriptors take 1.6 GB. Refused before any is computed.
+  std::uint64_t max_descriptor_bytes = std::uint64_t{256} << 20;
 };
 
 /// What extract_features() made.
@@ -415,6 +418,12 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
     candidates = uniform_sample(out.surface.points, kr);
   }
   out.keypoints_ms = ::c2f::detail::ms_since(t0);
+  const std::uint64_t cost = std::uint64_t(candidates.size()) * (params.color ? 1344u : 352u) * sizeof(float);
+  ::c2f::detail::require(cost <= params.max_descriptor_bytes, "extract_features: a keypoint radius of ", kr, " gives ",
+                         candidates.size(), " keypoints of ", out.surface.points.cols(),
+                         " points, whose descriptors would take ", cost >> 20,
+                         " MB (FeatureParams::max_descriptor_bytes: ", params.max_descriptor_bytes >> 20,
+                         " MB); use a larger keypoint radius");
 
   t0 = ::c2f::detail::Clock::now();
   // the search surface: the surface points near a keypoint (a superset of every point within the SHOT
