@@ -136,6 +136,7 @@ if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
     endfunction()
     c2f_tool_refuses(empty_pcd "zero.pcd' is not a PCD file" train --models ${bad}/zero.pcd --out db.c2f)
     c2f_tool_refuses(text_pcd "text.pcd' is not a PCD file" train --models ${bad}/text.pcd --out db.c2f)
+    c2f_tool_refuses(points_negative "POINTS '-5' is not a whole number" train --models ${bad}/points_negative.pcd --out db.c2f)
     c2f_tool_refuses(nan_option "--scene-keypoint-radius nan is not a finite number"
                      train --models ${bad}/text.pcd --out db.c2f --scene-keypoint-radius nan)
     c2f_tool_refuses(database_into_missing_folder "the folder '/nonexistent_c2f' does not exist"

@@ -144,16 +144,8 @@ std::vector<ModelSource> model_sources(const std::string& path, const char* opti
   auto model_file = [](const fs::path& f) {
     ModelSource m{f.stem().string(), {{f.string(), Eigen::Matrix4f::Identity(), -1}}};
     if (f.extension() != ".pcd") return m;
-    pcl::PCLPointCloud2 header;
-    Eigen::Vector4f origin;
-    Eigen::Quaternionf orientation;
-    int version = 0, type = 0;
-    unsigned int offset = 0;
-    pcl::PCDReader reader;
-    if (reader.readHeader(f.string(), header, origin, orientation, version, type, offset) < 0) return m;
-    bool labelled = false;
-    for (const auto& fl : header.fields) labelled |= fl.name == "label";
-    if (!labelled) return m;
+    const io::PcdHeader header = io::check_pcd(f.string());  // checked before anything trusts it
+    if (header.find("label") == header.fields.size()) return m;
     const auto labels = pcl_adapter::load_blob(f.string()).to_cloud<pcl::Label>();
     std::vector<std::uint32_t> distinct;
     for (const auto& l : *labels) distinct.push_back(l.label);

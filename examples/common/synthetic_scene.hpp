@@ -213,9 +213,11 @@ class SyntheticSceneWorld {
     Shape s;
     s.kind = o >= 1000 ? Kind::ellipsoid : (o % 2 == 0 ? Kind::box : Kind::cylinder);
     if (s.kind == Kind::ellipsoid) {
-      s.half = Eigen::Vector3f(0.03f + 0.04f * u(rng), 0.03f + 0.04f * u(rng), 0.03f + 0.04f * u(rng));
+      const Eigen::Vector3f d = draw3(u, rng);  // GCC's order of the draws (see draw3)
+      s.half = Eigen::Vector3f(0.03f + 0.04f * d.x(), 0.03f + 0.04f * d.y(), 0.03f + 0.04f * d.z());
     } else if (s.kind == Kind::box) {
-      s.half = Eigen::Vector3f(0.03f + 0.04f * u(rng), 0.03f + 0.04f * u(rng), 0.04f + 0.04f * u(rng));
+      const Eigen::Vector3f d = draw3(u, rng);
+      s.half = Eigen::Vector3f(0.03f + 0.04f * d.x(), 0.03f + 0.04f * d.y(), 0.04f + 0.04f * d.z());
     } else {
       const float r = 0.03f + 0.02f * u(rng);
       s.half = Eigen::Vector3f(r, r, 0.05f + 0.04f * u(rng));
@@ -235,7 +237,7 @@ class SyntheticSceneWorld {
       Eigen::Vector3f p, nn;
       if (s.kind == Kind::ellipsoid) {  // a direction, stretched (not area-uniform; clutter needs no more)
         Eigen::Vector3f d;
-        do d = Eigen::Vector3f(2 * u(rng) - 1, 2 * u(rng) - 1, 2 * u(rng) - 1);
+        do d = 2 * draw3(u, rng) - Eigen::Vector3f::Ones();
         while (d.squaredNorm() > 1 || d.squaredNorm() < 1e-4f);
         d.normalize();
         p = d.cwiseProduct(h);
@@ -245,7 +247,7 @@ class SyntheticSceneWorld {
         float r = u(rng) * (a[0] + a[1] + a[2]);
         const int axis = r < a[0] ? 0 : (r < a[0] + a[1] ? 1 : 2);
         const float sign = u(rng) < 0.5f ? -1.f : 1.f;
-        p = Eigen::Vector3f((2 * u(rng) - 1) * h.x(), (2 * u(rng) - 1) * h.y(), (2 * u(rng) - 1) * h.z());
+        p = (2 * draw3(u, rng) - Eigen::Vector3f::Ones()).cwiseProduct(h);
         p(axis) = sign * h(axis);
         nn = Eigen::Vector3f::Zero();
         nn(axis) = sign;

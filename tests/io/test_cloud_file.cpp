@@ -150,3 +150,18 @@ TEST_CASE("PCD: point data that PCL's reader would take for more header is refus
   // control characters in a header line (readers split such lines differently)
   CHECK_THAT(pcd_error(pcd("x y\rw z", "4 4 4", "F F F", "1 1 1", "1", "ascii") + "1 2 3\n"), Contains("control"));
 }
+
+TEST_CASE("PCD: a header line of white space ends PCL's header early, so it is refused (a fuzzer's find)",
+          "[io][cloud_file]") {
+  using Catch::Contains;
+  // PCL skips empty lines but stops at a line of blanks (or a lone '\r'): the header a second copy
+  // below it declares was then not what PCL read, and PCL went on to read points it had no fields for
+  const std::string head = pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "ascii");
+  CHECK_THAT(pcd_error("# c\n\t\n" + head + "1 2 3\n"), Contains("white space only"));
+  CHECK_THAT(pcd_error("# c\n\r\n" + head + "1 2 3\n"), Contains("white space only"));
+  CHECK(pcd_error("# c\n\n\n" + head + "1 2 3\n").empty());  // empty lines are skipped by both
+  // CRLF line ends are read as PCL reads them
+  std::string crlf = head;
+  for (std::size_t i = crlf.find('\n'); i != std::string::npos; i = crlf.find('\n', i + 2)) crlf.insert(i, "\r");
+  CHECK(pcd_error(crlf + "1 2 3\r\n").empty());
+}

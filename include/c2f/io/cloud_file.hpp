@@ -88,8 +88,8 @@ struct PlyHeader {
 
 namespace detail {
 
-/// The header's lines: split at '\n' (a trailing '\r' dropped), up to and including the line for which
-/// `last` is true. Throws when that line does not come within the first max_bytes bytes.
+/// The header's lines: split at '\n' (as they are: a trailing '\r' kept), up to and including the line for
+/// which `last` is true. Throws when that line does not come within the first max_bytes bytes.
 template <class Last>
 std::vector<std::string_view> header_lines(std::string_view bytes, std::size_t max_bytes, std::string_view file,
                                            const char* what, std::uint64_t& offset, Last last) {
@@ -99,8 +99,7 @@ std::vector<std::string_view> header_lines(std::string_view bytes, std::size_t m
     std::size_t end = bytes.find('\n', pos);
     const bool more = end != std::string_view::npos;
     if (!more) end = bytes.size();
-    std::string_view line = bytes.substr(pos, end - pos);
-    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    const std::string_view line = bytes.substr(pos, end - pos);  // as it is (a trailing '\r' kept)
     lines.push_back(line);
     pos = more ? end + 1 : end;
     if (last(line)) {
@@ -111,6 +110,12 @@ std::vector<std::string_view> header_lines(std::string_view bytes, std::size_t m
   c2f::detail::throw_invalid("'", file, "' is not a ", what, " file: no ",
                              what == std::string_view("PCD") ? "DATA" : "end_header", " line in its first ",
                              std::min(bytes.size(), max_bytes), " bytes");
+}
+
+/// The line without a trailing '\r'.
+inline std::string_view strip_cr(std::string_view l) {
+  if (!l.empty() && l.back() == '\r') l.remove_suffix(1);
+  return l;
 }
 
 /// The line's words (split at spaces and tabs).
@@ -270,12 +275,17 @@ inline PcdHeader parse_pcd_header(std::string_view bytes, std::uint64_t file_siz
   using c2f::detail::require;
   PcdHeader h;
   const auto lines = detail::header_lines(bytes, limits.max_header_bytes, file, "PCD", h.data_offset,
-                                          [](std::string_view l) { return l.substr(0, 5) == "DATA " || l == "DATA"; });
+                                          [](std::string_view l) { return l.substr(0, 5) == "DATA "; });
   std::vector<std::string_view> names, sizes, types, counts;
   bool width = false, points = false;
-  for (const std::string_view line : lines) {
+  for (std::string_view line : lines) {
+    if (line.empty()) continue;  // as PCL's reader: empty lines are skipped ...
+    if (line.back() == '\r') line.remove_suffix(1);
     const auto w = detail::words(line);
-    if (w.empty() || w[0][0] == '#') continue;
+    // ... but a line of white space (a lone '\r' included) ends its header, before DATA
+    c2f::detail::require(!w.empty(), "'", file, "': a header line of white space only (PCL's reader ends the ",
+                         "header there)");
+    if (w[0][0] == '#') continue;
     detail::require_plain_line(line, file);
     const std::string_view key = w[0];
     const std::vector<std::string_view> rest(w.begin() + 1, w.end());
@@ -378,13 +388,14 @@ inline PlyHeader parse_ply_header(std::string_view bytes, std::uint64_t file_siz
   require(bytes.substr(0, 4) == "ply\n" || bytes.substr(0, 5) == "ply\r\n", "'", file,
           "' is not a PLY file: it does not start with 'ply'");
   PlyHeader h;
-  const auto lines = detail::header_lines(
-      bytes, limits.max_header_bytes, file, "PLY", h.data_offset,
-      [](std::string_view l) { return detail::words(l) == std::vector<std::string_view>{"end_header"}; });
+  const auto lines =
+      detail::header_lines(bytes, limits.max_header_bytes, file, "PLY", h.data_offset, [](std::string_view l) {
+        return detail::words(detail::strip_cr(l)) == std::vector<std::string_view>{"end_header"};
+      });
   for (std::size_t i = 1; i + 1 < lines.size(); ++i) {
-    const auto w = detail::words(lines[i]);
+    const auto w = detail::words(detail::strip_cr(lines[i]));
     if (w.empty() || w[0] == "comment" || w[0] == "obj_info") continue;
-    detail::require_plain_line(lines[i], file);
+    detail::require_plain_line(detail::strip_cr(lines[i]), file);
     if (w[0] == "format") {
       require(w.size() == 3 && (w[1] == "ascii" || w[1] == "binary_little_endian" || w[1] == "binary_big_endian") &&
                   w[2] == "1.0",
