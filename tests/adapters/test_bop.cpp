@@ -120,6 +120,13 @@ TEST_CASE("BOP results CSV: written in the format, read back, malformed lines na
   CHECK_THROWS_WITH(bop::read_results_csv(f.string()), Catch::Contains("line 2") && Catch::Contains("'t'"));
   write(f, "1,1,2,0.5,1 0 0 0 1 0 0 0 1\n");
   CHECK_THROWS_WITH(bop::read_results_csv(f.string()), Catch::Contains("7 comma-separated"));
+  // ids an int cannot hold, negative or not whole (2e58 converted to int was undefined behaviour: a fuzzer's find)
+  write(f, "1,2222222222222222222222222222222222222222222222222222222222,1,0.9,1 0 0 0 1 0 0 0 1,10 20 800,1.5\n");
+  CHECK_THROWS_WITH(bop::read_results_csv(f.string()), Catch::Contains("'im_id' must be a whole number"));
+  write(f, "1,1,-3,0.9,1 0 0 0 1 0 0 0 1,10 20 800,1.5\n");
+  CHECK_THROWS_WITH(bop::read_results_csv(f.string()), Catch::Contains("'obj_id' must be a whole number"));
+  write(f, "1.5,1,3,0.9,1 0 0 0 1 0 0 0 1,10 20 800,1.5\n");
+  CHECK_THROWS_WITH(bop::read_results_csv(f.string()), Catch::Contains("'scene_id' must be a whole number"));
   CHECK(bop::object_name(8) == "obj_000008");
   CHECK(bop::object_id("obj_000021") == 21);
   CHECK(bop::object_id("000021") == 21);

@@ -210,8 +210,9 @@ inline std::map<int, std::vector<GtInstance>> read_scene_gt(const std::string& f
     ::c2f::detail::require(list.is_array(), fn, where, ": must be an array of instances");
     auto& v = out[detail::image_id(key, file, fn)];
     for (const auto& e : list) {
-      ::c2f::detail::require(e.is_object() && e.contains("obj_id") && e["obj_id"].is_number_integer(), fn, where,
-                             ": an instance has no integer obj_id");
+      ::c2f::detail::require(e.is_object() && e.contains("obj_id") && e["obj_id"].is_number_integer() &&
+                                 e["obj_id"].get<long long>() >= 0 && e["obj_id"].get<long long>() <= 2147483647,
+                             fn, where, ": an instance has no obj_id from 0 to 2^31 - 1");
       GtInstance g;
       g.obj_id = e["obj_id"].get<int>();
       g.T_scene_model.topLeftCorner<3, 3>() =
@@ -341,9 +342,15 @@ inline std::vector<Result> read_results_csv(const std::string& file) {
           where, ": '", what, "' must hold ", n, " finite numbers");
       return v;
     };
-    r.scene_id = int(numbers(cells[0], 1, "scene_id")[0]);
-    r.im_id = int(numbers(cells[1], 1, "im_id")[0]);
-    r.obj_id = int(numbers(cells[2], 1, "obj_id")[0]);
+    auto id = [&](const std::string& s, const char* what) {  // a whole number an int holds (a fuzzer's find:
+      const double x = numbers(s, 1, what)[0];               // 2e58 converted to int is undefined behaviour)
+      ::c2f::detail::require(x >= 0 && x <= 2147483647.0 && x == std::floor(x), fn, where, ": '", what,
+                             "' must be a whole number from 0 to 2^31 - 1");
+      return int(x);
+    };
+    r.scene_id = id(cells[0], "scene_id");
+    r.im_id = id(cells[1], "im_id");
+    r.obj_id = id(cells[2], "obj_id");
     r.score = numbers(cells[3], 1, "score")[0];
     r.T_scene_model.topLeftCorner<3, 3>() = detail::rotation(numbers(cells[4], 9, "R"), where, fn);
     const std::vector<double> t = numbers(cells[5], 3, "t");
