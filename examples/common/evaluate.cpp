@@ -124,6 +124,15 @@ void read_symmetry(const json& sym, GtObject& g, const std::string& file) {
   }
 }
 
+/// j[key], an array of objects (the entries of a ground-truth or detections file). `hint` ends the message.
+const json& entries(const json& j, const char* key, const std::string& file, const char* hint) {
+  detail::require(j.is_object() && j.contains(key) && j[key].is_array(), "'", file, "': no \"", key, "\" array (", hint,
+                  ")");
+  for (const json& o : j[key])
+    detail::require(o.is_object(), "'", file, "': an entry of \"", key, "\" is not an object");
+  return j[key];
+}
+
 /// Runs `read`, turning the JSON library's type errors (a string where a number belongs, say) into
 /// c2f::invalid_argument naming the file.
 template <class Read>
@@ -141,10 +150,7 @@ GtScene load_ground_truth(const std::string& file) {
   return naming_file(file, [&] {
     GtScene s;
     s.scene = scene_stem(j, file);
-    detail::require(j.is_object() && j.contains("objects") && j["objects"].is_array(), "'", file,
-                    "': no \"objects\" array (ground truth)");
-    for (const json& o : j["objects"]) {
-      detail::require(o.is_object(), "'", file, "': an entry of \"objects\" is not an object");
+    for (const json& o : entries(j, "objects", file, "ground truth")) {
       GtObject g;
       std::tie(g.object, g.T_scene_model) = named_pose(o, file, "an object");
       if (o.contains("visible_fraction")) {
@@ -168,10 +174,7 @@ DetScene load_detections(const std::string& file) {
   return naming_file(file, [&] {
     DetScene s;
     s.scene = scene_stem(j, file);
-    detail::require(j.is_object() && j.contains("detections") && j["detections"].is_array(), "'", file,
-                    "': no \"detections\" array (c2f recognize --out writes one)");
-    for (const json& o : j["detections"]) {
-      detail::require(o.is_object(), "'", file, "': an entry of \"detections\" is not an object");
+    for (const json& o : entries(j, "detections", file, "c2f recognize --out writes one")) {
       DetObject d;
       std::tie(d.object, d.T_scene_model) = named_pose(o, file, "a detection");
       d.score = o.value("score", 0.0);

@@ -448,10 +448,9 @@ inline Mesh load_ply(const std::string& file, const std::string& name, bool requ
   const std::string& format = header.format;
   detail::require(format == "ascii" || format == "binary_little_endian", "mesh '", file, "': PLY format '", format,
                   "' is not supported (ascii, binary_little_endian)");
-  auto size_of = [](const std::string& t) { return io::detail::ply_type_size(t); };
   auto read_bin = [&](const std::string& t) -> double {
     unsigned char b[8] = {};
-    in.read(reinterpret_cast<char*>(b), std::streamsize(size_of(t)));
+    in.read(reinterpret_cast<char*>(b), std::streamsize(io::detail::ply_type_size(t)));
     if (t == "float" || t == "float32") {
       float v;
       std::memcpy(&v, b, 4);
