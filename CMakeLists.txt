@@ -8,6 +8,7 @@ option(C2F_BUILD_PCL_BENCHMARKS "Build examples/bench/end_to_end, c2f against PC
 option(C2F_CONSUMER_TEST "Test an installed copy with the find_package(c2f) consumer" ON)
 option(C2F_HNSWLIB_NO_SIMD "Build hnswlib without its hand-written SIMD (its prefetches read past list ends, which ASan reports)" OFF)
 option(C2F_NATIVE_ARCH "Compile the project's own programs (never the library target) with -march=native" ON)
+option(C2F_INSTALL "Install the headers, the CMake package and the c2f tool" ${PROJECT_IS_TOP_LEVEL})
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
@@ -35,7 +36,9 @@ function(c2f_add_adapter name)
   target_include_directories(c2f_${name} INTERFACE $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/adapters/${name}/include>
                                                    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(c2f_${name} INTERFACE c2f ${ARGN})
-  install(DIRECTORY adapters/${name}/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  if(C2F_INSTALL)
+    install(DIRECTORY adapters/${name}/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  endif()
   set(c2f_targets ${c2f_targets} c2f_${name} PARENT_SCOPE)
   set(c2f_components ${c2f_components} ${name} PARENT_SCOPE)
 endfunction()
@@ -43,7 +46,7 @@ endfunction()
 find_path(C2F_HNSWLIB_INCLUDE_DIR hnswlib/hnswlib.h)
 if(C2F_HNSWLIB_INCLUDE_DIR)
   c2f_add_adapter(hnswlib)
-  target_include_directories(c2f_hnswlib SYSTEM INTERFACE $<BUILD_INTERFACE:${C2F_HNSWLIB_INCLUDE_DIR}>)
+  target_include_directories(c2f_hnswlib SYSTEM INTERFACE "$<BUILD_INTERFACE:${C2F_HNSWLIB_INCLUDE_DIR}>")
   if(C2F_HNSWLIB_NO_SIMD)
     target_compile_definitions(c2f_hnswlib INTERFACE NO_MANUAL_VECTORIZATION)
   endif()
@@ -71,7 +74,10 @@ if(C2F_WITH_PCL)
 endif()
 if(PCL_FOUND)
   c2f_add_adapter(pcl ${PCL_LIBRARIES})
-  target_include_directories(c2f_pcl SYSTEM INTERFACE $<BUILD_INTERFACE:${PCL_INCLUDE_DIRS}>)
+  target_include_directories(c2f_pcl SYSTEM INTERFACE "$<BUILD_INTERFACE:${PCL_INCLUDE_DIRS}>")
+  if(TARGET c2f_bop)  # c2f/pcl/workflow.hpp: BOP models folders, the database's feature settings (JSON)
+    target_link_libraries(c2f_pcl INTERFACE c2f_bop)
+  endif()
 endif()
 option(C2F_WITH_OPENCV "Build the OpenCV adapter (c2f::opencv: SIFT, RGB-D frames, model building) when OpenCV is found" ON)
 if(C2F_WITH_OPENCV)
@@ -79,24 +85,31 @@ if(C2F_WITH_OPENCV)
 endif()
 if(OpenCV_FOUND)
   c2f_add_adapter(opencv opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d)
-  target_include_directories(c2f_opencv SYSTEM INTERFACE $<BUILD_INTERFACE:${OpenCV_INCLUDE_DIRS}>)
+  target_include_directories(c2f_opencv SYSTEM INTERFACE "$<BUILD_INTERFACE:${OpenCV_INCLUDE_DIRS}>")
   if(TARGET c2f_bop)  # c2f/opencv/bop.hpp: the images of BOP data sets
     target_link_libraries(c2f_opencv INTERFACE c2f_bop)
   endif()
+  # code that can use OpenCV where it is linked (c2f/pcl/workflow.hpp: SIFT, BOP images) tests this
+  target_compile_definitions(c2f_opencv INTERFACE C2F_HAVE_OPENCV_ADAPTER)
 endif()
 message(STATUS "c2f: optional components found: ${c2f_components}")
 
-# ---- install + package config ------------------------------------------------------------------
-install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS ${c2f_targets} EXPORT c2fTargets)
-set(C2F_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/c2f)
-install(EXPORT c2fTargets NAMESPACE c2f:: DESTINATION ${C2F_CMAKE_DIR})
+# ---- package config: installed, and exported from the build tree -------------------------------
+# find_package(c2f) works against an install prefix and against this build folder (c2f_DIR=<build>);
+# add_subdirectory(c2f) users get the same c2f::NAME targets as aliases.
 configure_package_config_file(cmake/c2fConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake
-                              INSTALL_DESTINATION ${C2F_CMAKE_DIR})
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/c2f)
 write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/c2fConfigVersion.cmake COMPATIBILITY SameMinorVersion
                                  ARCH_INDEPENDENT)
-install(FILES ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/c2fConfigVersion.cmake
-        DESTINATION ${C2F_CMAKE_DIR})
+export(TARGETS ${c2f_targets} NAMESPACE c2f:: FILE ${CMAKE_CURRENT_BINARY_DIR}/c2fTargets.cmake)
+if(C2F_INSTALL)
+  set(C2F_CMAKE_DIR ${CMAKE_INSTALL_DATADIR}/cmake/c2f)
+  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS ${c2f_targets} EXPORT c2fTargets)
+  install(EXPORT c2fTargets NAMESPACE c2f:: DESTINATION ${C2F_CMAKE_DIR})
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/c2fConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/c2fConfigVersion.cmake
+          DESTINATION ${C2F_CMAKE_DIR})
+endif()
 
 # ---- the project's own programs ----------------------------------------------------------------
 if(C2F_BUILD_TESTS OR C2F_BUILD_EXAMPLES)

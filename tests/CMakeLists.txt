@@ -64,12 +64,22 @@ if(TARGET c2f_pcl_workflow)
                        ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
 endif()
 
-if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES)
-  # Installs this build into a scratch prefix and builds examples/consumer against it with find_package(c2f).
+if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES AND C2F_INSTALL)
+  # Installs this build into a scratch prefix and builds examples/consumer against it with find_package(c2f),
+  # every component that was built; with PCL, its header-only workflow must give c2f recognize's detections
+  # on the milk scene (real data beside the checkout).
+  set(consumer_args)
+  if(TARGET c2f_tool AND TARGET c2f::pcl)
+    set(consumer_args -DTOOL=$<TARGET_FILE:c2f_tool> -DMODELS=${PROJECT_SOURCE_DIR}/../shared/data/milk/milk_model.pcd
+                      -DSCENE=${PROJECT_SOURCE_DIR}/../shared/data/milk/milk_scene.pcd)
+  endif()
+  string(REPLACE ";" "," components "${c2f_components}")
   add_test(NAME c2f/consumer_find_package
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}/examples/consumer
-                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.cmake)
-  set_tests_properties(c2f/consumer_find_package PROPERTIES TIMEOUT 600)
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer -DCOMPONENTS=${components} ${consumer_args}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer_test.cmake)
+  # COST: the longest test with the BOP one (it compiles the header-only workflow); started first
+  set_tests_properties(c2f/consumer_find_package PROPERTIES TIMEOUT 900 COST 2000)
 endif()
 
 # libFuzzer harnesses (clang): each also runs as a test for a fixed budget (docs/fuzzing.md says how to run

@@ -19,9 +19,10 @@
 #include "bench/pcl_baseline.hpp"
 #include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
+#include "c2f/pcl/workflow.hpp"
 #include "common/evaluate.hpp"
+#include "common/index_factory.hpp"
 #include "common/keep_memory.hpp"
-#include "common/pcl_workflow.hpp"
 #include "common/plot.hpp"
 
 namespace fs = std::filesystem;
@@ -182,7 +183,7 @@ int main(int argc, char** argv) {
     const c2f::TrainedModels trained = wf::train(sources, fs);
     const double train_s = ms_since(t0) / 1000;
     t0 = Clock::now();
-    const wf::SceneRecognizer rec(trained, wf::scene_recognizer_defaults(), index);
+    const wf::SceneRecognizer rec(trained, wf::scene_recognizer_defaults(), wf::index_factory(index));
     const double index_s = ms_since(t0) / 1000;
     std::size_t rows = 0;
     for (const auto& o : trained.objects)

@@ -21,7 +21,7 @@
 
 #include "c2f/core/detail/timer.hpp"
 #include "c2f/core/error.hpp"
-#include "common/scene_cloud.hpp"
+#include "c2f/pcl/scene_cloud.hpp"
 
 namespace c2f::bench {
 namespace {

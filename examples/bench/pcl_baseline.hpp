@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "common/pcl_workflow.hpp"
+#include "c2f/pcl/workflow.hpp"
 
 namespace c2f::bench {
 

@@ -23,6 +23,7 @@
 
 #include "c2f/bop/dataset.hpp"
 #include "c2f/c2f.hpp"
+#include "c2f/io/detections.hpp"
 #include "common/evaluate.hpp"
 #include "common/index_factory.hpp"
 #include "common/keep_memory.hpp"
@@ -30,7 +31,7 @@
 #include "common/synth.hpp"
 #include "common/synthetic_scene.hpp"
 #ifdef C2F_HAVE_PCL
-#include "common/pcl_workflow.hpp"
+#include "c2f/pcl/workflow.hpp"
 #endif
 #ifdef C2F_HAVE_OPENCV
 #include "common/build_model.hpp"
@@ -158,12 +159,7 @@ std::vector<std::string> cloud_files(const std::string& dir_or_file, const char*
   return files;
 }
 
-nlohmann::json pose_json(const Eigen::Matrix4f& T) {
-  nlohmann::json a = nlohmann::json::array();
-  for (int r = 0; r < 4; ++r)
-    for (int c = 0; c < 4; ++c) a.push_back(T(r, c));
-  return a;
-}
+using c2f::io::pose_json;
 
 // The temporary file being written, removed by the SIGINT/SIGTERM handler (a plain buffer: the handler may
 // only call async-signal-safe functions).
@@ -234,12 +230,7 @@ void print_warnings(const std::string& scene, const wf::SceneResult& r) {
 }
 
 nlohmann::json detections_json(const std::string& scene_file, const wf::SceneResult& r) {
-  nlohmann::json out{{"scene", std::filesystem::path(scene_file).filename().string()},
-                     {"detections", nlohmann::json::array()}};
-  for (const auto& d : r.detections)
-    out["detections"].push_back(
-        {{"object", d.name}, {"T_scene_model", pose_json(d.T_scene_model)}, {"score", d.score}});
-  return out;
+  return c2f::io::detections_json(std::filesystem::path(scene_file).filename().string(), r.detections);
 }
 
 /// Recognises every scene of a folder: DET/NAME.json per scene and, when `image_dir` is not empty,
@@ -508,7 +499,7 @@ int run_synth_demo(const SynthDemoOptions& o) {
   t0 = Clock::now();
   std::printf("[3/4] recognize the scene views (merged index: %s)\n", o.index.c_str());
   std::fflush(stdout);
-  const wf::SceneRecognizer rec((out / "db.c2f").string(), wf::scene_recognizer_defaults(), o.index);
+  const wf::SceneRecognizer rec((out / "db.c2f").string(), wf::scene_recognizer_defaults(), wf::index_factory(o.index));
   fs::remove_all(out / "detections");  // the demo's own outputs of an earlier run
   fs::remove_all(out / "overlays");
   const double per_scene_ms = recognize_folder(rec, (out / "scenes").string(), (out / "detections").string(),
@@ -530,6 +521,9 @@ int run_synth_demo(const SynthDemoOptions& o) {
 
 int main(int argc, char** argv) {
   c2f::workflow::keep_freed_memory();  // scene after scene: no fresh pages for every scene
+#ifdef C2F_HAVE_PCL
+  c2f::workflow::quiet_pcl_console();  // PCL warns about NaN points; the tool reports what matters itself
+#endif
   CLI::App app{"c2f: coarse-to-fine recognition of known objects in RGB-D scenes"};
   app.require_subcommand(1);
   DemoOptions opt;
@@ -741,18 +735,18 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*recog && is_bop_scenes(scene_file)) {
-      const wf::SceneRecognizer rec(db_file, rparams, index_kind);
+      const wf::SceneRecognizer rec(db_file, rparams, wf::index_factory(index_kind));
       recognize_bop(rec, scene_file, out_file, image_file, verbose, explain);
       return 0;
     }
     if (*recog && std::filesystem::is_directory(scene_file)) {
-      const wf::SceneRecognizer rec(db_file, rparams, index_kind);
+      const wf::SceneRecognizer rec(db_file, rparams, wf::index_factory(index_kind));
       c2f::detail::require(!out_file.empty(), "recognize: --out FOLDER is required with a folder of scenes");
       recognize_folder(rec, scene_file, out_file, image_file, "");
       return 0;
     }
     if (*recog) {
-      const wf::SceneRecognizer rec(db_file, rparams, index_kind);
+      const wf::SceneRecognizer rec(db_file, rparams, wf::index_factory(index_kind));
       const wf::Scene scene = wf::Scene::load(scene_file, scene_scale);
       if (scene.scale() != 1.0)
         std::fprintf(stderr, "c2f: '%s' read in millimetres (its points lie %s from the sensor; --units m to refuse)\n",

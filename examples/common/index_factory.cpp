@@ -34,4 +34,11 @@ AnyIndex make_descriptor_index(DescriptorView rows, const std::string& kind, std
   detail::throw_invalid("unknown index '", kind, "' (brute_force or hnsw)");
 }
 
+std::function<AnyIndex(DescriptorView)> index_factory(const std::string& kind, std::size_t threads) {
+  detail::require(kind == "brute_force" || kind == "hnsw", "unknown index '", kind, "' (brute_force or hnsw)");
+  detail::require(kind != "hnsw" || have_hnsw(),
+                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+  return [kind, threads](DescriptorView rows) { return make_descriptor_index(rows, kind, threads); };
+}
+
 }  // namespace c2f::workflow

@@ -1,11 +1,37 @@
-# A downstream project: builds against an installed c2f with find_package.
+# A downstream project: builds against an installed c2f (or a build folder: c2f_DIR) with find_package.
+#   C2F_EXPECT_COMPONENTS: components that must be found, comma-separated (the test passes every one that was built)
 cmake_minimum_required(VERSION 3.21)
 project(c2f_consumer LANGUAGES CXX)
-find_package(c2f 0.1 CONFIG REQUIRED OPTIONAL_COMPONENTS opencv)
+set(C2F_EXPECT_COMPONENTS "" CACHE STRING "c2f components required (comma-separated)")
+string(REPLACE "," ";" required "${C2F_EXPECT_COMPONENTS}")
+set(optional hnswlib faiss bop opencv pcl)
+set(components)
+if(required)
+  list(REMOVE_ITEM optional ${required})
+  set(components COMPONENTS ${required})
+endif()
+if(optional)
+  list(APPEND components OPTIONAL_COMPONENTS ${optional})
+endif()
+find_package(c2f 0.1 CONFIG REQUIRED ${components})
+
+# the core and the light components, one program
 add_executable(consumer main.cpp)
 target_link_libraries(consumer PRIVATE c2f::c2f)
-if(TARGET c2f::opencv)  # the component, where the installed c2f has it
-  target_sources(consumer PRIVATE opencv_part.cpp)
-  target_link_libraries(consumer PRIVATE c2f::opencv)
-  target_compile_definitions(consumer PRIVATE CONSUMER_WITH_OPENCV)
+foreach(component IN ITEMS hnswlib faiss bop opencv)
+  if(TARGET c2f::${component})
+    target_sources(consumer PRIVATE ${component}_part.cpp)
+    target_link_libraries(consumer PRIVATE c2f::${component})
+    string(TOUPPER ${component} upper)
+    target_compile_definitions(consumer PRIVATE CONSUMER_WITH_${upper})
+  endif()
+endforeach()
+
+# the PCL workflow, header-only: train from model files, recognise a scene, write the detections JSON
+if(TARGET c2f::pcl)
+  add_executable(consumer_pcl pcl_part.cpp)
+  target_link_libraries(consumer_pcl PRIVATE c2f::pcl)
+  if(TARGET c2f::opencv)
+    target_link_libraries(consumer_pcl PRIVATE c2f::opencv)
+  endif()
 endif()

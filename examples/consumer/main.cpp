@@ -2,6 +2,15 @@
 #include <c2f/c2f.hpp>
 #include <cstdio>
 
+#ifdef CONSUMER_WITH_HNSWLIB
+bool hnswlib_part_works();
+#endif
+#ifdef CONSUMER_WITH_FAISS
+bool faiss_part_works();
+#endif
+#ifdef CONSUMER_WITH_BOP
+bool bop_part_works();
+#endif
 #ifdef CONSUMER_WITH_OPENCV
 bool opencv_part_works();
 #endif
@@ -19,6 +28,18 @@ int main() {
   const c2f::DescriptorMatrix segment = c2f::DescriptorMatrix::Constant(5, 8, 2.f);
   const auto best = c2f::vote(c2f::lnbnn(db, segment));
   std::printf("consumer: best object %s\n", db.object_name(best.front().object).c_str());
+#ifdef CONSUMER_WITH_HNSWLIB
+  if (!hnswlib_part_works()) return 1;
+  std::printf("consumer: the hnswlib component works\n");
+#endif
+#ifdef CONSUMER_WITH_FAISS
+  if (!faiss_part_works()) return 1;
+  std::printf("consumer: the faiss component works\n");
+#endif
+#ifdef CONSUMER_WITH_BOP
+  if (!bop_part_works()) return 1;
+  std::printf("consumer: the bop component works\n");
+#endif
 #ifdef CONSUMER_WITH_OPENCV
   if (!opencv_part_works()) return 1;
   std::printf("consumer: the opencv component works\n");

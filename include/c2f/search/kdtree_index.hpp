@@ -52,19 +52,42 @@ class KdTreeIndex {
   /// @return 1 when found (written to out_index / out_sq_dist), 0 otherwise
   std::size_t nearest_within(const float* query, float max_sq, std::size_t* out_index, float* out_sq_dist) const {
     if (!impl_ || !impl_->tree || !(max_sq > 0.0f)) return 0;
-    std::size_t idx = 0;
-    float sq = 0.0f;
-    nanoflann::KNNResultSet<float, std::size_t> result(1);
-    result.init(&idx, &sq);
-    sq = max_sq;  // the result set's worst distance: the search prunes with it, and adds only closer rows
-    impl_->tree->findNeighbors(result, query, nanoflann::SearchParams());
-    if (result.size() == 0) return 0;
-    *out_index = idx;
-    *out_sq_dist = sq;
+    NearestWithin result{max_sq};
+    impl_->tree->findNeighbors(result, query, SearchOptions());
+    if (!result.found) return 0;
+    *out_index = result.index;
+    *out_sq_dist = result.sq_dist;
     return 1;
   }
 
  private:
+  /// The result set of nearest_within: the one closest row below a bound. It is the interface nanoflann's
+  /// search asks of a result set (the same in its 1.4 and 1.5 series), so no result set of nanoflann's is
+  /// assumed to expose its bound for writing.
+  struct NearestWithin {
+    using DistanceType = float;
+    using IndexType = std::size_t;
+    float sq_dist;  ///< the bound, then the best distance found: the search prunes branches with it
+    std::size_t index = 0;
+    bool found = false;
+    std::size_t size() const { return found ? 1 : 0; }
+    bool full() const { return true; }  // the bound counts as a result: pruning starts at once
+    float worstDist() const { return sq_dist; }
+    bool addPoint(float dist, std::size_t i) {
+      if (dist < sq_dist) {
+        sq_dist = dist;
+        index = i;
+        found = true;
+      }
+      return true;  // search on
+    }
+  };
+#if defined(NANOFLANN_VERSION) && NANOFLANN_VERSION >= 0x150
+  using SearchOptions = nanoflann::SearchParameters;  // renamed in nanoflann 1.5
+#else
+  using SearchOptions = nanoflann::SearchParams;
+#endif
+
   struct Adaptor {
     const float* data;
     std::size_t rows, cols;

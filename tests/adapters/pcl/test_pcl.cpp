@@ -21,9 +21,9 @@
 #include "c2f/pcl/features.hpp"
 #include "c2f/pcl/grid_search.hpp"
 #include "c2f/pcl/io.hpp"
+#include "c2f/pcl/scene_cloud.hpp"
+#include "c2f/pcl/workflow.hpp"
 #include "common/evaluate.hpp"
-#include "common/pcl_workflow.hpp"
-#include "common/scene_cloud.hpp"
 #include "common/synth.hpp"
 #ifdef C2F_TEST_OPENCV
 #include "c2f/opencv/model_building.hpp"
@@ -102,6 +102,17 @@ TEST_CASE("c2f finds exactly one milk carton in the real Kinect scene, within 1 
   const std::string png = scratch("overlay.png").string();
   rec.write_overlay(scene, r, png);
   CHECK(fs::file_size(png) > 10000);
+  // an index of the user's own through IndexFactory: used for the merged index, the same detection
+  std::size_t built = 0;
+  const workflow::SceneRecognizer mine(models, workflow::scene_recognizer_defaults(), [&](DescriptorView rows) {
+    ++built;
+    return AnyIndex(KdTreeIndex(rows), "kdtree");
+  });
+  CHECK(built == 1);
+  CHECK(mine.recognizer().database().index().name() == "kdtree");
+  const workflow::SceneResult r2 = mine.recognize(scene);
+  REQUIRE(r2.detections.size() == 1);
+  CHECK(r2.detections[0].T_scene_model.isApprox(d.T_scene_model, 1e-4f));
 }
 
 TEST_CASE("segmentation of the mOSD learn scenes matches most objects with IoU >= 0.5", "[pcl][segmentation]") {
@@ -575,7 +586,14 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
   workflow::FeatureSettings fs_;
   fs_.color = true;
   fs_.shot_radius = 0.04f;
-  const TrainedModels m = workflow::train(workflow::model_sources((dir / "models").string()), fs_);
+  fs_.sift = workflow::have_sift();  // SIFT beside SHOT where built (trained once: its SHOT part is the same)
+  const TrainedModels ms = workflow::train(workflow::model_sources((dir / "models").string()), fs_);
+  TrainedModels m = ms;  // SHOT alone: the same training with its SIFT features left out
+  m.extra_types.clear();
+  for (TrainedObject& o : m.objects) o.extra.clear();
+  workflow::FeatureSettings shot_only = workflow::FeatureSettings::from_json(ms.metadata);
+  shot_only.sift = false;
+  m.metadata = shot_only.to_json();
   REQUIRE(m.objects.size() == 3);
   CHECK(m.objects[0].surfaces.size() == 18);
   save_trained_models((dir / "db.c2f").string(), m);
@@ -598,8 +616,6 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
   CHECK(r.mean(&eval::PoseErrors::translation) < 0.01);
   CHECK(r.mean(&eval::PoseErrors::rotation_deg) < 3.0);
   if (workflow::have_sift()) {  // SIFT beside SHOT: every detection SHOT alone made is made again
-    fs_.sift = true;
-    const TrainedModels ms = workflow::train(workflow::model_sources((dir / "models").string()), fs_);
     REQUIRE(ms.extra_types == std::vector<std::string>{"sift"});
     REQUIRE(ms.objects[0].extra.size() == 1);
     CHECK(ms.objects[0].extra[0].size() >= 12);  // most of the 18 views give SIFT features

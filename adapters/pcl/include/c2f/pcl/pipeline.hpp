@@ -1,7 +1,7 @@
 #pragma once
 /// @file
-/// Glue between PCL clouds and c2f::Recognizer: scene segments from extracted features and labels,
-/// and training a database from model clouds.
+/// Glue between PCL clouds and c2f::Recognizer: scene segments from extracted features and labels.
+/// Training from model files and recognising scene files, as the tool does: c2f/pcl/workflow.hpp.
 
 #include <pcl/point_cloud.h>
 

@@ -1,17 +1,17 @@
 #pragma once
-// The PCL cloud behind workflow::Scene, for the translation units that already parse PCL's headers
-// (pcl_workflow.cpp, the PCL baseline benchmark).
+/// @file
+/// The PCL cloud behind workflow::Scene (c2f/pcl/workflow.hpp), for code that works on it with PCL.
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
-
-#include "pcl_workflow.hpp"
 
 namespace c2f::workflow {
 
 using PointT = pcl::PointXYZRGBA;
 
-struct Scene::Cloud {
+struct SceneCloud {
   pcl::PointCloud<PointT>::Ptr points;
 };
 
 }  // namespace c2f::workflow
+
+#include "c2f/pcl/workflow.hpp"

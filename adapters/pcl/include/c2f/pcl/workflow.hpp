@@ -1,7 +1,15 @@
 #pragma once
-// The PCL half of the c2f tool and of the PCL tests: training from model files, recognising a scene
-// file, segmenting, drawing an overlay. Compiled once (pcl_workflow.cpp) so that PCL's slow headers
-// are parsed by one translation unit of the project's own.
+/// @file
+/// The workflow of the `c2f` tool on PCL clouds, as a library: models from files, folders of views and BOP
+/// models folders -> TrainedModels (train); a database or trained models -> SceneRecognizer; a scene file or a
+/// BOP image -> Scene -> SceneResult (detections, segments, per-stage timings, warnings).
+///
+/// Header-only by default: this header includes its definitions (c2f/pcl/impl/workflow.hpp, which parses PCL's
+/// headers). A program with several translation units that use the workflow can compile the definitions once:
+/// define C2F_SEPARATE_COMPILATION for every translation unit of the program, and include
+/// c2f/pcl/impl/workflow.hpp in exactly one of them; the others then see declarations only (no PCL headers).
+/// Link c2f::pcl (and c2f::opencv for SIFT and BOP images: SceneRecognizer and train use them where that target
+/// is linked, see have_sift()).
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -11,7 +19,6 @@
 #include "c2f/io/database_file.hpp"
 #include "c2f/pipeline/recognizer.hpp"
 #include "c2f/search/any_index.hpp"
-#include "index_factory.hpp"
 
 namespace c2f::workflow {
 
@@ -40,7 +47,12 @@ struct FeatureSettings {
   static FeatureSettings from_json(const std::string& text);  ///< throws c2f::invalid_argument
 };
 
+/// Receives progress lines (training: one per model; recognition: one per stage). Empty: silent.
 using Log = std::function<void(const std::string&)>;
+/// Builds the merged descriptor index of a database from its rows (the view outlives the index). Empty: the
+/// exact BruteForceIndex on FeatureSettings::threads threads. c2f::HnswIndex (c2f/hnswlib/hnsw_index.hpp) is
+/// the graph index for large databases: `[](DescriptorView v) { return AnyIndex(HnswIndex(v), "hnsw"); }`.
+using IndexFactory = std::function<AnyIndex(DescriptorView)>;
 
 /// The settings with their zero radii resolved from the models' diameters [m] (see FeatureSettings); logged.
 /// @throws c2f::invalid_argument on a negative or non-finite radius, or no diameter to derive them from
@@ -86,6 +98,9 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
 /// Trains from model files (NAME.pcd / NAME.ply): one surface each.
 TrainedModels train(const std::vector<std::string>& model_files, const FeatureSettings& settings, const Log& log = {});
 
+/// The PCL cloud of a Scene (defined in c2f/pcl/scene_cloud.hpp, which code that works on it with PCL includes).
+struct SceneCloud;
+
 /// A scene cloud read once, shared by recognition, segmentation and the files drawn from it.
 class Scene {
  public:
@@ -106,7 +121,7 @@ class Scene {
   /// The file's `label` field, one per point (ground truth of the segmentation data sets); empty without one.
   const std::vector<std::uint32_t>& labels() const { return labels_; }
 
-  struct Cloud;  // the PCL cloud, defined in pcl_workflow.cpp
+  using Cloud = SceneCloud;
   const Cloud& cloud() const { return *cloud_; }
 
  private:
@@ -147,21 +162,32 @@ struct SceneResult {
 };
 
 /// The Recognizer's parameters for SHOT on scene clouds: min_keypoint_support 0.02 (SHOT from many
-/// views matches a segment sparsely; the verifier and the free-space check carry the rejection).
+/// views matches a segment sparsely; the verifier and the free-space check carry the rejection), and PPF
+/// pose hypotheses for as many candidates as the vote keeps (they need no repeatable descriptor).
 RecognizerParams scene_recognizer_defaults();
+/// The matching parameters of SIFT beside SHOT (unit-length SIFT): a match within distance 0.7
+/// (max_sq_dist 0.49; unrelated descriptors are about 1.0-1.2 apart).
+MatchParams sift_match_defaults();
+/// The support margin a database with a second descriptor type (SIFT) is recognised with when the
+/// parameters leave RecognizerParams::support_margin at 0 (measured on the rendered sets; docs/tuning.md).
+inline constexpr double kSiftSupportMargin = 0.1;
+/// Sets PCL's console to print errors only (PCL warns about NaN points, which c2f clouds hold by design).
+/// The tool calls it; a library user decides.
+void quiet_pcl_console();
 
 /// A loaded database ready to recognise.
 class SceneRecognizer {
  public:
-  /// @param index the merged descriptor index: "brute_force" (exact; right up to some 10^5 rows) or
-  ///        "hnsw" (approximate graph, for large databases; see have_hnsw() and make_descriptor_index())
-  /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file, or an unknown index
+  /// @param make_index the merged descriptor index (see IndexFactory); empty: exact brute force, right up to
+  ///        some 10^5 rows
+  /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file, radii out of proportion to
+  ///         the models, or a descriptor type this build cannot compute (SIFT without the OpenCV adapter)
   explicit SceneRecognizer(const std::string& database_file,
                            const RecognizerParams& params = scene_recognizer_defaults(),
-                           const std::string& index = "brute_force");
+                           const IndexFactory& make_index = {});
   /// From trained models in memory (e.g. just trained).
   explicit SceneRecognizer(const TrainedModels& models, const RecognizerParams& params = scene_recognizer_defaults(),
-                           const std::string& index = "brute_force");
+                           const IndexFactory& make_index = {});
   const FeatureSettings& settings() const { return settings_; }
   const Recognizer<AnyIndex>& recognizer() const { return *rec_; }
   /// @throws c2f::invalid_argument on a scene with only NaNs
@@ -197,3 +223,8 @@ SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, co
                                      std::uint32_t min_object_label = 10);
 
 }  // namespace c2f::workflow
+
+#ifndef C2F_SEPARATE_COMPILATION
+#include "c2f/pcl/impl/workflow.hpp"
+#include "c2f/pcl/scene_cloud.hpp"
+#endif

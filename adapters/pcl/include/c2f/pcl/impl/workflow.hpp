@@ -1,7 +1,7 @@
-// The PCL half of the c2f tool and of the PCL tests (see pcl_workflow.hpp).
-#include "pcl_workflow.hpp"
-#include "scene_cloud.hpp"
-
+#pragma once
+/// @file
+/// The definitions of c2f/pcl/workflow.hpp. Included by it (header-only use), or, with
+/// C2F_SEPARATE_COMPILATION defined, by exactly one translation unit of a program (see workflow.hpp).
 #include <pcl/console/print.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/io/png_io.h>
@@ -20,23 +20,31 @@
 #include "c2f/pcl/io.hpp"
 #include "c2f/pcl/model_views.hpp"
 #include "c2f/pcl/pipeline.hpp"
+#include "c2f/pcl/scene_cloud.hpp"
 #include "c2f/pcl/segmentation.hpp"
-#ifdef C2F_WORKFLOW_OPENCV
+#include "c2f/pcl/workflow.hpp"
+#include "c2f/search/brute_force_index.hpp"
+#ifdef C2F_HAVE_OPENCV_ADAPTER  // defined by the c2f::opencv target
 #include "c2f/opencv/bop.hpp"
 #include "c2f/opencv/pcl.hpp"
 #include "c2f/opencv/sift.hpp"
 #endif
 
-namespace c2f::workflow {
-namespace {
-using detail::Clock;
-using detail::ms_since;
-struct Quiet {  // PCL prints its own warnings (e.g. about NaN points); c2f reports errors itself
-  Quiet() { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); }
-} quiet;
-}  // namespace
+#ifdef C2F_SEPARATE_COMPILATION
+#define C2F_WORKFLOW_DECL
+#else
+#define C2F_WORKFLOW_DECL inline
+#endif
 
-std::string FeatureSettings::to_json() const {
+namespace c2f::workflow {
+namespace internal {
+using c2f::detail::Clock;
+using c2f::detail::ms_since;
+}  // namespace internal
+
+C2F_WORKFLOW_DECL void quiet_pcl_console() { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); }
+
+C2F_WORKFLOW_DECL std::string FeatureSettings::to_json() const {
   nlohmann::json j{{"descriptor", color ? "SHOT1344" : "SHOT352"},
                    {"model_keypoint_radius", model_keypoint_radius},
                    {"scene_keypoint_radius", scene_keypoint_radius},
@@ -46,20 +54,20 @@ std::string FeatureSettings::to_json() const {
   return j.dump();
 }
 
-bool have_sift() {
-#ifdef C2F_WORKFLOW_OPENCV
+C2F_WORKFLOW_DECL bool have_sift() {
+#ifdef C2F_HAVE_OPENCV_ADAPTER
   return true;
 #else
   return false;
 #endif
 }
 
-namespace {
+namespace internal {
 // SIFT of an organized cloud's colour image, back-projected through its own points; `pixel` gets
 // each kept keypoint's point index. False (nothing computed) for an unorganized cloud.
-bool organized_sift(const pcl::PointCloud<PointT>& cloud, PointNormalCloud& keypoints, DescriptorMatrix& descriptors,
-                    std::vector<std::size_t>* pixel = nullptr) {
-#ifdef C2F_WORKFLOW_OPENCV
+inline bool organized_sift(const pcl::PointCloud<PointT>& cloud, PointNormalCloud& keypoints,
+                           DescriptorMatrix& descriptors, std::vector<std::size_t>* pixel = nullptr) {
+#ifdef C2F_HAVE_OPENCV_ADAPTER
   if (!cloud.isOrganized() || cloud.height < 2) return false;
   const int w = int(cloud.width), h = int(cloud.height);
   cv::Mat color(h, w, CV_8UC3), xyz(h, w, CV_32FC3);
@@ -87,9 +95,9 @@ bool organized_sift(const pcl::PointCloud<PointT>& cloud, PointNormalCloud& keyp
   return false;
 #endif
 }
-}  // namespace
+}  // namespace internal
 
-FeatureSettings FeatureSettings::from_json(const std::string& text) {
+C2F_WORKFLOW_DECL FeatureSettings FeatureSettings::from_json(const std::string& text) {
   FeatureSettings s;
   try {
     const auto j = nlohmann::json::parse(text);
@@ -110,7 +118,8 @@ FeatureSettings FeatureSettings::from_json(const std::string& text) {
   return s;
 }
 
-static pcl_adapter::FeatureParams feature_params(const FeatureSettings& s, bool scene) {
+namespace internal {
+inline pcl_adapter::FeatureParams feature_params(const FeatureSettings& s, bool scene) {
   pcl_adapter::FeatureParams p;
   p.keypoint_radius = scene ? s.scene_keypoint_radius : s.model_keypoint_radius;
   p.shot_radius = s.shot_radius;
@@ -119,8 +128,9 @@ static pcl_adapter::FeatureParams feature_params(const FeatureSettings& s, bool 
   p.mask_support = scene;  // scene descriptors see the segments, not the table (the models have none)
   return p;
 }
+}  // namespace internal
 
-Eigen::Matrix4f read_pose(const std::string& file) {
+C2F_WORKFLOW_DECL Eigen::Matrix4f read_pose(const std::string& file) {
   std::ifstream in(file);
   detail::require(bool(in), "cannot read pose '", file, "': no such file or unreadable");
   Eigen::Matrix4f T;
@@ -135,7 +145,7 @@ Eigen::Matrix4f read_pose(const std::string& file) {
   return T;
 }
 
-std::vector<ModelSource> model_sources(const std::string& path, const char* option) {
+C2F_WORKFLOW_DECL std::vector<ModelSource> model_sources(const std::string& path, const char* option) {
   namespace fs = std::filesystem;
   detail::require(fs::exists(path), option, " '", path, "': no such file or directory");
   auto is_cloud = [](const fs::path& p) { return p.extension() == ".pcd" || p.extension() == ".ply"; };
@@ -199,7 +209,8 @@ std::vector<ModelSource> model_sources(const std::string& path, const char* opti
 // The points of one label of a model PCD, with a viewpoint that turns normals the way the file's face:
 // far out along their mean (a view's normals all face its camera), or, without normals in the file,
 // out from the model's centre.
-static pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
+namespace internal {
+inline pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
   const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(view.file);
   const auto all = blob.to_cloud<PointT>();
   const auto labels = blob.to_cloud<pcl::Label>();
@@ -229,8 +240,9 @@ static pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
   out->sensor_origin_ = Eigen::Vector4f(viewpoint.x(), viewpoint.y(), viewpoint.z(), 0.0f);
   return out;
 }
+}  // namespace internal
 
-namespace {
+namespace internal {
 /// The views to train of one model: the recorded views of a folder or a labelled PCD as they are; a model
 /// file in its units (ModelSource::scale) as one view, or, when it is a complete 3D model, as views rendered
 /// from a sphere of viewpoints (FeatureSettings::model_views), made one at a time.
@@ -277,7 +289,7 @@ class SourceViews {
   std::pair<pcl::PointCloud<PointT>::Ptr, Eigen::Matrix4f> view(std::size_t i) const {
     if (file_) return file_->view(i);
     const ModelView& v = src_.views[i];
-    return {v.label < 0 ? pcl_adapter::load_cloud<PointT>(v.file) : labelled_view(v), v.T_view_model};
+    return {v.label < 0 ? pcl_adapter::load_cloud<PointT>(v.file) : internal::labelled_view(v), v.T_view_model};
   }
   std::string name(std::size_t i) const {
     return file_ && file_->rendered() ? src_.views.front().file + " (rendered view " + std::to_string(i) + ")"
@@ -288,20 +300,21 @@ class SourceViews {
   const ModelSource& src_;
   std::unique_ptr<pcl_adapter::ModelFileViews<PointT>> file_;  ///< a model file
 };
-}  // namespace
+}  // namespace internal
 
-TrainedModels train(const std::vector<std::string>& files, const FeatureSettings& settings, const Log& log) {
+C2F_WORKFLOW_DECL TrainedModels train(const std::vector<std::string>& files, const FeatureSettings& settings,
+                                      const Log& log) {
   std::vector<ModelSource> sources;
   for (const std::string& f : files)
     sources.push_back({std::filesystem::path(f).stem().string(), {{f, Eigen::Matrix4f::Identity()}}});
   return train(sources, settings, log);
 }
 
-namespace {
+namespace internal {
 /// Refuses radii out of proportion to the models: a SHOT support over twice the largest model's diameter
 /// (every scene keypoint's neighbourhood would hold most of the scene: 48 s and 1.5 GB per scene at 50 m),
 /// or keypoints farther apart than the largest model is wide (an object would get none).
-void check_radii(const FeatureSettings& s, double max_diameter, const char* what) {
+inline void check_radii(const FeatureSettings& s, double max_diameter, const char* what) {
   if (!(max_diameter > 0)) return;
   detail::require(s.shot_radius <= 2 * max_diameter, what, ": a SHOT radius of ", s.shot_radius, " m is ",
                   double(s.shot_radius) / max_diameter, " times the largest model's diameter (", max_diameter,
@@ -310,9 +323,10 @@ void check_radii(const FeatureSettings& s, double max_diameter, const char* what
   detail::require(keypoints <= max_diameter, what, ": keypoints ", keypoints,
                   " m apart are farther apart than the largest model is wide (", max_diameter, " m)");
 }
-}  // namespace
+}  // namespace internal
 
-FeatureSettings resolve_scale(FeatureSettings s, const std::vector<double>& diameters, const Log& log) {
+C2F_WORKFLOW_DECL FeatureSettings resolve_scale(FeatureSettings s, const std::vector<double>& diameters,
+                                                const Log& log) {
   detail::require(s.model_keypoint_radius >= 0 && s.scene_keypoint_radius >= 0 && s.shot_radius >= 0 &&
                       std::isfinite(s.model_keypoint_radius) && std::isfinite(s.scene_keypoint_radius) &&
                       std::isfinite(s.shot_radius),
@@ -337,31 +351,32 @@ FeatureSettings resolve_scale(FeatureSettings s, const std::vector<double>& diam
   return s;
 }
 
-TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& given, const Log& log) {
+C2F_WORKFLOW_DECL TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& given,
+                                      const Log& log) {
   detail::require(!models.empty(), "train: no model file given");
   detail::require(!given.sift || have_sift(), "train: SIFT needs the OpenCV adapter, which this build lacks");
-  std::vector<std::unique_ptr<SourceViews>> sources;
+  std::vector<std::unique_ptr<internal::SourceViews>> sources;
   std::vector<double> diameters;
   for (const ModelSource& src : models) {
-    sources.push_back(std::make_unique<SourceViews>(src, given, log));
+    sources.push_back(std::make_unique<internal::SourceViews>(src, given, log));
     diameters.push_back(sources.back()->diameter());
   }
   FeatureSettings settings = resolve_scale(given, diameters, log);
-  check_radii(settings, *std::max_element(diameters.begin(), diameters.end()), "train");
+  internal::check_radii(settings, *std::max_element(diameters.begin(), diameters.end()), "train");
   TrainedModels m;
   std::vector<float> spacings;  // of the first views of each model
   if (settings.sift) m.extra_types = {"sift"};
-  const pcl_adapter::FeatureParams params = feature_params(settings, false);
+  const pcl_adapter::FeatureParams params = internal::feature_params(settings, false);
   for (std::size_t si = 0; si < models.size(); ++si) {
     const ModelSource& src = models[si];
-    const auto t0 = Clock::now();
+    const auto t0 = internal::Clock::now();
     TrainedObject o;
     o.name = src.name;
     std::vector<PointNormalCloud> dense;
     std::vector<Eigen::Matrix3Xf> dense_rgb;  // per view, empty where the cloud has no colour
     std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0, sift_keypoints = 0, sift_views = 0;
     if (settings.sift) o.extra.resize(1);
-    const SourceViews& views = *sources[si];
+    const internal::SourceViews& views = *sources[si];
     for (std::size_t vi = 0; vi < views.size(); ++vi) {
       const auto [cloud, T_view_model] = views.view(vi);
       const std::string view_name = views.name(vi);
@@ -398,7 +413,7 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
       if (vi < 3) spacings.push_back(pcl_adapter::cloud_resolution(f.surface.points, 500));
       PointNormalCloud sk;
       DescriptorMatrix sd;
-      if (settings.sift && organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
+      if (settings.sift && internal::organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
         o.extra[0].push_back({to_model(std::move(sk)), std::move(sd), std::int64_t(o.surfaces.size() - 1)});
         sift_keypoints += std::size_t(o.extra[0].back().descriptors.rows());
         ++sift_views;
@@ -445,7 +460,8 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
                ? std::to_string(sift_keypoints) + " SIFT keypoints in " + std::to_string(sift_views) + " views, "
                : std::string()) +
           "dense model " + std::to_string(o.dense.points.cols()) + " points (diameter " +
-          std::to_string(approximate_diameter(o.dense.points)) + " m), " + std::to_string(int(ms_since(t0))) + " ms");
+          std::to_string(approximate_diameter(o.dense.points)) + " m), " + std::to_string(int(internal::ms_since(t0))) +
+          " ms");
     m.objects.push_back(std::move(o));
   }
   spacings.erase(std::remove_if(spacings.begin(), spacings.end(), [](float x) { return !(x > 0.0f); }), spacings.end());
@@ -457,8 +473,8 @@ TrainedModels train(const std::vector<ModelSource>& models, const FeatureSetting
   return m;
 }
 
-Scene Scene::load(const std::string& file, double scale) {
-  const auto t0 = Clock::now();
+C2F_WORKFLOW_DECL Scene Scene::load(const std::string& file, double scale) {
+  const auto t0 = internal::Clock::now();
   detail::require(scale >= 0.0 && std::isfinite(scale), "scene '", file, "': the scale must be >= 0 (0: auto)");
   const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(file);
   Scene s;
@@ -484,18 +500,18 @@ Scene Scene::load(const std::string& file, double scale) {
     s.labels_.reserve(labelled->size());
     for (const auto& p : *labelled) s.labels_.push_back(p.label);
   }
-  s.load_ms_ = ms_since(t0);
+  s.load_ms_ = internal::ms_since(t0);
   return s;
 }
-Scene Scene::load_bop(const std::string& scene_dir, int im_id) {
-  const auto t0 = Clock::now();
+C2F_WORKFLOW_DECL Scene Scene::load_bop(const std::string& scene_dir, int im_id) {
+  const auto t0 = internal::Clock::now();
   Scene s;
   s.file_ = (std::filesystem::path(scene_dir).filename().string().empty()
                  ? std::filesystem::path(scene_dir).parent_path().filename()
                  : std::filesystem::path(scene_dir).filename())
                 .string() +
             "/" + std::to_string(im_id);
-#ifdef C2F_WORKFLOW_OPENCV
+#ifdef C2F_HAVE_OPENCV_ADAPTER
   opencv::DepthRange range;
   range.max_depth = 10.0f;
   s.cloud_ = std::make_shared<const Cloud>(
@@ -504,48 +520,57 @@ Scene Scene::load_bop(const std::string& scene_dir, int im_id) {
   (void)im_id;
   detail::throw_invalid("BOP scenes: this build has no OpenCV adapter to read their PNG images");
 #endif
-  s.load_ms_ = ms_since(t0);
+  s.load_ms_ = internal::ms_since(t0);
   return s;
 }
 
-std::vector<int> bop_image_ids(const std::string& scene_dir) {
-#ifdef C2F_WORKFLOW_OPENCV
+C2F_WORKFLOW_DECL std::vector<int> bop_image_ids(const std::string& scene_dir) {
+#ifdef C2F_HAVE_OPENCV_ADAPTER
   return opencv::bop_image_ids(scene_dir);
 #else
   detail::throw_invalid("BOP scenes: this build has no OpenCV adapter to read their PNG images ('", scene_dir, "')");
 #endif
 }
 
-unsigned Scene::width() const { return cloud_->points->width; }
-unsigned Scene::height() const { return cloud_->points->height; }
-std::size_t Scene::size() const { return cloud_->points->size(); }
+C2F_WORKFLOW_DECL unsigned Scene::width() const { return cloud_->points->width; }
+C2F_WORKFLOW_DECL unsigned Scene::height() const { return cloud_->points->height; }
+C2F_WORKFLOW_DECL std::size_t Scene::size() const { return cloud_->points->size(); }
 
-RecognizerParams scene_recognizer_defaults() {
+C2F_WORKFLOW_DECL RecognizerParams scene_recognizer_defaults() {
   RecognizerParams p;
   p.min_keypoint_support = 0.02;
   p.ppf_candidates = p.voting.max_objects;  // pose hypotheses that need no repeatable descriptor (docs/tuning.md)
   return p;
 }
 
-SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params, const std::string& index)
-    : SceneRecognizer(load_trained_models(file), params, index) {}
+C2F_WORKFLOW_DECL MatchParams sift_match_defaults() {
+  MatchParams mp;
+  mp.max_sq_dist = 0.49f;
+  return mp;
+}
 
-SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params, const std::string& index) {
+C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params,
+                                                   const IndexFactory& make_index)
+    : SceneRecognizer(load_trained_models(file), params, make_index) {}
+
+C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params,
+                                                   const IndexFactory& make_index) {
   settings_ = FeatureSettings::from_json(m.metadata);
   double max_diameter = 0;
   for (const TrainedObject& o : m.objects) max_diameter = std::max(max_diameter, approximate_diameter(o.dense.points));
-  check_radii(settings_, max_diameter, "the database");
-  detail::require(index == "brute_force" || index == "hnsw", "unknown index '", index, "' (brute_force or hnsw)");
-  detail::require(index != "hnsw" || have_hnsw(),
-                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+  internal::check_radii(settings_, max_diameter, "the database");
+  const std::size_t threads = std::size_t(std::max(0, settings_.threads));
+  auto index = [&](DescriptorView v) {
+    if (make_index) return make_index(v);
+    BruteForceParams bp;
+    bp.num_threads = threads;
+    return AnyIndex(BruteForceIndex(v, bp), "brute_force");
+  };
   FeatureDatabaseBuilder b;
   m.add_to(b);
   RecognizerParams p = params;
-  if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = 0.1;  // measured with SIFT (docs)
-  rec_ = std::make_unique<Recognizer<AnyIndex>>(b.build([&](DescriptorView v) {
-    return make_descriptor_index(v, index, std::size_t(std::max(0, settings_.threads)));
-  }),
-                                                m.dense_models(), p);
+  if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = kSiftSupportMargin;
+  rec_ = std::make_unique<Recognizer<AnyIndex>>(b.build(index), m.dense_models(), p);
   for (std::size_t o = 0; o < m.objects.size(); ++o)  // the print picks among a mug's turns (colours of the views)
     if (m.objects[o].dense_colours.cols() > 0) rec_->set_model_colours(o, m.objects[o].dense_colours);
   for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
@@ -555,17 +580,12 @@ SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams&
     FeatureDatabaseBuilder e;
     m.add_extra_to(e, t);
     if (e.num_surfaces() == 0) continue;
-    MatchParams mp;
-    mp.max_sq_dist = 0.49f;  // unit SIFT: distance 0.7 (unrelated descriptors are ~1.0-1.2 apart)
-    rec_->add_descriptor_type(e.build([&](DescriptorView v) {
-      return make_descriptor_index(v, index, std::size_t(std::max(0, settings_.threads)));
-    }),
-                              mp);
+    rec_->add_descriptor_type(e.build(index), sift_match_defaults());
     sift_ = true;
   }
 }
 
-DepthImage depth_image(const Scene& sc, std::string* why) {
+C2F_WORKFLOW_DECL DepthImage depth_image(const Scene& sc, std::string* why) {
   const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
   if (scene.height <= 1) return {};
   Eigen::Matrix3Xf xyz(3, Eigen::Index(scene.size()));
@@ -578,7 +598,7 @@ DepthImage depth_image(const Scene& sc, std::string* why) {
   }
 }
 
-std::vector<std::size_t> thinned_points(const Scene& sc, float spacing) {
+C2F_WORKFLOW_DECL std::vector<std::size_t> thinned_points(const Scene& sc, float spacing) {
   const pcl::PointCloud<PointT>& cloud = *sc.cloud().points;
   if (!(spacing > 0.0f) || (cloud.isOrganized() && cloud.height > 1) || cloud.size() < 1000) return {};
   Eigen::Matrix3Xf points(3, Eigen::Index(cloud.size()));
@@ -588,10 +608,10 @@ std::vector<std::size_t> thinned_points(const Scene& sc, float spacing) {
   return kept;
 }
 
-namespace {
+namespace internal {
 // thinned_points() as a cloud (null where the scene is not thinned), logged
-pcl::PointCloud<PointT>::Ptr thin_scene(const Scene& sc, float spacing, std::vector<std::size_t>& kept,
-                                        const Log& log) {
+inline pcl::PointCloud<PointT>::Ptr thin_scene(const Scene& sc, float spacing, std::vector<std::size_t>& kept,
+                                               const Log& log) {
   kept = thinned_points(sc, spacing);
   if (kept.empty()) return nullptr;
   const pcl::PointCloud<PointT>& cloud = *sc.cloud().points;
@@ -605,19 +625,20 @@ pcl::PointCloud<PointT>::Ptr thin_scene(const Scene& sc, float spacing, std::vec
         " points, the models' spacing (" + std::to_string(1e3 * spacing) + " mm)");
   return out;
 }
-}  // namespace
+}  // namespace internal
 
-SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, RecognitionExplanation* explain) const {
+C2F_WORKFLOW_DECL SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log,
+                                                         RecognitionExplanation* explain) const {
   SceneResult r;
-  const auto t_all = Clock::now();
+  const auto t_all = internal::Clock::now();
   r.timings.load = sc.load_ms();
-  auto t0 = Clock::now();
-  const pcl::PointCloud<PointT>::Ptr thinned = thin_scene(sc, settings_.model_spacing, r.kept, log);
+  auto t0 = internal::Clock::now();
+  const pcl::PointCloud<PointT>::Ptr thinned = internal::thin_scene(sc, settings_.model_spacing, r.kept, log);
   const pcl::PointCloud<PointT>& scene = thinned ? *thinned : *sc.cloud().points;
-  r.timings.thinning = thinned ? ms_since(t0) : 0.0;
-  t0 = Clock::now();
+  r.timings.thinning = thinned ? internal::ms_since(t0) : 0.0;
+  t0 = internal::Clock::now();
   const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(scene);
-  r.timings.segmentation = ms_since(t0);
+  r.timings.segmentation = internal::ms_since(t0);
   r.timings.segmentation_plane = seg.plane_ms;
   r.timings.segmentation_supervoxels = seg.supervoxel_ms;
   r.timings.segmentation_merge = seg.merge_ms;
@@ -626,7 +647,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, Recognit
   if (log) log("segmentation: " + std::to_string(seg.num_segments) + " segments");
   // descriptors at keypoints of the segments only (none on the support plane), their supports the segments
   const pcl_adapter::CloudFeatures f =
-      pcl_adapter::extract_features(scene, feature_params(settings_, true), &seg.labels);
+      pcl_adapter::extract_features(scene, internal::feature_params(settings_, true), &seg.labels);
   r.timings.normals = f.normals_ms;
   r.timings.keypoints = f.keypoints_ms;
   r.timings.shot = f.descriptors_ms;
@@ -635,14 +656,14 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, Recognit
   if (log)
     log("features: " + std::to_string(f.surface.points.cols()) + " surface points, " +
         std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) + " dropped)");
-  t0 = Clock::now();
+  t0 = internal::Clock::now();
   std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
   if (sift_) {  // SIFT keypoints go to the segment of their pixel (none on the background)
-    const auto t_sift = Clock::now();
+    const auto t_sift = internal::Clock::now();
     PointNormalCloud sk;
     DescriptorMatrix sd;
     std::vector<std::size_t> pixel;
-    if (organized_sift(scene, sk, sd, &pixel)) {
+    if (internal::organized_sift(scene, sk, sd, &pixel)) {
       std::vector<std::vector<Eigen::Index>> of(segments.size());
       for (std::size_t k = 0; k < pixel.size(); ++k)
         if (const std::uint32_t l = seg.labels[pixel[k]]; l > 0 && l <= segments.size())
@@ -662,7 +683,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, Recognit
       r.num_sift_keypoints = n;
       if (log) log("SIFT: " + std::to_string(n) + " keypoints on the segments");
     }
-    r.timings.sift = ms_since(t_sift);
+    r.timings.sift = internal::ms_since(t_sift);
   }
   std::string no_depth;
   const DepthImage depth = depth_image(sc, &no_depth);  // organized scenes: for the free-space check
@@ -674,7 +695,7 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, Recognit
     for (const std::string& w : r.warnings) log("warning: " + w);
   const Eigen::Vector4f plane = seg.plane;  // zero without one: no check
   r.detections = rec_->recognize(segments, {}, &depth, explain, &plane);
-  r.timings.recognition = ms_since(t0);
+  r.timings.recognition = internal::ms_since(t0);
   // stage times of the segments that gave detections, each segment once
   std::map<std::size_t, std::pair<double, double>> per_segment;
   for (const Detection& d : r.detections)
@@ -685,11 +706,12 @@ SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log, Recognit
     r.timings.coarse += t.first;
     r.timings.fine += t.second;
   }
-  r.timings.total = ms_since(t_all) + sc.load_ms();
+  r.timings.total = internal::ms_since(t_all) + sc.load_ms();
   return r;
 }
 
-void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result, const std::string& png) const {
+C2F_WORKFLOW_DECL void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result,
+                                                      const std::string& png) const {
   const pcl::PointCloud<PointT>::Ptr& scene = sc.cloud().points;
   detail::require(scene->isOrganized() && scene->height > 1, "--image needs an organized scene (width x height)");
   const DepthImage camera = depth_image(sc);
@@ -720,7 +742,7 @@ void SceneRecognizer::write_overlay(const Scene& sc, const SceneResult& result, 
   write_png(png, rgb, int(scene->width), int(scene->height));
 }
 
-void write_png(const std::string& file, const std::vector<std::uint8_t>& rgb, int width, int height) {
+C2F_WORKFLOW_DECL void write_png(const std::string& file, const std::vector<std::uint8_t>& rgb, int width, int height) {
   detail::require(width > 0 && height > 0 && rgb.size() == std::size_t(width) * std::size_t(height) * 3,
                   "write_png: the buffer does not hold ", width, " x ", height, " RGB pixels");
   std::error_code ec;
@@ -729,21 +751,21 @@ void write_png(const std::string& file, const std::vector<std::uint8_t>& rgb, in
   detail::require(std::filesystem::exists(file), "cannot write '", file, "'");
 }
 
-SceneResult segment(const Scene& sc, const Log& log) {
+C2F_WORKFLOW_DECL SceneResult segment(const Scene& sc, const Log& log) {
   SceneResult r;
-  const auto t0 = Clock::now();
+  const auto t0 = internal::Clock::now();
   const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*sc.cloud().points);
   r.labels = seg.labels;
   r.num_segments = seg.num_segments;
   r.timings.load = sc.load_ms();
-  r.timings.segmentation = ms_since(t0);
+  r.timings.segmentation = internal::ms_since(t0);
   if (log)
     log("segmented '" + sc.file() + "': plane of " + std::to_string(seg.plane_inliers) + " points, " +
         std::to_string(seg.supervoxels) + " supervoxels, " + std::to_string(seg.num_segments) + " segments");
   return r;
 }
 
-void write_labels(const Scene& sc, const std::vector<std::uint32_t>& labels, const std::string& out) {
+C2F_WORKFLOW_DECL void write_labels(const Scene& sc, const std::vector<std::uint32_t>& labels, const std::string& out) {
   const pcl::PointCloud<PointT>& scene = *sc.cloud().points;
   detail::require(labels.size() == scene.size(), "write_labels: ", labels.size(), " labels for ", scene.size(),
                   " points");
@@ -764,8 +786,9 @@ void write_labels(const Scene& sc, const std::vector<std::uint32_t>& labels, con
   std::filesystem::rename(tmp, out);
 }
 
-SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, const std::vector<std::uint32_t>& found,
-                                     std::uint32_t min_object_label) {
+C2F_WORKFLOW_DECL SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth,
+                                                       const std::vector<std::uint32_t>& found,
+                                                       std::uint32_t min_object_label) {
   detail::require(truth.size() == found.size(), "score_segmentation: ", truth.size(), " true labels but ", found.size(),
                   " found");
   std::map<std::uint32_t, std::size_t> tsize, fsize;
@@ -806,3 +829,5 @@ SegmentationScore score_segmentation(const std::vector<std::uint32_t>& truth, co
 }
 
 }  // namespace c2f::workflow
+
+#undef C2F_WORKFLOW_DECL
