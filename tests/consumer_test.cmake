@@ -5,7 +5,8 @@
 # 2. with the pcl component and SCENE present: the consumer's header-only workflow trains from a folder of the
 #    model files MODELS and recognises SCENE; its detections file must equal that of `c2f train` + `c2f recognize`,
 #    byte for byte;
-# 3. the build folder's own export (c2f_DIR=BUILD_DIR): the core consumer configured, built and run against it.
+# 3. the build folder's own export (c2f_DIR=BUILD_DIR): the consumer configured against it (every component's
+#    target found), its core program built and run.
 cmake_minimum_required(VERSION 3.21)  # policies of the project (IN_LIST)
 file(REMOVE_RECURSE ${WORK_DIR})
 string(REPLACE "," ";" COMPONENTS "${COMPONENTS}")
@@ -47,6 +48,7 @@ if("pcl" IN_LIST COMPONENTS)
   endif()
 endif()
 
-run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/build_tree -Dc2f_DIR=${BUILD_DIR} -DCMAKE_BUILD_TYPE=Release)
-run(${CMAKE_COMMAND} --build ${WORK_DIR}/build_tree --target consumer --parallel 2)
-run(${WORK_DIR}/build_tree/consumer)
+run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/build_tree -Dc2f_DIR=${BUILD_DIR} -DCMAKE_BUILD_TYPE=Release
+    -DC2F_EXPECT_COMPONENTS=${expect})
+run(${CMAKE_COMMAND} --build ${WORK_DIR}/build_tree --target consumer_core)
+run(${WORK_DIR}/build_tree/consumer_core)

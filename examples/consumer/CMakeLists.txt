@@ -15,7 +15,9 @@ if(optional)
 endif()
 find_package(c2f 0.1 CONFIG REQUIRED ${components})
 
-# the core and the light components, one program
+# the core alone (the test builds it against the build folder's export), then with the light components
+add_executable(consumer_core main.cpp)
+target_link_libraries(consumer_core PRIVATE c2f::c2f)
 add_executable(consumer main.cpp)
 target_link_libraries(consumer PRIVATE c2f::c2f)
 foreach(component IN ITEMS hnswlib faiss bop opencv)
