@@ -233,9 +233,10 @@ int main(int argc, char** argv) {
     const double rss1 = current_mb();
     t0 = Clock::now();
     c2f::bench::BaselineParams bp;
-    bp.model_keypoint_radius = fs.model_keypoint_radius;
+    const wf::FeatureSettings resolved = rec.settings();  // the radii c2f trained with (derived when not given)
+    bp.model_keypoint_radius = resolved.model_keypoint_radius;
     bp.scene_keypoint_radius = pcl_scene_radius;
-    bp.shot_radius = fs.shot_radius;
+    bp.shot_radius = resolved.shot_radius;
     bp.threads = fs.threads;
     const c2f::bench::PclBaseline pcl(sources, bp);
     std::printf("PCL baseline: %zu models (%zu descriptors, one KdTreeFLANN each) in %.1f s, %.0f MB\n",
