@@ -229,8 +229,9 @@ void print_warnings(const std::string& scene, const wf::SceneResult& r) {
   for (const std::string& w : r.warnings) std::fprintf(stderr, "c2f: warning: '%s': %s\n", scene.c_str(), w.c_str());
 }
 
-nlohmann::json detections_json(const std::string& scene_file, const wf::SceneResult& r) {
-  return c2f::io::detections_json(std::filesystem::path(scene_file).filename().string(), r.detections);
+/// The detections file of a scene (c2f/io/detections.hpp), named by the scene file's name.
+std::string detections_text(const std::string& scene_file, const wf::SceneResult& r) {
+  return c2f::io::detections_text(std::filesystem::path(scene_file).filename().string(), r.detections);
 }
 
 /// Recognises every scene of a folder: DET/NAME.json per scene and, when `image_dir` is not empty,
@@ -247,7 +248,7 @@ double recognize_folder(const wf::SceneRecognizer& rec, const std::string& scene
     const wf::SceneResult r = rec.recognize(scene);
     print_warnings(files[i], r);
     const std::string stem = fs::path(files[i]).stem().string();
-    write_text_atomically((fs::path(det_dir) / (stem + ".json")).string(), detections_json(files[i], r).dump(2) + "\n");
+    write_text_atomically((fs::path(det_dir) / (stem + ".json")).string(), detections_text(files[i], r));
     if (!image_dir.empty()) rec.write_overlay(scene, r, (fs::path(image_dir) / (stem + ".png")).string());
     total_ms += r.timings.total;
     std::string names;
@@ -380,7 +381,7 @@ void recognize_bop(const wf::SceneRecognizer& rec, const std::string& scenes, co
       }
       if (!csv)
         write_text_atomically((fs::path(out) / (std::string(stem) + ".json")).string(),
-                              detections_json(scene.file(), r).dump(2) + "\n");
+                              detections_text(scene.file(), r));
       if (!image_dir.empty())
         rec.write_overlay(scene, r, (fs::path(image_dir) / (std::string(stem) + ".png")).string());
       std::string names;
@@ -754,16 +755,16 @@ int main(int argc, char** argv) {
       c2f::RecognitionExplanation why;
       const wf::SceneResult r = rec.recognize(scene, verbose ? wf::Log(log_line) : wf::Log(), explain ? &why : nullptr);
       if (!verbose) print_warnings(scene_file, r);
-      const nlohmann::json out = detections_json(scene_file, r);
+      const std::string out = detections_text(scene_file, r);
       if (explain) {
         std::fprintf(stderr, "%s", c2f::explanation_text(why).c_str());
         if (!out_file.empty()) write_text_atomically(explain_file(out_file), explanation_json(why).dump(1) + "\n");
       }
       if (verbose) print_scene_result(r);
       if (out_file.empty())
-        std::printf("%s\n", out.dump(2).c_str());
+        std::fputs(out.c_str(), stdout);
       else
-        write_text_atomically(out_file, out.dump(2) + "\n");
+        write_text_atomically(out_file, out);
       if (!image_file.empty()) rec.write_overlay(scene, r, image_file);
       return 0;
     }

@@ -16,28 +16,31 @@ bool have_hnsw() {
 #endif
 }
 
-AnyIndex make_descriptor_index(DescriptorView rows, const std::string& kind, std::size_t threads) {
-  if (kind == "brute_force") {
-    BruteForceParams p;
-    p.num_threads = threads;
-    return AnyIndex(BruteForceIndex(rows, p), kind);
-  }
-  if (kind == "hnsw") {
-#ifdef C2F_HAVE_HNSWLIB
-    HnswParams p;
-    p.build_threads = 0;  // all cores: the graph then depends on scheduling (its recall, not correctness)
-    return AnyIndex(HnswIndex(rows, p), kind);
-#else
-    detail::throw_invalid("index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
-#endif
-  }
-  detail::throw_invalid("unknown index '", kind, "' (brute_force or hnsw)");
-}
-
-std::function<AnyIndex(DescriptorView)> index_factory(const std::string& kind, std::size_t threads) {
+namespace {
+/// Refuses a kind this build cannot make, before any index is built.
+void require_kind(const std::string& kind) {
   detail::require(kind == "brute_force" || kind == "hnsw", "unknown index '", kind, "' (brute_force or hnsw)");
   detail::require(kind != "hnsw" || have_hnsw(),
                   "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+}
+}  // namespace
+
+AnyIndex make_descriptor_index(DescriptorView rows, const std::string& kind, std::size_t threads) {
+  require_kind(kind);
+#ifdef C2F_HAVE_HNSWLIB
+  if (kind == "hnsw") {
+    HnswParams p;
+    p.build_threads = 0;  // all cores: the graph then depends on scheduling (its recall, not correctness)
+    return AnyIndex(HnswIndex(rows, p), kind);
+  }
+#endif
+  BruteForceParams p;
+  p.num_threads = threads;
+  return AnyIndex(BruteForceIndex(rows, p), kind);
+}
+
+std::function<AnyIndex(DescriptorView)> index_factory(const std::string& kind, std::size_t threads) {
+  require_kind(kind);
   return [kind, threads](DescriptorView rows) { return make_descriptor_index(rows, kind, threads); };
 }
 

@@ -15,6 +15,12 @@ bool bop_part_works();
 bool opencv_part_works();
 #endif
 
+// Reports a component's part, true when it works.
+bool component_works(const char* name, bool works) {
+  std::printf("consumer: the %s component %s\n", name, works ? "works" : "FAILS");
+  return works;
+}
+
 int main() {
   c2f::FeatureDatabaseBuilder builder;
   for (int o = 0; o < 3; ++o) {
@@ -29,20 +35,16 @@ int main() {
   const auto best = c2f::vote(c2f::lnbnn(db, segment));
   std::printf("consumer: best object %s\n", db.object_name(best.front().object).c_str());
 #ifdef CONSUMER_WITH_HNSWLIB
-  if (!hnswlib_part_works()) return 1;
-  std::printf("consumer: the hnswlib component works\n");
+  if (!component_works("hnswlib", hnswlib_part_works())) return 1;
 #endif
 #ifdef CONSUMER_WITH_FAISS
-  if (!faiss_part_works()) return 1;
-  std::printf("consumer: the faiss component works\n");
+  if (!component_works("faiss", faiss_part_works())) return 1;
 #endif
 #ifdef CONSUMER_WITH_BOP
-  if (!bop_part_works()) return 1;
-  std::printf("consumer: the bop component works\n");
+  if (!component_works("bop", bop_part_works())) return 1;
 #endif
 #ifdef CONSUMER_WITH_OPENCV
-  if (!opencv_part_works()) return 1;
-  std::printf("consumer: the opencv component works\n");
+  if (!component_works("opencv", opencv_part_works())) return 1;
 #endif
   return best.front().object == 2 ? 0 : 1;
 }

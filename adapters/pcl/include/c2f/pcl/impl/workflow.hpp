@@ -206,10 +206,10 @@ C2F_WORKFLOW_DECL std::vector<ModelSource> model_sources(const std::string& path
   return out;
 }
 
+namespace internal {
 // The points of one label of a model PCD, with a viewpoint that turns normals the way the file's face:
 // far out along their mean (a view's normals all face its camera), or, without normals in the file,
 // out from the model's centre.
-namespace internal {
 inline pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
   const pcl_adapter::CloudBlob blob = pcl_adapter::load_blob(view.file);
   const auto all = blob.to_cloud<PointT>();
@@ -240,9 +240,7 @@ inline pcl::PointCloud<PointT>::Ptr labelled_view(const ModelView& view) {
   out->sensor_origin_ = Eigen::Vector4f(viewpoint.x(), viewpoint.y(), viewpoint.z(), 0.0f);
   return out;
 }
-}  // namespace internal
 
-namespace internal {
 /// The views to train of one model: the recorded views of a folder or a labelled PCD as they are; a model
 /// file in its units (ModelSource::scale) as one view, or, when it is a complete 3D model, as views rendered
 /// from a sphere of viewpoints (FeatureSettings::model_views), made one at a time.
@@ -289,7 +287,7 @@ class SourceViews {
   std::pair<pcl::PointCloud<PointT>::Ptr, Eigen::Matrix4f> view(std::size_t i) const {
     if (file_) return file_->view(i);
     const ModelView& v = src_.views[i];
-    return {v.label < 0 ? pcl_adapter::load_cloud<PointT>(v.file) : internal::labelled_view(v), v.T_view_model};
+    return {v.label < 0 ? pcl_adapter::load_cloud<PointT>(v.file) : labelled_view(v), v.T_view_model};
   }
   std::string name(std::size_t i) const {
     return file_ && file_->rendered() ? src_.views.front().file + " (rendered view " + std::to_string(i) + ")"
