@@ -1,10 +1,17 @@
 // libFuzzer harness: PCD and PLY files. The header checks run from memory; an input whose header passes
 // goes on, as a file, through the whole loading path: PCL's reader, the record check, the conversions.
+#include <pcl/console/print.h>
 #include <pcl/point_types.h>
 
 #include "c2f/io/cloud_file.hpp"
 #include "c2f/pcl/io.hpp"
 #include "fuzz_common.hpp"
+
+// PCL's readers print a warning for most malformed inputs: silenced (stderr on every input slows the harness)
+extern "C" int LLVMFuzzerInitialize(int*, char***) {
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+  return 0;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string_view bytes(reinterpret_cast<const char*>(data), size);

@@ -38,6 +38,10 @@ using namespace c2f;
 using test::kSanitized;  // the longest end-to-end tests recognise fewer scene views under ASan
 
 namespace {
+// PCL's console quiet, as in the tool: it warns about every NaN point and every keypoint without a frame, which
+// would bury a failing test's report
+[[maybe_unused]] const bool pcl_quiet = (workflow::quiet_pcl_console(), true);
+
 std::string data_dir() {
   for (const char* d : {"../shared/data", "../../shared/data", "../../../shared/data"})
     if (fs::exists(fs::path(C2F_SOURCE_DIR) / d)) return (fs::path(C2F_SOURCE_DIR) / d).lexically_normal().string();
