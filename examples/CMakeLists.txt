@@ -120,6 +120,14 @@ if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
     elseif(EXISTS ${C2F_MILK}/milk_scene.pcd)  # real data beside the checkout (CI has it)
       add_test(NAME c2f/example_02_recognize_pcl COMMAND 02_recognize_pcl ${C2F_MILK}/milk_model.pcd ${C2F_MILK}/milk_scene.pcd)
       set_tests_properties(c2f/example_02_recognize_pcl PROPERTIES PASS_REGULAR_EXPRESSION "(^|\n)1 detection\\(s\\)\nmilk_model")
+      if(TARGET c2f::hnswlib)  # the graph index stored with the database at training
+        add_test(NAME c2f/tool_stored_graph
+                 COMMAND ${CMAKE_COMMAND} -DTOOL=$<TARGET_FILE:c2f_tool> -DMODEL=${C2F_MILK}/milk_model.pcd
+                         -DSCENE=${C2F_MILK}/milk_scene.pcd -DWORK=${CMAKE_CURRENT_BINARY_DIR}/stored_graph
+                         -P ${PROJECT_SOURCE_DIR}/tests/tools/stored_graph.cmake)
+        set_tests_properties(c2f/tool_stored_graph PROPERTIES
+                             ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
+      endif()
     else()
       message(STATUS "c2f: ../shared/data absent: the 02_recognize_pcl test on the milk scene is skipped")
     endif()

@@ -225,6 +225,15 @@ void require_finite_options(const CLI::App& app) {
 }
 
 /// The scene result's warnings on standard error, one line each, naming the scene.
+/// The database's recogniser with the index `kind` (auto: its stored graph, else brute force), saying which.
+wf::SceneRecognizer load_recognizer(const std::string& db, const c2f::RecognizerParams& p, const std::string& kind) {
+  wf::SceneRecognizer rec(db, p, wf::index_factory(kind));
+  std::string names;
+  for (const std::string& n : rec.index_names()) names += (names.empty() ? "" : ", ") + n;
+  std::fprintf(stderr, "c2f: descriptor index: %s\n", names.c_str());
+  return rec;
+}
+
 void print_warnings(const std::string& scene, const wf::SceneResult& r) {
   for (const std::string& w : r.warnings) std::fprintf(stderr, "c2f: warning: '%s': %s\n", scene.c_str(), w.c_str());
 }
@@ -491,7 +500,11 @@ int run_synth_demo(const SynthDemoOptions& o) {
   wf::FeatureSettings features;
   features.color = true;
   features.shot_radius = 0.04f;
-  const c2f::TrainedModels m = wf::train(sources, features, [](const std::string& s) {
+  c2f::TrainedModels m = wf::train(sources, features, [](const std::string& s) {
+    std::printf("      %s\n", s.c_str());
+    std::fflush(stdout);
+  });
+  wf::store_graph_index(m, o.index == "hnsw" ? "hnsw" : "none", [](const std::string& s) {
     std::printf("      %s\n", s.c_str());
     std::fflush(stdout);
   });
@@ -500,7 +513,7 @@ int run_synth_demo(const SynthDemoOptions& o) {
   t0 = Clock::now();
   std::printf("[3/4] recognize the scene views (merged index: %s)\n", o.index.c_str());
   std::fflush(stdout);
-  const wf::SceneRecognizer rec((out / "db.c2f").string(), wf::scene_recognizer_defaults(), wf::index_factory(o.index));
+  const wf::SceneRecognizer rec((out / "db.c2f").string(), wf::scene_recognizer_defaults());  // the stored graph
   fs::remove_all(out / "detections");  // the demo's own outputs of an earlier run
   fs::remove_all(out / "overlays");
   const double per_scene_ms = recognize_folder(rec, (out / "scenes").string(), (out / "detections").string(),
@@ -626,6 +639,15 @@ int main(int argc, char** argv) {
                    "complete models (point models, meshes) are trained as views rendered from this many viewpoints; "
                    "-1: auto (42 where a model faces every direction), 0: every file as one view")
       ->check(CLI::Range(-1, 1000));
+  train->add_option("--threads", fs.threads, "threads (0 = all cores); the database does not depend on it")
+      ->check(CLI::NonNegativeNumber);
+  std::string train_index = "auto";
+  train
+      ->add_option("--index", train_index,
+                   "graph index to store with the database, so recognize need not build one: hnsw, none, or auto (hnsw "
+                   "from " +
+                       std::to_string(wf::kAutoGraphRows) + " descriptors on, where the build has hnswlib)")
+      ->check(CLI::IsMember({"auto", "hnsw", "none"}));
   train->add_flag("--color", fs.color, "SHOT-colour descriptors (1344-D) instead of SHOT (352-D)");
   train->add_flag("--sift", fs.sift,
                   "also SIFT on the colour image, back-projected to 3D (organized views; needs OpenCV)");
@@ -669,6 +691,8 @@ int main(int argc, char** argv) {
       ->add_option("--max-below-plane", rparams.max_below_plane,
                    "share of a hypothesis' model points that may lie below the support plane")
       ->check(CLI::Range(0.0, 1.0));
+  recog->add_option("--threads", rparams.num_threads, "threads (0 = all cores); the detections do not depend on it")
+      ->check(CLI::NonNegativeNumber);
   recog->add_flag("--verbose,-v", verbose, "print the time of each stage and each detection's statistics");
   bool explain = false;
   std::string scene_units = "auto";
@@ -679,11 +703,12 @@ int main(int argc, char** argv) {
   recog->add_flag("--explain", explain,
                   "print why: per segment the candidates with their votes and matches, per hypothesis the stage that "
                   "ended it and the number that did; also OUT.explain.json beside --out");
-  std::string index_kind = "brute_force";
+  std::string index_kind = "auto";
   recog
       ->add_option("--index", index_kind,
-                   "descriptor index: brute_force (exact) or hnsw (approximate graph, for large databases)")
-      ->check(CLI::IsMember({"brute_force", "hnsw"}));
+                   "descriptor index: auto (the graph stored in the database, else brute force), brute_force "
+                   "(exact), or hnsw (a graph built in this process)")
+      ->check(CLI::IsMember({"auto", "brute_force", "hnsw"}));
   auto* segm = app.add_subcommand("segment", "segment a scene: support plane, supervoxels, convexity");
   segm->add_option("--scene", scene_file, "scene cloud (.pcd / .ply)");
   segm->add_option("--out", out_file, "the scene with a label per point (PCD)");
@@ -728,7 +753,9 @@ int main(int argc, char** argv) {
       const auto t0 = Clock::now();
       const auto sources = wf::model_sources(models_dir, "--models");
       std::fprintf(stderr, "training %zu model(s)\n", sources.size());
-      const c2f::TrainedModels m = wf::train(sources, fs, log_line);
+      c2f::TrainedModels m = wf::train(sources, fs, log_line);
+      if (wf::store_graph_index(m, train_index, log_line))
+        std::fprintf(stderr, "stored the graph index with the database (recognize loads it; --index none: no graph)\n");
       const PendingTmp pending(db_file + ".tmp");
       c2f::save_trained_models(db_file, m);
       std::fprintf(stderr, "wrote '%s' (%zu objects) in %.1f s\n", db_file.c_str(), m.objects.size(),
@@ -736,18 +763,18 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (*recog && is_bop_scenes(scene_file)) {
-      const wf::SceneRecognizer rec(db_file, rparams, wf::index_factory(index_kind));
+      const wf::SceneRecognizer rec = load_recognizer(db_file, rparams, index_kind);
       recognize_bop(rec, scene_file, out_file, image_file, verbose, explain);
       return 0;
     }
     if (*recog && std::filesystem::is_directory(scene_file)) {
-      const wf::SceneRecognizer rec(db_file, rparams, wf::index_factory(index_kind));
+      const wf::SceneRecognizer rec = load_recognizer(db_file, rparams, index_kind);
       c2f::detail::require(!out_file.empty(), "recognize: --out FOLDER is required with a folder of scenes");
       recognize_folder(rec, scene_file, out_file, image_file, "");
       return 0;
     }
     if (*recog) {
-      const wf::SceneRecognizer rec(db_file, rparams, wf::index_factory(index_kind));
+      const wf::SceneRecognizer rec = load_recognizer(db_file, rparams, index_kind);
       const wf::Scene scene = wf::Scene::load(scene_file, scene_scale);
       if (scene.scale() != 1.0)
         std::fprintf(stderr, "c2f: '%s' read in millimetres (its points lie %s from the sensor; --units m to refuse)\n",

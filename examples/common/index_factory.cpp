@@ -4,6 +4,7 @@
 #include "c2f/search/brute_force_index.hpp"
 #ifdef C2F_HAVE_HNSWLIB
 #include "c2f/hnswlib/hnsw_index.hpp"
+#include "c2f/hnswlib/store_graphs.hpp"
 #endif
 
 namespace c2f::workflow {
@@ -18,15 +19,16 @@ bool have_hnsw() {
 
 namespace {
 /// Refuses a kind this build cannot make, before any index is built.
-void require_kind(const std::string& kind) {
-  detail::require(kind == "brute_force" || kind == "hnsw", "unknown index '", kind, "' (brute_force or hnsw)");
+void require_kind(const std::string& kind, bool with_auto) {
+  detail::require(kind == "brute_force" || kind == "hnsw" || (with_auto && kind == "auto"), "unknown index '", kind,
+                  with_auto ? "' (auto, brute_force or hnsw)" : "' (brute_force or hnsw)");
   detail::require(kind != "hnsw" || have_hnsw(),
                   "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
 }
 }  // namespace
 
 AnyIndex make_descriptor_index(DescriptorView rows, const std::string& kind, std::size_t threads) {
-  require_kind(kind);
+  require_kind(kind, false);
 #ifdef C2F_HAVE_HNSWLIB
   if (kind == "hnsw") {
     HnswParams p;
@@ -40,8 +42,32 @@ AnyIndex make_descriptor_index(DescriptorView rows, const std::string& kind, std
 }
 
 std::function<AnyIndex(DescriptorView)> index_factory(const std::string& kind, std::size_t threads) {
-  require_kind(kind);
+  require_kind(kind, true);
+  if (kind == "auto") return {};  // the database's own: its stored graph, else brute force
   return [kind, threads](DescriptorView rows) { return make_descriptor_index(rows, kind, threads); };
+}
+
+std::size_t primary_rows(const TrainedModels& models) {
+  std::size_t n = 0;
+  for (const TrainedObject& o : models.objects)
+    for (const TrainedSurface& s : o.surfaces) n += std::size_t(s.descriptors.rows());
+  return n;
+}
+
+bool store_graph_index(TrainedModels& models, const std::string& kind,
+                       [[maybe_unused]] const std::function<void(const std::string&)>& log) {
+  detail::require(kind == "auto" || kind == "hnsw" || kind == "none", "unknown stored index '", kind,
+                  "' (auto, hnsw or none)");
+  detail::require(kind != "hnsw" || have_hnsw(),
+                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+  models.graphs.clear();
+  if (kind == "none" || (kind == "auto" && (!have_hnsw() || primary_rows(models) < kAutoGraphRows))) return false;
+#ifdef C2F_HAVE_HNSWLIB
+  store_graphs(models, HnswParams{}, log);  // one build thread: the same database for the same models
+  return true;
+#else
+  return false;
+#endif
 }
 
 }  // namespace c2f::workflow

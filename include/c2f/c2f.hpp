@@ -17,6 +17,7 @@
 #include "c2f/registration/umeyama.hpp"
 #include "c2f/search/brute_force_index.hpp"
 #include "c2f/search/feature_database.hpp"
+#include "c2f/search/graph_index.hpp"
 #include "c2f/search/index_traits.hpp"
 #include "c2f/search/indexed_cloud.hpp"
 #include "c2f/search/kdtree_index.hpp"

@@ -1,9 +1,12 @@
+#include <cstring>
+
 #include <catch2/catch.hpp>
 
 #include "../examples/common/synthetic_features.hpp"
 #include "c2f/hnswlib/hnsw_index.hpp"
 #include "c2f/recognition/voting.hpp"
 #include "c2f/search/brute_force_index.hpp"
+#include "c2f/search/graph_index.hpp"
 #include "c2f/search/lnbnn.hpp"
 #include "test_helpers.hpp"
 
@@ -262,4 +265,93 @@ TEST_CASE("HNSW over 8-bit codes: max_distances bounds a query's work, still fin
   const auto b = c2f::traits::knn_search_batch(tight, c2f::make_view(queries), k, 2);
   CHECK(a.indices == b.indices);
   CHECK(a.sq_dists == b.sq_dists);
+}
+
+TEST_CASE("A saved HNSW graph loads as a GraphIndex that answers as the built one; the same rows give the same bytes",
+          "[adapters][hnswlib][graph_index]") {
+  const auto data = c2f::test::clustered_rows(3000, 64, 30, 0.05f, 81);
+  const auto queries = noisy_copies(data, 150, 17, 82);
+  c2f::HnswParams p;
+  p.ef_search = 40;  // saved with the graph: the loaded index searches with it
+  p.max_distances = 300;
+  const c2f::HnswIndex built(c2f::make_view(data), p), again(c2f::make_view(data), p);
+  const std::vector<std::uint8_t> bytes = built.save();
+  CHECK(bytes == again.save());  // one build thread: the same graph, so the same database file
+  const c2f::GraphIndex loaded = c2f::GraphIndex::load(bytes, c2f::make_view(data), "test");
+  CHECK(loaded.size() == 3000);
+  CHECK(loaded.dim() == 64);
+  CHECK(loaded.search_params().ef == 40);
+  CHECK(loaded.search_params().max_distances == 300);
+  const std::size_t k = 6;
+  const auto a = c2f::traits::knn_search_batch(built, c2f::make_view(queries), k, 2);
+  const auto b = c2f::traits::knn_search_batch(loaded, c2f::make_view(queries), k, 2);
+  CHECK(a.indices == b.indices);
+  CHECK(a.sq_dists == b.sq_dists);
+  std::size_t hits = 0;
+  for (Eigen::Index q = 0; q < queries.rows(); ++q) {
+    std::size_t idx[k];
+    float sq[k];
+    REQUIRE(loaded.knn_search(queries.row(q).data(), k, idx, sq) == k);
+    CHECK(std::equal(idx, idx + k, a.indices_of(std::size_t(q))));
+    hits += idx[0] == c2f::test::naive_knn(data, queries.row(q).data(), 1)[0].second;
+  }
+  CHECK(double(hits) / double(queries.rows()) >= 0.95);
+  // an empty index saves and loads empty
+  const c2f::DescriptorMatrix none(0, 64);
+  const c2f::GraphIndex empty =
+      c2f::GraphIndex::load(c2f::HnswIndex(c2f::make_view(none)).save(), c2f::make_view(none), "test");
+  CHECK(empty.size() == 0);
+  std::size_t idx[1];
+  float sq[1];
+  CHECK(empty.knn_search(queries.data(), 1, idx, sq) == 0);
+  c2f::HnswParams fp;
+  fp.quantize = false;
+  CHECK_THROWS_WITH(c2f::HnswIndex(c2f::make_view(data), fp).save(), Catch::Contains("quantized"));
+}
+
+TEST_CASE("GraphIndex::load refuses bytes that are not the graph of these rows, and never reads out of bounds",
+          "[adapters][hnswlib][graph_index]") {
+  const auto data = c2f::test::clustered_rows(400, 16, 8, 0.05f, 91);
+  const std::vector<std::uint8_t> good = c2f::HnswIndex(c2f::make_view(data)).save();
+  const auto load = [&](const std::vector<std::uint8_t>& b) {
+    return c2f::GraphIndex::load(b, c2f::make_view(data), "db.c2f");
+  };
+  CHECK_NOTHROW(load(good));
+  auto cut = good;
+  cut.pop_back();
+  CHECK_THROWS_WITH(load(cut), Catch::Contains("db.c2f") && Catch::Contains("truncated"));
+  auto longer = good;
+  longer.push_back(0);
+  CHECK_THROWS_WITH(load(longer), Catch::Contains("trailing bytes"));
+  auto magic = good;
+  magic[0] ^= 1;
+  CHECK_THROWS_WITH(load(magic), Catch::Contains("wrong magic"));
+  const c2f::DescriptorMatrix fewer = data.topRows(399);
+  CHECK_THROWS_WITH(c2f::GraphIndex::load(good, c2f::make_view(fewer), "db.c2f"),
+                    Catch::Contains("400 rows") && Catch::Contains("399") && Catch::Contains("train again"));
+  // the first base-layer link of node 0 (after the 96-byte header and the 400 row labels) beyond the rows
+  const std::size_t link0 = 96 + 4 * 400 + 4;
+  auto link = good;
+  const std::uint32_t beyond = 400;
+  std::memcpy(link.data() + link0, &beyond, 4);
+  CHECK_THROWS_WITH(load(link), Catch::Contains("corrupt stored graph") && Catch::Contains("node 0"));
+  // every byte changed in turn: refused with c2f::invalid_argument, or loaded and searched (ASan checks the reads)
+  std::size_t refused = 0, searched = 0, bad_rows = 0;
+  const c2f::DescriptorMatrix queries = data.topRows(20);
+  for (std::size_t i = 0; i < good.size(); i += i < 2000 ? 3 : 101) {  // the header and labels closely
+    auto b = good;
+    b[i] ^= std::uint8_t(0x5a);
+    try {
+      const c2f::GraphIndex g = load(b);
+      const auto r = c2f::traits::knn_search_batch(g, c2f::make_view(queries), 3, 1);
+      for (std::size_t q = 0; q < r.num_queries; ++q)
+        for (std::size_t j = 0; j < r.found[q]; ++j) bad_rows += r.indices_of(q)[j] >= 400;
+      ++searched;
+    } catch (const c2f::invalid_argument&) {
+      ++refused;
+    }
+  }
+  CHECK(bad_rows == 0);
+  CHECK(refused > 0);
+  CHECK(searched > 0);  // a changed link id or search parameter is a graph still
 }

@@ -1,15 +1,34 @@
 // libFuzzer harness: the database reader (c2f/io/database_file.hpp), on any bytes. Each input is read as
 // given, then with its header's payload size and checksum made right, so that mutations reach the
-// records behind the checksum.
+// records behind the checksum; a database that reads has its stored graphs loaded (GraphIndex::load, over
+// the rows they are of) and searched.
 #include <cstring>
 #include <vector>
 
 #include "c2f/io/database_file.hpp"
+#include "c2f/search/graph_index.hpp"
 #include "fuzz_common.hpp"
+
+namespace {
+void read_and_search(const char* bytes, std::size_t size) {
+  const c2f::TrainedModels m = c2f::parse_trained_models(bytes, size, "fuzz.c2f");
+  for (const c2f::StoredGraph& g : m.graphs)
+    c2f::fuzz::expect_clear_error_or_result([&] {
+      m.with_merged_rows(g.type, [&](c2f::DescriptorView rows) {
+        const c2f::GraphIndex index = c2f::GraphIndex::load(g.bytes, rows, "fuzz.c2f");
+        const c2f::DescriptorView queries(rows.data(), std::min<Eigen::Index>(rows.rows(), 4), rows.cols());
+        const auto found = c2f::traits::knn_search_batch(index, queries, 3, 1);
+        for (std::size_t q = 0; q < found.num_queries; ++q)
+          for (std::size_t j = 0; j < found.found[q]; ++j)
+            if (found.indices_of(q)[j] >= std::size_t(rows.rows())) __builtin_trap();  // a row that is not there
+      });
+    });
+}
+}  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const char* bytes = reinterpret_cast<const char*>(data);
-  c2f::fuzz::expect_clear_error_or_result([&] { c2f::parse_trained_models(bytes, size, "fuzz.c2f"); });
+  c2f::fuzz::expect_clear_error_or_result([&] { read_and_search(bytes, size); });
   const std::size_t header = 28;  // magic, version, payload size, checksum
   if (size < header) return 0;
   std::vector<char> fixed(bytes, bytes + size);
@@ -17,6 +36,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::uint64_t payload = size - header, sum = c2f::detail::fnv1a64(fixed.data() + header, payload);
   std::memcpy(fixed.data() + 12, &payload, 8);
   std::memcpy(fixed.data() + 20, &sum, 8);
-  c2f::fuzz::expect_clear_error_or_result([&] { c2f::parse_trained_models(fixed.data(), size, "fuzz.c2f"); });
+  c2f::fuzz::expect_clear_error_or_result([&] { read_and_search(fixed.data(), size); });
   return 0;
 }

@@ -204,3 +204,41 @@ TEST_CASE("a database write that fails leaves no .tmp behind", "[io][untrusted]"
   CHECK(fs::is_directory(target));
   fs::remove_all(dir);
 }
+
+TEST_CASE("stored graphs round-trip with the database; one per known descriptor type", "[io][graph_index]") {
+  const fs::path dir = fs::temp_directory_path() / ("c2f_db_graph_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string file = (dir / "db.c2f").string();
+  TrainedModels m = sample_models();
+  m.graphs.push_back({0, {1, 2, 3, 250}});  // opaque here: GraphIndex::load checks the bytes
+  save_trained_models(file, m);
+  const TrainedModels r = load_trained_models(file);
+  REQUIRE(r.graphs.size() == 1);
+  REQUIRE(r.graph(0) != nullptr);
+  CHECK(r.graph(0)->bytes == std::vector<std::uint8_t>{1, 2, 3, 250});
+  CHECK(r.graph(1) == nullptr);
+  // the rows a graph is over: every surface's descriptors in the order the database builder merges them
+  std::vector<float> merged;
+  CHECK(r.with_merged_rows(0, [&](DescriptorView v) {
+    CHECK(v.rows() == 20 + 21 + 20 + 21);
+    merged.assign(v.data(), v.data() + v.size());
+  }));
+  FeatureDatabaseBuilder b;
+  r.add_to(b);
+  const auto db = b.build<BruteForceIndex>();
+  CHECK(std::equal(merged.begin(), merged.end(), db.descriptors().data()));
+  CHECK_FALSE(r.with_merged_rows(1, [](DescriptorView) { FAIL("no extra type"); }));
+  // a graph of a type the models do not have, or two of one type, is not written
+  m.graphs.push_back({1, {}});
+  CHECK_THROWS_WITH(save_trained_models(file, m), Catch::Contains("stored graph of descriptor type 1"));
+  m.graphs.back().type = 0;
+  CHECK_THROWS_WITH(save_trained_models(file, m), Catch::Contains("two of one type"));
+  // nor read: the last bytes of the file are the graph's type, its size and its 4 bytes; type 1 is unknown
+  const std::vector<char> raw = bytes(file);  // the file written first (the failed saves wrote nothing)
+  std::vector<char> payload(raw.begin() + 28, raw.end());
+  const std::uint32_t unknown = 1;
+  std::memcpy(payload.data() + payload.size() - 4 - 8 - 4, &unknown, 4);
+  CHECK_THROWS_WITH(parse_trained_models(database_bytes(payload).data(), payload.size() + 28, "x.c2f"),
+                    Catch::Contains("stored graph of descriptor type 1"));
+  fs::remove_all(dir);
+}

@@ -3,8 +3,9 @@
 /// The trained-database file (`c2f train` writes it, `c2f recognize` reads it): every object's surfaces
 /// (keypoints, normals, descriptors), its dense model, and the feature settings used, in a versioned,
 /// checksummed binary file. A truncated or corrupted file is refused with a message saying which; a file
-/// is written to a temporary name and renamed, so it is never left half-written. The index is not
-/// stored: it is rebuilt on load (deterministic for the exact indices and for HNSW with one build thread).
+/// is written to a temporary name and renamed, so it is never left half-written. A graph index built at
+/// training (GraphIndex, saved by HnswIndex) may be stored with the rows, one per descriptor type; any other
+/// index is built again from the rows when the database is loaded.
 ///
 /// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 FNV-1a-64 of the
 /// payload | payload. Payload: string metadata | u32 objects | per object: string name, u32 surfaces,
@@ -13,7 +14,9 @@
 /// metadata, u32 extra descriptor types and their names (strings), and after each object's dense
 /// model, per extra type: u32 surfaces and their records; every surface record starts with an i64
 /// view number (-1: its position). Version 3 adds, after each object's dense model, u32 c (0 or n) and 3c
-/// floats: the RGB of its points in [0, 1]. Version 1 and 2 files still load (without colours).
+/// floats: the RGB of its points in [0, 1]. Version 4 adds, after the last object, u32 stored graphs and per
+/// graph: u32 descriptor type (0: the primary one, t + 1: extra type t), u64 bytes, the bytes (GraphIndex).
+/// Versions 1 to 3 still load (without colours before 3, without graphs).
 
 #include <Eigen/Core>
 #if defined(__unix__) || defined(__APPLE__)
@@ -33,6 +36,7 @@
 
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/search/any_index.hpp"
 #include "c2f/search/feature_database.hpp"
 
 namespace c2f {
@@ -57,11 +61,26 @@ struct TrainedObject {
   std::vector<std::vector<TrainedSurface>> extra;
 };
 
+/// A graph index over the merged rows of one descriptor type (HnswIndex::save(); loaded by GraphIndex::load()
+/// over the rows that TrainedModels::add_to / add_extra_to give the database builder).
+struct StoredGraph {
+  std::size_t type = 0;             ///< 0: the primary descriptors, t + 1: extra type t
+  std::vector<std::uint8_t> bytes;  ///< the graph (checked when it is loaded, not when the file is read)
+};
+
 /// Everything a database file holds.
 struct TrainedModels {
   std::string metadata;  ///< feature settings (JSON text), so recognition matches training
   std::vector<TrainedObject> objects;
   std::vector<std::string> extra_types;  ///< names of the extra descriptor types (e.g. "sift"), in order
+  std::vector<StoredGraph> graphs;       ///< at most one per descriptor type; empty: the index is built on load
+
+  /// The stored graph of descriptor type `type` (0: primary, t + 1: extra type t), or nullptr.
+  const StoredGraph* graph(std::size_t type) const {
+    for (const auto& g : graphs)
+      if (g.type == type) return &g;
+    return nullptr;
+  }
 
   /// Adds every surface to a builder, in object order.
   void add_to(FeatureDatabaseBuilder& builder) const {
@@ -81,6 +100,23 @@ struct TrainedModels {
           builder.add_surface(id, s.keypoints, s.descriptors, s.view < 0 ? invalid_index : std::size_t(s.view));
     }
   }
+  /// The merged descriptors of descriptor type `type` (0: primary, t + 1: extra type t), in the order the database
+  /// builder merges them (add_to / add_extra_to): the rows a StoredGraph of that type is over. They are handed to
+  /// `use` (the view lives for the call only). Returns false, calling nothing, when the type has no surface.
+  template <class Use>
+  bool with_merged_rows(std::size_t type, Use&& use) const {
+    FeatureDatabaseBuilder b;
+    if (type == 0)
+      add_to(b);
+    else
+      add_extra_to(b, type - 1);
+    if (b.num_surfaces() == 0) return false;
+    b.build([&](DescriptorView rows) {
+      use(rows);
+      return AnyIndex();  // nothing is searched: the database is dropped
+    });
+    return true;
+  }
   /// Dense models by object id.
   std::vector<PointNormalCloud> dense_models() const {
     std::vector<PointNormalCloud> d;
@@ -91,7 +127,7 @@ struct TrainedModels {
 
 namespace detail {
 inline constexpr char db_magic[8] = {'C', '2', 'F', 'D', 'B', '\r', '\n', '\x1a'};
-inline constexpr std::uint32_t db_version = 3;
+inline constexpr std::uint32_t db_version = 4;
 
 inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ull;
@@ -158,6 +194,12 @@ class Reader {
     need(n * sizeof(float));
     std::memcpy(out, p_, n * sizeof(float));
     p_ += n * sizeof(float);
+  }
+  void bytes(char* out, std::size_t n) {
+    if (n == 0) return;
+    need(n);
+    std::memcpy(out, p_, n);
+    p_ += n;
   }
   bool done() const { return p_ == end_; }
   void need(std::size_t n) const {
@@ -230,6 +272,16 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
                     o.extra.size(), " extra descriptor types but the models name ", models.extra_types.size());
     for (std::size_t t = 0; t < models.extra_types.size(); ++t)
       write_surfaces(o, t < o.extra.size() ? o.extra[t] : std::vector<TrainedSurface>{});
+  }
+  w.pod(std::uint32_t(models.graphs.size()));
+  for (std::size_t i = 0; i < models.graphs.size(); ++i) {
+    const StoredGraph& g = models.graphs[i];
+    detail::require(g.type <= models.extra_types.size() && models.graph(g.type) == &g,
+                    "save_trained_models: a stored graph of descriptor type ", g.type, " (", models.extra_types.size(),
+                    " extra types), or two of one type");
+    w.pod(std::uint32_t(g.type));
+    w.pod(std::uint64_t(g.bytes.size()));
+    w.buf.insert(w.buf.end(), g.bytes.begin(), g.bytes.end());
   }
   const std::string tmp = path + ".tmp";
   auto fail = [&](const std::string& why) {
@@ -336,6 +388,22 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
     }
     for (std::size_t t = 0; t < m.extra_types.size(); ++t) obj.extra.push_back(read_surfaces());
     m.objects.push_back(std::move(obj));
+  }
+  if (version >= 4) {
+    const std::uint32_t graphs = r.pod<std::uint32_t>();
+    detail::require(graphs <= 1 + m.extra_types.size(), "corrupt database '", path, "': ", graphs,
+                    " stored graphs for ", 1 + m.extra_types.size(), " descriptor types");
+    for (std::uint32_t i = 0; i < graphs; ++i) {
+      StoredGraph g;
+      g.type = r.pod<std::uint32_t>();
+      detail::require(g.type <= m.extra_types.size() && !m.graph(g.type), "corrupt database '", path,
+                      "': a stored graph of descriptor type ", g.type, " (unknown, or twice)");
+      const std::uint64_t n = r.pod<std::uint64_t>();
+      r.need_records(n, 1);
+      g.bytes.resize(std::size_t(n));
+      r.bytes(reinterpret_cast<char*>(g.bytes.data()), g.bytes.size());
+      m.graphs.push_back(std::move(g));
+    }
   }
   detail::require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
   return m;

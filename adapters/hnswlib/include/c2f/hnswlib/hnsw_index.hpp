@@ -4,7 +4,7 @@
 /// descriptors, where exact KD trees are slower than a brute-force scan. Target c2f::hnswlib.
 ///
 /// By default (`HnswParams::quantize`) hnswlib builds the graph over 8-bit codes of the rows, and the
-/// graph is then frozen into c2f's compact read-only layout (detail/compact_graph.hpp) and searched by
+/// graph is then frozen into c2f's compact read-only layout (c2f/search/detail/compact_graph.hpp) and searched by
 /// c2f's code: codes in the beam search, exact float distances for the best candidates. With
 /// `quantize = false` hnswlib builds and searches over the float rows.
 
@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <memory>
 #include <utility>
+#include <vector>
 #if defined(__linux__)
 #include <sys/mman.h>
 #endif
@@ -21,7 +22,7 @@
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
-#include "c2f/hnswlib/detail/compact_graph.hpp"
+#include "c2f/search/detail/compact_graph.hpp"
 #include "c2f/search/index_traits.hpp"
 
 namespace c2f {
@@ -179,6 +180,15 @@ class HnswIndex {
     traits::loop_single_searches(
         queries, k, out_indices, out_sq_dists, out_found, num_threads,
         [&](const float* q, std::size_t* idx, float* sq) { return knn_search(q, k, idx, sq); });
+  }
+
+  /// The graph and its search parameters as bytes, for c2f::GraphIndex::load() over the same rows (a database
+  /// stores them: TrainedModels::graphs), which then answers every query as this index does.
+  /// With one build thread (the default) the same rows and parameters give the same bytes.
+  /// @throws c2f::invalid_argument with quantize = false (hnswlib's float graph is not frozen into c2f's layout)
+  std::vector<std::uint8_t> save() const {
+    detail::require(quantize_, "HnswIndex::save: only the quantized graph (HnswParams::quantize) can be saved");
+    return compact_.save(search_);
   }
 
   /// Sets the per-query candidate list size; not safe while other threads search. With quantize, a

@@ -42,6 +42,8 @@ struct FeatureSettings {
   /// The trained views' mean point spacing [m], measured by train() (0: unknown). An unorganized scene far denser
   /// than that (a laser scan) is thinned to it before its normals (SceneRecognizer::recognize).
   float model_spacing = 0.0f;
+  /// Threads (0: all cores) of training and of a scene's features; not stored (SceneRecognizer takes
+  /// RecognizerParams::num_threads). Results do not depend on it.
   int threads = 0;
   std::string to_json() const;
   static FeatureSettings from_json(const std::string& text);  ///< throws c2f::invalid_argument
@@ -50,8 +52,10 @@ struct FeatureSettings {
 /// Receives progress lines (training: one per model; recognition: one per stage). Empty: silent.
 using Log = std::function<void(const std::string&)>;
 /// Builds the merged descriptor index of a database from its rows (the view outlives the index). Empty: the
-/// exact BruteForceIndex on FeatureSettings::threads threads. c2f::HnswIndex (c2f/hnswlib/hnsw_index.hpp) is
-/// the graph index for large databases: `[](DescriptorView v) { return AnyIndex(HnswIndex(v), "hnsw"); }`.
+/// database's own choice: the graph it stores for that descriptor type (c2f::GraphIndex, see
+/// c2f/hnswlib/store_graphs.hpp), else the exact BruteForceIndex on FeatureSettings::threads threads.
+/// c2f::HnswIndex (c2f/hnswlib/hnsw_index.hpp) builds a graph in the process instead:
+/// `[](DescriptorView v) { return AnyIndex(HnswIndex(v), "hnsw"); }`.
 using IndexFactory = std::function<AnyIndex(DescriptorView)>;
 
 /// The settings with their zero radii resolved from the models' diameters [m] (see FeatureSettings); logged.
@@ -190,6 +194,9 @@ class SceneRecognizer {
                            const IndexFactory& make_index = {});
   const FeatureSettings& settings() const { return settings_; }
   const Recognizer<AnyIndex>& recognizer() const { return *rec_; }
+  /// The index of each descriptor type (AnyIndex::name(): "brute_force", "hnsw (stored)", or the factory's
+  /// name), the primary type first.
+  const std::vector<std::string>& index_names() const { return index_names_; }
   /// @throws c2f::invalid_argument on a scene with only NaNs
   /// @param explain optional: every segment's candidates and every hypothesis' end (see RecognitionExplanation)
   SceneResult recognize(const Scene& scene, const Log& log = {}, RecognitionExplanation* explain = nullptr) const;
@@ -201,6 +208,7 @@ class SceneRecognizer {
   FeatureSettings settings_;
   std::unique_ptr<Recognizer<AnyIndex>> rec_;
   bool sift_ = false;  ///< the database has SIFT features: scenes get them too
+  std::vector<std::string> index_names_;
 };
 
 /// Writes an RGB8 image (row-major, top row first) as PNG.

@@ -24,6 +24,7 @@
 #include "c2f/pcl/segmentation.hpp"
 #include "c2f/pcl/workflow.hpp"
 #include "c2f/search/brute_force_index.hpp"
+#include "c2f/search/graph_index.hpp"
 #ifdef C2F_HAVE_OPENCV_ADAPTER  // defined by the c2f::opencv target
 #include "c2f/opencv/bop.hpp"
 #include "c2f/opencv/pcl.hpp"
@@ -554,21 +555,32 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, cons
 C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params,
                                                    const IndexFactory& make_index) {
   settings_ = FeatureSettings::from_json(m.metadata);
+  settings_.threads = int(std::min<std::size_t>(params.num_threads, 4096));  // the scene's features too
   double max_diameter = 0;
   for (const TrainedObject& o : m.objects) max_diameter = std::max(max_diameter, approximate_diameter(o.dense.points));
   internal::check_radii(settings_, max_diameter, "the database");
   const std::size_t threads = std::size_t(std::max(0, settings_.threads));
-  auto index = [&](DescriptorView v) {
-    if (make_index) return make_index(v);
-    BruteForceParams bp;
-    bp.num_threads = threads;
-    return AnyIndex(BruteForceIndex(v, bp), "brute_force");
+  auto index = [&](std::size_t type) {
+    return [&, type](DescriptorView v) {
+      AnyIndex i;
+      if (make_index) {
+        i = make_index(v);
+      } else if (const StoredGraph* g = m.graph(type)) {
+        i = AnyIndex(GraphIndex::load(g->bytes, v, "the database's stored graph"), "hnsw (stored)");
+      } else {
+        BruteForceParams bp;
+        bp.num_threads = threads;
+        i = AnyIndex(BruteForceIndex(v, bp), "brute_force");
+      }
+      index_names_.push_back(i.name());
+      return i;
+    };
   };
   FeatureDatabaseBuilder b;
   m.add_to(b);
   RecognizerParams p = params;
   if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = kSiftSupportMargin;
-  rec_ = std::make_unique<Recognizer<AnyIndex>>(b.build(index), m.dense_models(), p);
+  rec_ = std::make_unique<Recognizer<AnyIndex>>(b.build(index(0)), m.dense_models(), p);
   for (std::size_t o = 0; o < m.objects.size(); ++o)  // the print picks among a mug's turns (colours of the views)
     if (m.objects[o].dense_colours.cols() > 0) rec_->set_model_colours(o, m.objects[o].dense_colours);
   for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
@@ -578,7 +590,7 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const
     FeatureDatabaseBuilder e;
     m.add_extra_to(e, t);
     if (e.num_surfaces() == 0) continue;
-    rec_->add_descriptor_type(e.build(index), sift_match_defaults());
+    rec_->add_descriptor_type(e.build(index(t + 1)), sift_match_defaults());
     sift_ = true;
   }
 }

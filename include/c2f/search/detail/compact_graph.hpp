@@ -22,6 +22,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <string>
 #include <utility>
 #include <vector>
 #if defined(__linux__)
@@ -79,6 +80,58 @@ struct CompactGraphSource {
   std::function<std::size_t(std::uint32_t)> row;                                ///< node -> the caller's row index
 };
 
+namespace graph_bytes {
+inline constexpr char magic[8] = {'C', '2', 'F', 'G', 'R', 'A', 'P', 'H'};
+inline constexpr std::uint32_t version = 1;
+
+struct Out {
+  std::vector<std::uint8_t> buf;
+  template <class T>
+  void pod(const T& v) {
+    const auto* p = reinterpret_cast<const std::uint8_t*>(&v);
+    buf.insert(buf.end(), p, p + sizeof(T));
+  }
+};
+
+/// Reads from bytes that may be anything: every read is checked against the end.
+class In {
+ public:
+  In(const std::uint8_t* p, std::size_t n, const std::string& what) : p_(p), end_(p + n), what_(what) {}
+  template <class T>
+  T pod() {
+    need(1, sizeof(T));
+    T v;
+    std::memcpy(&v, p_, sizeof(T));
+    p_ += sizeof(T);
+    return v;
+  }
+  /// `count` u32 values into `out` (checked against the bytes left; allocate only after need())
+  void u32s(std::uint32_t* out, std::uint64_t count) {
+    need(count, 4);
+    if (count > 0) std::memcpy(out, p_, std::size_t(count) * 4);
+    p_ += std::size_t(count) * 4;
+  }
+  const std::uint8_t* take(std::size_t n) {
+    need(n, 1);
+    p_ += n;
+    return p_ - n;
+  }
+  void need(std::uint64_t count, std::uint64_t each) const {
+    require(count <= std::uint64_t(end_ - p_) / each, what_, ": the stored graph is truncated");
+  }
+  bool done() const { return p_ == end_; }
+  template <class... Parts>
+  void check(bool ok, const Parts&... parts) const {
+    require(ok, what_, ": corrupt stored graph (", parts..., ")");
+  }
+
+ private:
+  const std::uint8_t* p_;
+  const std::uint8_t* end_;
+  const std::string& what_;
+};
+}  // namespace graph_bytes
+
 class CompactGraph {
  public:
   CompactGraph() = default;
@@ -110,17 +163,7 @@ class CompactGraph {
     visit_from(src.entry);
     for (std::size_t v = 0; v < n_; ++v) visit_from(std::uint32_t(v));
 
-    links_bytes_ = 4 * (1 + degree0_);
-    stride_ = (links_bytes_ + dim_ + 63) / 64 * 64;
-    // Not value-initialised: the pages are advised before their first write (zeroed below).
-    const std::size_t bytes = n_ * stride_, huge = std::size_t(2) << 20;
-    const std::size_t align = huge_pages && bytes >= huge ? huge : 64;
-    base_.reset(new std::uint8_t[bytes + align]);
-    level0_ = base_.get() + (align - reinterpret_cast<std::uintptr_t>(base_.get()) % align) % align;
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-    if (align == huge) madvise(level0_, bytes, MADV_HUGEPAGE);  // a hint: failure is harmless
-#endif
-    std::memset(level0_, 0, bytes);
+    allocate(huge_pages);
     label_.resize(n_);
     rows_.resize(Eigen::Index(n_), Eigen::Index(dim_));
     slot_.assign(n_, kNone);
@@ -154,6 +197,18 @@ class CompactGraph {
 
   std::size_t size() const { return n_; }
   std::size_t dim() const { return dim_; }
+
+  struct SearchParams;
+  /// The graph and the search parameters as bytes (native byte order, as the database file): what load()
+  /// reads back. The float rows are not in it (the caller stores them); nor are the codes, which the
+  /// code book makes again from the rows. About 4 (2 + degree0) bytes per row.
+  std::vector<std::uint8_t> save(const SearchParams& p) const;
+  /// The graph that save() wrote, over the same `rows` (row r of the caller's rows is row r there), with
+  /// the search parameters it was saved with in `p`. Every id, count and layer is checked, so that bytes
+  /// from an untrusted file can at worst be refused, never searched out of bounds.
+  /// @throws c2f::invalid_argument naming `what` and the fault (rows that are not the graph's: "train again")
+  static CompactGraph load(const std::uint8_t* data, std::size_t size, DescriptorView rows, SearchParams& p,
+                           bool huge_pages, const std::string& what);
 
   CompactGraph(CompactGraph&& o) noexcept { *this = std::move(o); }
   CompactGraph& operator=(CompactGraph&& o) noexcept {
@@ -414,6 +469,34 @@ class CompactGraph {
 #endif
   }
 
+  void load_base_layer(graph_bytes::In& in, bool huge_pages);  // load(): rows, links (checked)
+  void load_upper_layers(graph_bytes::In& in);                 // load(): layers above 0 (checked)
+  /// The node blocks (n_ x stride_, zeroed; links0(), code()), with `huge_pages` advised before their first write.
+  void allocate(bool huge_pages) {
+    links_bytes_ = 4 * (1 + degree0_);
+    stride_ = (links_bytes_ + dim_ + 63) / 64 * 64;
+    const std::size_t bytes = n_ * stride_, huge = std::size_t(2) << 20;
+    const std::size_t align = huge_pages && bytes >= huge ? huge : 64;
+    base_.reset(new std::uint8_t[bytes + align]);  // not value-initialised: advised first, then zeroed
+    level0_ = base_.get() + (align - reinterpret_cast<std::uintptr_t>(base_.get()) % align) % align;
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    if (align == huge) madvise(level0_, bytes, MADV_HUGEPAGE);  // a hint: failure is harmless
+#endif
+    std::memset(level0_, 0, bytes);
+  }
+  /// After label_ and the blocks' links are in place: the float rows in compact order, the codes of
+  /// the blocks and of the upper layers from them.
+  void fill_rows_and_codes(DescriptorView rows) {
+    rows_.resize(Eigen::Index(n_), Eigen::Index(dim_));
+    for (std::uint32_t c = 0; c < n_; ++c) {
+      std::memcpy(rows_.row(Eigen::Index(c)).data(), rows.row(Eigen::Index(label_[c])).data(), dim_ * sizeof(float));
+      book_.encode(rows_.row(Eigen::Index(c)).data(), dim_, mutable_code(c));
+    }
+    upper_codes_.clear();
+    for (std::uint32_t c = 0; c < n_; ++c)
+      if (slot_[c] != kNone) upper_codes_.insert(upper_codes_.end(), code(c), code(c) + dim_);
+  }
+
   std::uint32_t* links0(std::uint32_t c) const {
     return reinterpret_cast<std::uint32_t*>(level0_ + std::size_t(c) * stride_);
   }
@@ -435,5 +518,116 @@ class CompactGraph {
   std::vector<std::uint8_t> upper_codes_;
   DescriptorMatrix rows_;
 };
+
+inline std::vector<std::uint8_t> CompactGraph::save(const SearchParams& p) const {
+  graph_bytes::Out o;
+  o.buf.insert(o.buf.end(), graph_bytes::magic, graph_bytes::magic + 8);
+  o.pod(graph_bytes::version);
+  o.pod(std::uint64_t(n_)), o.pod(std::uint64_t(dim_)), o.pod(std::uint64_t(degree0_)), o.pod(std::uint64_t(degree_));
+  o.pod(std::int32_t(max_level_)), o.pod(entry_), o.pod(book_.lo), o.pod(book_.scale);
+  o.pod(std::uint64_t(p.ef)), o.pod(std::uint64_t(p.rerank_extra)), o.pod(std::uint64_t(p.ef_upper));
+  o.pod(std::uint64_t(p.max_distances)), o.pod(p.stop_ratio);
+  for (const std::uint32_t l : label_) o.pod(l);
+  for (std::uint32_t c = 0; c < n_; ++c)
+    for (std::size_t i = 0; i <= degree0_; ++i) o.pod(links0(c)[i]);  // count, ids, zeros
+  o.pod(std::uint64_t(upper_offset_.size()));
+  for (std::uint32_t c = 0; c < n_; ++c)
+    if (slot_[c] != kNone) {
+      const std::size_t next = slot_[c] + 1 < upper_offset_.size() ? upper_offset_[slot_[c] + 1] : upper_links_.size();
+      o.pod(c), o.pod(std::uint32_t((next - upper_offset_[slot_[c]]) / (1 + degree_)));  // node, its top layer
+    }
+  for (const std::uint32_t u : upper_links_) o.pod(u);
+  return std::move(o.buf);
+}
+
+inline CompactGraph CompactGraph::load(const std::uint8_t* data, std::size_t size, DescriptorView rows, SearchParams& p,
+                                       bool huge_pages, const std::string& what) {
+  graph_bytes::In in(data, size, what);
+  in.check(std::memcmp(in.take(8), graph_bytes::magic, 8) == 0, "wrong magic bytes");
+  const auto version = in.pod<std::uint32_t>();
+  require(version == graph_bytes::version, what, ": a stored graph of format ", version, "; this c2f reads ",
+          graph_bytes::version, ": train again");
+  CompactGraph g;
+  const auto n = in.pod<std::uint64_t>(), dim = in.pod<std::uint64_t>();
+  const auto degree0 = in.pod<std::uint64_t>(), degree = in.pod<std::uint64_t>();
+  require(n == std::uint64_t(rows.rows()) && (n == 0 || dim == std::uint64_t(rows.cols())), what,
+          ": the stored graph is of ", n, " rows of ", dim, " values, the database has ", rows.rows(), " of ",
+          rows.cols(), ": train again");
+  in.check(n == 0 || (dim >= 1 && dim <= 33025), dim, " values per row");
+  in.check(n == 0 || (n < kNone && degree0 >= 1 && degree0 <= 4096 && degree >= 1 && degree <= degree0), "degrees ",
+           degree0, " and ", degree);
+  g.n_ = std::size_t(n), g.dim_ = std::size_t(dim), g.degree0_ = std::size_t(degree0), g.degree_ = std::size_t(degree);
+  g.max_level_ = in.pod<std::int32_t>();
+  g.entry_ = in.pod<std::uint32_t>();
+  g.book_.lo = in.pod<float>(), g.book_.scale = in.pod<float>();
+  in.check(g.max_level_ >= 0 && g.max_level_ <= 64 && (n == 0 || g.entry_ < n), "entry ", g.entry_, ", top layer ",
+           g.max_level_);
+  in.check(std::isfinite(g.book_.lo) && std::isfinite(g.book_.scale) && g.book_.scale > 0, "code book");
+  p.ef = std::size_t(in.pod<std::uint64_t>()), p.rerank_extra = std::size_t(in.pod<std::uint64_t>());
+  p.ef_upper = std::size_t(in.pod<std::uint64_t>()), p.max_distances = std::size_t(in.pod<std::uint64_t>());
+  p.stop_ratio = in.pod<float>();
+  in.check(p.ef >= 1 && p.ef <= (1u << 20) && p.ef_upper >= 1 && p.ef_upper <= (1u << 20) &&
+               p.rerank_extra <= (1u << 20) && (p.stop_ratio == 0 || (p.stop_ratio >= 1 && p.stop_ratio < 1e30f)),
+           "search parameters");
+  if (n == 0) {
+    in.check(in.pod<std::uint64_t>() == 0 && in.done(), "an empty graph with nodes");
+    return g;
+  }
+  g.load_base_layer(in, huge_pages);
+  g.load_upper_layers(in);
+  in.check(in.done(), "trailing bytes");
+  g.fill_rows_and_codes(rows);
+  return g;
+}
+
+inline void CompactGraph::load_base_layer(graph_bytes::In& in, bool huge_pages) {
+  in.need(n_, 4);
+  label_.resize(n_);
+  in.u32s(label_.data(), n_);
+  std::vector<bool> seen(n_, false);
+  for (const std::uint32_t l : label_) {
+    in.check(l < n_ && !seen[l], "row ", l, " out of range or twice");
+    seen[l] = true;
+  }
+  in.need(n_, 4 * (1 + degree0_));
+  allocate(huge_pages);
+  for (std::uint32_t c = 0; c < n_; ++c) {
+    std::uint32_t* l = links0(c);
+    in.u32s(l, 1 + degree0_);
+    in.check(l[0] <= degree0_, "node ", c, " has ", l[0], " links");
+    for (std::uint32_t i = 1; i <= degree0_; ++i) in.check(i <= l[0] ? l[i] < n_ : l[i] == 0, "node ", c, "'s links");
+  }
+}
+
+inline void CompactGraph::load_upper_layers(graph_bytes::In& in) {
+  const auto m = in.pod<std::uint64_t>();
+  in.check(m <= n_, m, " upper-layer nodes");
+  in.need(m, 8);
+  slot_.assign(n_, kNone);
+  std::vector<std::uint32_t> top(static_cast<std::size_t>(m));
+  std::uint64_t total = 0;
+  for (std::uint32_t s = 0, last = 0; s < m; ++s) {
+    const auto c = in.pod<std::uint32_t>();
+    top[s] = in.pod<std::uint32_t>();
+    in.check(c < n_ && (s == 0 || c > last), "upper-layer node ", c);
+    last = c;
+    in.check(top[s] >= 1 && top[s] <= std::uint32_t(max_level_), "node ", c, " on layers up to ", top[s]);
+    slot_[c] = s;
+    upper_offset_.push_back(std::size_t(total));
+    total += top[s] * (1 + degree_);
+  }
+  in.check(max_level_ == 0 || (slot_[entry_] != kNone && top[slot_[entry_]] == std::uint32_t(max_level_)),
+           "the entry is not on the top layer");
+  in.need(total, 4);
+  upper_links_.resize(std::size_t(total));
+  in.u32s(upper_links_.data(), total);
+  for (std::uint32_t s = 0; s < m; ++s)
+    for (std::uint32_t lv = 1; lv <= top[s]; ++lv) {
+      const std::uint32_t* l = upper_list(s, int(lv));
+      in.check(l[0] <= degree_, "an upper list of ", l[0], " links");
+      for (std::uint32_t i = 1; i <= l[0]; ++i)
+        in.check(l[i] < n_ && slot_[l[i]] != kNone && top[slot_[l[i]]] >= lv, "a layer-", lv, " link to node ", l[i]);
+    }
+}
 
 }  // namespace c2f::detail
