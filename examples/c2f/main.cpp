@@ -230,7 +230,11 @@ wf::SceneRecognizer load_recognizer(const std::string& db, const c2f::Recognizer
   wf::SceneRecognizer rec(db, p, wf::index_factory(kind));
   std::string names;
   for (const std::string& n : rec.index_names()) names += (names.empty() ? "" : ", ") + n;
-  std::fprintf(stderr, "c2f: descriptor index: %s\n", names.c_str());
+  const wf::LoadTimings& t = rec.load_timings();
+  std::fprintf(
+      stderr,
+      "c2f: descriptor index: %s; database loaded in %.0f ms (read %.0f, merge %.0f, index %.0f, models %.0f)\n",
+      names.c_str(), t.total, t.read, t.database, t.index, t.models);
   return rec;
 }
 

@@ -33,7 +33,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (size < header) return 0;
   std::vector<char> fixed(bytes, bytes + size);
   std::memcpy(fixed.data(), c2f::detail::db_magic, 8);
-  const std::uint64_t payload = size - header, sum = c2f::detail::fnv1a64(fixed.data() + header, payload);
+  std::uint32_t version;  // the checksum's kind follows the version (FNV-1a bytes up to 3, words from 4)
+  std::memcpy(&version, fixed.data() + 8, 4);
+  const std::uint64_t payload = size - header,
+                      sum = c2f::detail::payload_checksum(fixed.data() + header, payload, version);
   std::memcpy(fixed.data() + 12, &payload, 8);
   std::memcpy(fixed.data() + 20, &sum, 8);
   c2f::fuzz::expect_clear_error_or_result([&] { read_and_search(fixed.data(), size); });

@@ -153,7 +153,8 @@ namespace {
 std::vector<char> database_bytes(const std::vector<char>& payload) {
   std::vector<char> b(c2f::detail::db_magic, c2f::detail::db_magic + 8);
   const std::uint32_t version = c2f::detail::db_version;
-  const std::uint64_t size = payload.size(), sum = c2f::detail::fnv1a64(payload.data(), payload.size());
+  const std::uint64_t size = payload.size(),
+                      sum = c2f::detail::payload_checksum(payload.data(), payload.size(), version);
   b.insert(b.end(), reinterpret_cast<const char*>(&version), reinterpret_cast<const char*>(&version) + 4);
   b.insert(b.end(), reinterpret_cast<const char*>(&size), reinterpret_cast<const char*>(&size) + 8);
   b.insert(b.end(), reinterpret_cast<const char*>(&sum), reinterpret_cast<const char*>(&sum) + 8);

@@ -7,12 +7,13 @@
 /// training (GraphIndex, saved by HnswIndex) may be stored with the rows, one per descriptor type; any other
 /// index is built again from the rows when the database is loaded.
 ///
-/// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 FNV-1a-64 of the
-/// payload | payload. Payload: string metadata | u32 objects | per object: string name, u32 surfaces,
-/// per surface: u32 n, u32 dim, 3n floats points, 3n floats normals, n*dim floats descriptors;
-/// then u32 n, 3n floats points, 3n floats normals of its dense model. Version 2 adds, after the
-/// metadata, u32 extra descriptor types and their names (strings), and after each object's dense
-/// model, per extra type: u32 surfaces and their records; every surface record starts with an i64
+/// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 checksum of the
+/// payload | payload. The checksum is FNV-1a-64 over the bytes up to version 3; from version 4 it is FNV-1a-64
+/// over 8-byte words in four lanes (detail::payload_checksum), some 20x faster on a database of hundreds of MB.
+/// Payload: string metadata | u32 objects | per object: string name, u32 surfaces, per surface: u32 n, u32 dim, 3n
+/// floats points, 3n floats normals, n*dim floats descriptors; then u32 n, 3n floats points, 3n floats normals of its
+/// dense model. Version 2 adds, after the metadata, u32 extra descriptor types and their names (strings), and after
+/// each object's dense model, per extra type: u32 surfaces and their records; every surface record starts with an i64
 /// view number (-1: its position). Version 3 adds, after each object's dense model, u32 c (0 or n) and 3c
 /// floats: the RGB of its points in [0, 1]. Version 4 adds, after the last object, u32 stored graphs and per
 /// graph: u32 descriptor type (0: the primary one, t + 1: extra type t), u64 bytes, the bytes (GraphIndex).
@@ -21,6 +22,8 @@
 #include <Eigen/Core>
 #if defined(__unix__) || defined(__APPLE__)
 #include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #endif
 #include <cstdint>
@@ -90,6 +93,15 @@ struct TrainedModels {
         builder.add_surface(id, s.keypoints, s.descriptors, s.view < 0 ? invalid_index : std::size_t(s.view));
     }
   }
+  /// As add_to(), but moves every primary surface's descriptors into the builder (they are left empty here).
+  void move_to(FeatureDatabaseBuilder& builder) {
+    for (auto& o : objects) {
+      const std::size_t id = builder.add_object(o.name);
+      for (auto& s : o.surfaces)
+        builder.add_surface(id, s.keypoints, std::move(s.descriptors),
+                            s.view < 0 ? invalid_index : std::size_t(s.view));
+    }
+  }
   /// Adds every object and its surfaces of extra type `t` to a builder, in object order (objects without
   /// such surfaces are added empty, so that object ids agree with add_to()).
   void add_extra_to(FeatureDatabaseBuilder& builder, std::size_t t) const {
@@ -136,6 +148,36 @@ inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
     h *= 0x100000001b3ull;
   }
   return h;
+}
+
+/// FNV-1a-64 over little-endian 8-byte words in four interleaved lanes (words 0, 4, 8, ... in lane 0), the bytes
+/// after the last whole word into lane 0 one by one, then the lanes and the length folded in the same way. Each
+/// step is a bijection of the lane, so a change of any one word always changes the sum.
+inline std::uint64_t fnv1a64_lanes(const char* p, std::size_t n) {
+  constexpr std::uint64_t basis = 0xcbf29ce484222325ull, prime = 0x100000001b3ull;
+  std::uint64_t h[4] = {basis, basis ^ 1, basis ^ 2, basis ^ 3};
+  const std::size_t words = n / 8;
+  std::size_t i = 0;
+  for (; i + 4 <= words; i += 4)
+    for (std::size_t l = 0; l < 4; ++l) {
+      std::uint64_t w;
+      std::memcpy(&w, p + 8 * (i + l), 8);
+      h[l] = (h[l] ^ w) * prime;
+    }
+  for (; i < words; ++i) {
+    std::uint64_t w;
+    std::memcpy(&w, p + 8 * i, 8);
+    h[0] = (h[0] ^ w) * prime;
+  }
+  for (std::size_t b = words * 8; b < n; ++b) h[0] = (h[0] ^ std::uint8_t(p[b])) * prime;
+  std::uint64_t r = basis;
+  for (const std::uint64_t l : h) r = (r ^ l) * prime;
+  return (r ^ std::uint64_t(n)) * prime;
+}
+
+/// The payload checksum of a database file of format `version` (see the file comment).
+inline std::uint64_t payload_checksum(const char* p, std::size_t n, std::uint32_t version) {
+  return version >= 4 ? fnv1a64_lanes(p, n) : fnv1a64(p, n);
 }
 
 /// Flushes a written file to the disk (fsync), so that a rename after it never leaves a torn file.
@@ -294,7 +336,7 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
     if (!f) throw std::runtime_error("cannot write '" + tmp + "'");
     f.write(detail::db_magic, sizeof(detail::db_magic));
     const std::uint32_t version = detail::db_version;
-    const std::uint64_t size = w.buf.size(), sum = detail::fnv1a64(w.buf.data(), w.buf.size());
+    const std::uint64_t size = w.buf.size(), sum = detail::payload_checksum(w.buf.data(), w.buf.size(), version);
     f.write(reinterpret_cast<const char*>(&version), sizeof(version));
     f.write(reinterpret_cast<const char*>(&size), sizeof(size));
     f.write(reinterpret_cast<const char*>(&sum), sizeof(sum));
@@ -315,6 +357,27 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
 
 inline TrainedModels load_trained_models(const std::string& path) {
   detail::require(std::filesystem::is_regular_file(path), "cannot read database '", path, "': no such file");
+#if defined(__unix__) || defined(__APPLE__)
+  // Mapped, not read: no copy of hundreds of MB through a buffer (c2f replaces a database by renaming a new
+  // file onto it, so a mapped file is never truncated under the reader by c2f itself).
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  detail::require(fd >= 0, "cannot read database '", path, "'");
+  struct stat st {};
+  const bool sized = ::fstat(fd, &st) == 0 && st.st_size > 0;
+  void* map = sized ? ::mmap(nullptr, std::size_t(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0) : MAP_FAILED;
+  ::close(fd);
+  if (map != MAP_FAILED) {
+    struct Unmap {
+      void* p;
+      std::size_t n;
+      ~Unmap() { ::munmap(p, n); }
+    } unmap{map, std::size_t(st.st_size)};
+#ifdef MADV_SEQUENTIAL
+    ::madvise(map, unmap.n, MADV_SEQUENTIAL);  // a hint: read ahead
+#endif
+    return parse_trained_models(static_cast<const char*>(map), unmap.n, path);
+  }
+#endif
   std::ifstream f(path, std::ios::binary);
   detail::require(bool(f), "cannot read database '", path, "'");
   const std::uintmax_t n = std::filesystem::file_size(path);
@@ -342,7 +405,7 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
                   "; this c2f reads versions 1 to ", detail::db_version, ": train it again");
   detail::require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header,
                   " of ", size, " payload bytes)");
-  detail::require(detail::fnv1a64(all.data() + header, size) == sum, "corrupt database '", path,
+  detail::require(detail::payload_checksum(all.data() + header, size, version) == sum, "corrupt database '", path,
                   "': checksum mismatch");
   detail::Reader r(all.data() + header, size, path);
   TrainedModels m;

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -107,16 +108,17 @@ class FeatureDatabaseBuilder {
   /// and one descriptor per keypoint. Returns the surface's view number within the object.
   /// @param object      id from add_object
   /// @param keypoints   N keypoints [m] in the object frame (any cloud type with cloud_traits)
-  /// @param descriptors N descriptors (any type with feature_traits), all of one dimension
+  /// @param descriptors N descriptors (any type with feature_traits), all of one dimension; a DescriptorMatrix
+  ///                    passed as an rvalue is moved in, not copied
   /// @throws c2f::invalid_argument on an unknown object, N == 0, N mismatch, a dimension that differs
   ///         from earlier surfaces, NaN/inf values, zero normals, or normals on some surfaces only
   /// @param view        the view's number (SurfaceInfo::view), e.g. to pair surfaces of two descriptor
   ///                    types of the same view; invalid_index: the object's surface count so far
   template <class Cloud, class Features>
-  std::size_t add_surface(std::size_t object, const Cloud& keypoints, const Features& descriptors,
+  std::size_t add_surface(std::size_t object, const Cloud& keypoints, Features&& descriptors,
                           std::size_t view = invalid_index) {
     static_assert(traits::is_cloud_v<Cloud>, "c2f: keypoints need c2f::traits::cloud_traits");
-    static_assert(traits::is_features_v<Features>, "c2f: descriptors need c2f::traits::feature_traits");
+    static_assert(traits::is_features_v<std::decay_t<Features>>, "c2f: descriptors need c2f::traits::feature_traits");
     const char* fn = "FeatureDatabaseBuilder::add_surface: ";
     detail::require(object < objects_.size(), fn, "unknown object id ", object);
     const std::size_t n = traits::size(keypoints);
@@ -133,7 +135,14 @@ class FeatureDatabaseBuilder {
     s.view = view == invalid_index ? objects_[object].surfaces.size() : view;
     s.points.resize(3, Eigen::Index(n));
     s.normals.setZero(3, Eigen::Index(n));
-    s.descriptors = copy_descriptors(descriptors, "FeatureDatabaseBuilder::add_surface");
+    if constexpr (std::is_same_v<Features, DescriptorMatrix>) {  // an rvalue (an lvalue deduces a reference)
+      for (std::size_t i = 0; i < n; ++i)
+        detail::require(detail::all_finite(descriptors.row(Eigen::Index(i)).data(), d), fn, "descriptor ", i,
+                        " has a NaN or infinite value");
+      s.descriptors = std::move(descriptors);
+    } else {
+      s.descriptors = copy_descriptors(descriptors, "FeatureDatabaseBuilder::add_surface");
+    }
     for (std::size_t i = 0; i < n; ++i) {
       const Eigen::Vector3f p = traits::point(keypoints, i);
       detail::require(p.allFinite(), fn, "keypoint ", i, " is NaN or infinite");

@@ -27,8 +27,9 @@ class GraphIndex {
  public:
   GraphIndex() = default;
 
-  /// The graph of HnswIndex::save() over `rows`, the rows it was built over in the same order (the index keeps
-  /// its own copy). `what` names the source in errors (e.g. the database file).
+  /// The graph of HnswIndex::save() over `rows`, the rows it was built over in the same order. The index keeps a
+  /// view of them, not a copy: they must outlive it and stay in place, as a FeatureDatabase keeps its rows for
+  /// the index it builds (FeatureDatabaseBuilder::build). `what` names the source in errors (e.g. the database).
   /// @param huge_pages ask Linux for transparent huge pages for the graph's node blocks (HnswParams::huge_pages)
   /// @throws c2f::invalid_argument on bytes that are not such a graph, are truncated or corrupt, or are of other
   ///         rows (another count or dimension: "train again")

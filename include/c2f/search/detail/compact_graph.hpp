@@ -61,9 +61,9 @@ struct CodeBook {
     return c;
   }
   void encode(const float* x, std::size_t dim, std::uint8_t* out) const {
-    for (std::size_t j = 0; j < dim; ++j) {
-      const float v = std::round((x[j] - lo) * scale);  // NaN -> 0 below
-      out[j] = v >= 255.0f ? std::uint8_t(255) : v > 0.0f ? std::uint8_t(v) : std::uint8_t(0);
+    for (std::size_t j = 0; j < dim; ++j) {  // rounded half up (no libm call: this runs over every row at load)
+      const float v = (x[j] - lo) * scale;   // NaN -> 0 below
+      out[j] = v >= 254.5f ? std::uint8_t(255) : v > 0.0f ? std::uint8_t(v + 0.5f) : std::uint8_t(0);
     }
   }
 };
@@ -165,7 +165,8 @@ class CompactGraph {
 
     allocate(huge_pages);
     label_.resize(n_);
-    rows_.resize(Eigen::Index(n_), Eigen::Index(dim_));
+    owned_ = rows;  // the caller's rows need not outlive the graph
+    rows_ = owned_.data();
     slot_.assign(n_, kNone);
     for (std::uint32_t c = 0; c < n_; ++c) {
       const std::uint32_t v = order[c];
@@ -178,7 +179,6 @@ class CompactGraph {
       const std::size_t r = src.row(v);
       require(r < kNone, "CompactGraph: row index ", r, " beyond 2^32 - 2");
       label_[c] = std::uint32_t(r);
-      std::memcpy(rows_.row(Eigen::Index(c)).data(), rows.row(Eigen::Index(r)).data(), dim_ * sizeof(float));
       const int top = src.level(v);
       if (top > 0) {
         slot_[c] = std::uint32_t(upper_offset_.size());
@@ -203,7 +203,8 @@ class CompactGraph {
   /// reads back. The float rows are not in it (the caller stores them); nor are the codes, which the
   /// code book makes again from the rows. About 4 (2 + degree0) bytes per row.
   std::vector<std::uint8_t> save(const SearchParams& p) const;
-  /// The graph that save() wrote, over the same `rows` (row r of the caller's rows is row r there), with
+  /// The graph that save() wrote, over the same `rows` (row r of the caller's rows is row r there; they are not
+  /// copied, so they must outlive the graph and stay in place), with
   /// the search parameters it was saved with in `p`. Every id, count and layer is checked, so that bytes
   /// from an untrusted file can at worst be refused, never searched out of bounds.
   /// @throws c2f::invalid_argument naming `what` and the fault (rows that are not the graph's: "train again")
@@ -219,8 +220,10 @@ class CompactGraph {
     base_ = std::move(o.base_);
     level0_ = std::exchange(o.level0_, nullptr);
     label_ = std::move(o.label_), slot_ = std::move(o.slot_), upper_offset_ = std::move(o.upper_offset_);
-    upper_links_ = std::move(o.upper_links_), upper_codes_ = std::move(o.upper_codes_), rows_ = std::move(o.rows_);
-    o.rows_.resize(0, 0);  // Eigen's move assignment swaps
+    upper_links_ = std::move(o.upper_links_), upper_codes_ = std::move(o.upper_codes_);
+    owned_ = std::move(o.owned_);  // the buffer moves: rows_ may point into it
+    o.owned_.resize(0, 0);         // Eigen's move assignment swaps
+    rows_ = std::exchange(o.rows_, nullptr);
     return *this;
   }
   CompactGraph(const CompactGraph&) = delete;
@@ -394,7 +397,8 @@ class CompactGraph {
     const Eigen::Map<const Eigen::RowVectorXf> qv(query, Eigen::Index(dim_));
     for (std::size_t i = 0; i < keep; ++i) {
       const std::uint32_t v = s.top[i].second;
-      s.exact.emplace_back((rows_.row(Eigen::Index(v)) - qv).squaredNorm(), label_[v]);
+      const Eigen::Map<const Eigen::RowVectorXf> row(row_of(label_[v]), Eigen::Index(dim_));
+      s.exact.emplace_back((row - qv).squaredNorm(), label_[v]);
     }
     std::sort(s.exact.begin(), s.exact.end());
     const std::size_t n = std::min(k, s.exact.size());
@@ -487,16 +491,14 @@ class CompactGraph {
   /// After label_ and the blocks' links are in place: the float rows in compact order, the codes of
   /// the blocks and of the upper layers from them.
   void fill_rows_and_codes(DescriptorView rows) {
-    rows_.resize(Eigen::Index(n_), Eigen::Index(dim_));
-    for (std::uint32_t c = 0; c < n_; ++c) {
-      std::memcpy(rows_.row(Eigen::Index(c)).data(), rows.row(Eigen::Index(label_[c])).data(), dim_ * sizeof(float));
-      book_.encode(rows_.row(Eigen::Index(c)).data(), dim_, mutable_code(c));
-    }
+    rows_ = rows.data();  // not copied: the caller keeps them (GraphIndex)
+    for (std::uint32_t c = 0; c < n_; ++c) book_.encode(row_of(label_[c]), dim_, mutable_code(c));
     upper_codes_.clear();
     for (std::uint32_t c = 0; c < n_; ++c)
       if (slot_[c] != kNone) upper_codes_.insert(upper_codes_.end(), code(c), code(c) + dim_);
   }
 
+  const float* row_of(std::uint32_t r) const { return rows_ + std::size_t(r) * dim_; }
   std::uint32_t* links0(std::uint32_t c) const {
     return reinterpret_cast<std::uint32_t*>(level0_ + std::size_t(c) * stride_);
   }
@@ -516,7 +518,8 @@ class CompactGraph {
   std::vector<std::uint32_t> label_, slot_, upper_links_;
   std::vector<std::size_t> upper_offset_;
   std::vector<std::uint8_t> upper_codes_;
-  DescriptorMatrix rows_;
+  DescriptorMatrix owned_;       ///< the rows when the graph keeps its own copy (built from a source)
+  const float* rows_ = nullptr;  ///< the float rows in the caller's order: owned_, or the caller's (load())
 };
 
 inline std::vector<std::uint8_t> CompactGraph::save(const SearchParams& p) const {

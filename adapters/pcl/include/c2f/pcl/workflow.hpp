@@ -179,6 +179,13 @@ inline constexpr double kSiftSupportMargin = 0.1;
 /// The tool calls it; a library user decides.
 void quiet_pcl_console();
 
+/// What making a SceneRecognizer took [ms]: reading the file, merging every surface's rows (the database
+/// builder), the indices (a stored graph loaded, or an index built), and the Recognizer's per-model structures
+/// (KD trees, PPF tables, revolution axes).
+struct LoadTimings {
+  double read = 0, database = 0, index = 0, models = 0, total = 0;
+};
+
 /// A loaded database ready to recognise.
 class SceneRecognizer {
  public:
@@ -197,6 +204,7 @@ class SceneRecognizer {
   /// The index of each descriptor type (AnyIndex::name(): "brute_force", "hnsw (stored)", or the factory's
   /// name), the primary type first.
   const std::vector<std::string>& index_names() const { return index_names_; }
+  const LoadTimings& load_timings() const { return load_timings_; }
   /// @throws c2f::invalid_argument on a scene with only NaNs
   /// @param explain optional: every segment's candidates and every hypothesis' end (see RecognitionExplanation)
   SceneResult recognize(const Scene& scene, const Log& log = {}, RecognitionExplanation* explain = nullptr) const;
@@ -209,6 +217,8 @@ class SceneRecognizer {
   std::unique_ptr<Recognizer<AnyIndex>> rec_;
   bool sift_ = false;  ///< the database has SIFT features: scenes get them too
   std::vector<std::string> index_names_;
+  LoadTimings load_timings_;
+  void init(TrainedModels&& m, const RecognizerParams& params, const IndexFactory& make_index);
 };
 
 /// Writes an RGB8 image (row-major, top row first) as PNG.

@@ -549,19 +549,34 @@ C2F_WORKFLOW_DECL MatchParams sift_match_defaults() {
 }
 
 C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params,
-                                                   const IndexFactory& make_index)
-    : SceneRecognizer(load_trained_models(file), params, make_index) {}
+                                                   const IndexFactory& make_index) {
+  const auto t0 = detail::Clock::now();
+  TrainedModels m = load_trained_models(file);
+  const double read = detail::ms_since(t0);
+  init(std::move(m), params, make_index);
+  load_timings_.read = read;
+  load_timings_.total += read;
+}
 
 C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params,
                                                    const IndexFactory& make_index) {
+  init(TrainedModels(m), params, make_index);  // copied once, then moved into the database
+}
+
+C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const RecognizerParams& params,
+                                             const IndexFactory& make_index) {
+  const auto t0 = detail::Clock::now();
   settings_ = FeatureSettings::from_json(m.metadata);
   settings_.threads = int(std::min<std::size_t>(params.num_threads, 4096));  // the scene's features too
   double max_diameter = 0;
   for (const TrainedObject& o : m.objects) max_diameter = std::max(max_diameter, approximate_diameter(o.dense.points));
   internal::check_radii(settings_, max_diameter, "the database");
   const std::size_t threads = std::size_t(std::max(0, settings_.threads));
+  auto t_merge = detail::Clock::now();
   auto index = [&](std::size_t type) {
     return [&, type](DescriptorView v) {
+      const auto t_index = detail::Clock::now();
+      load_timings_.database += detail::ms_since(t_merge);  // merged: the builder's work up to the index
       AnyIndex i;
       if (make_index) {
         i = make_index(v);
@@ -573,26 +588,33 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const
         i = AnyIndex(BruteForceIndex(v, bp), "brute_force");
       }
       index_names_.push_back(i.name());
+      load_timings_.index += detail::ms_since(t_index);
       return i;
     };
   };
+  t_merge = detail::Clock::now();
   FeatureDatabaseBuilder b;
-  m.add_to(b);
+  m.move_to(b);  // the rows are merged once, not copied first
   RecognizerParams p = params;
   if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = kSiftSupportMargin;
-  rec_ = std::make_unique<Recognizer<AnyIndex>>(b.build(index(0)), m.dense_models(), p);
+  auto db = b.build(index(0));
+  const auto t_models = detail::Clock::now();
+  rec_ = std::make_unique<Recognizer<AnyIndex>>(std::move(db), m.dense_models(), p);
+  load_timings_.models = detail::ms_since(t_models);
   for (std::size_t o = 0; o < m.objects.size(); ++o)  // the print picks among a mug's turns (colours of the views)
     if (m.objects[o].dense_colours.cols() > 0) rec_->set_model_colours(o, m.objects[o].dense_colours);
   for (std::size_t t = 0; t < m.extra_types.size(); ++t) {
     detail::require(m.extra_types[t] == "sift", "the database has descriptor type '", m.extra_types[t],
                     "', which this c2f cannot compute");
     detail::require(have_sift(), "the database holds SIFT features, but this build has no OpenCV adapter");
+    t_merge = detail::Clock::now();
     FeatureDatabaseBuilder e;
     m.add_extra_to(e, t);
     if (e.num_surfaces() == 0) continue;
     rec_->add_descriptor_type(e.build(index(t + 1)), sift_match_defaults());
     sift_ = true;
   }
+  load_timings_.total = detail::ms_since(t0);
 }
 
 C2F_WORKFLOW_DECL DepthImage depth_image(const Scene& sc, std::string* why) {
