@@ -128,9 +128,7 @@ class PpfModel {
         const float alpha = detail::ppf_alpha(frames_[i] * Eigen::Vector3f(points_.col(Eigen::Index(j))));
         entries_.push_back({key, std::uint32_t(i), alpha});
       }
-    std::sort(entries_.begin(), entries_.end(), [](const Entry& a, const Entry& b) {
-      return a.key != b.key ? a.key < b.key : (a.ref != b.ref ? a.ref < b.ref : a.alpha < b.alpha);
-    });
+    sort_by_key();
   }
 
   std::size_t size() const { return std::size_t(points_.cols()); }  ///< sampled model points
@@ -242,6 +240,26 @@ class PpfModel {
     std::uint32_t ref;
     float alpha;
   };
+  /// Groups the entries by key, keeping the order they were made in (reference point, then partner) within a
+  /// key: a counting sort over the key range ((1 / sampling_ratio + 1) x angle_steps^3 keys) where it is small,
+  /// else a stable sort. A lookup only counts the votes of a key's entries, so their order within it is free.
+  void sort_by_key() {
+    const double s = double(params_.angle_steps);
+    const double keys = (std::floor(diameter_ / double(step_)) + 2.0) * s * s * s;  // f1 <= diameter / step
+    const bool small =
+        keys <= double(std::max<std::size_t>(std::size_t(1) << 22, 4 * entries_.size())) &&
+        std::all_of(entries_.begin(), entries_.end(), [&](const Entry& e) { return double(e.key) < keys; });
+    if (!small) {
+      std::stable_sort(entries_.begin(), entries_.end(), [](const Entry& a, const Entry& b) { return a.key < b.key; });
+      return;
+    }
+    std::vector<std::uint32_t> start(std::size_t(keys) + 1, 0);
+    for (const Entry& e : entries_) ++start[std::size_t(e.key) + 1];
+    for (std::size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
+    std::vector<Entry> sorted(entries_.size());
+    for (const Entry& e : entries_) sorted[start[std::size_t(e.key)]++] = e;
+    entries_.swap(sorted);
+  }
   PpfParams params_;
   double diameter_ = 0.0;
   float step_ = 0.0f;
