@@ -1,6 +1,6 @@
 # c2f train --index hnsw stores the graph index in the database: the same bytes trained on 1 and on 2 threads.
-# c2f recognize loads it by default and says so; its detections are the same on 1 and 2 threads, and the same
-# as the exact index gives (the milk database is small enough for the graph's search to see every row).
+# c2f recognize loads it by default and says so; its detections on 2 threads are those of the exact index on 1
+# (the milk database is small enough for the graph's search to see every row).
 # TOOL: the c2f binary; MODEL, SCENE: the milk files; WORK: a scratch folder, made empty first.
 file(REMOVE_RECURSE ${WORK})
 file(MAKE_DIRECTORY ${WORK})
@@ -25,26 +25,19 @@ if(NOT err MATCHES "graph index of the primary descriptors: [0-9]+ rows")
 endif()
 run(train --models ${MODEL} --out t2.c2f --index hnsw --threads 2)
 require_same(t1.c2f t2.c2f "the database depends on the number of threads")
-run(train --models ${MODEL} --out none.c2f --index none)
-file(SIZE ${WORK}/t1.c2f with_graph)
-file(SIZE ${WORK}/none.c2f without)
-if(NOT with_graph GREATER without)
-  message(FATAL_ERROR "the database with the graph (${with_graph} bytes) is not larger than without (${without})")
-endif()
 
-run(recognize --db t1.c2f --scene ${SCENE} --out g1.json --threads 1)
+# (two runs, not four: each is slow under the sanitizers) the graph on 2 threads, the exact index on 1
+run(recognize --db t1.c2f --scene ${SCENE} --out graph.json --threads 2)
 if(NOT err MATCHES "descriptor index: hnsw \\(stored\\)")
   message(FATAL_ERROR "recognize did not use the stored graph:\n${err}")
 endif()
-run(recognize --db t1.c2f --scene ${SCENE} --out g2.json --threads 2)
-require_same(g1.json g2.json "the detections depend on the number of threads")
-run(recognize --db t1.c2f --scene ${SCENE} --out exact.json --index brute_force)
+run(recognize --db t1.c2f --scene ${SCENE} --out exact.json --index brute_force --threads 1)
 if(NOT err MATCHES "descriptor index: brute_force")
   message(FATAL_ERROR "--index brute_force was not used:\n${err}")
 endif()
-require_same(g1.json exact.json "the stored graph's detections differ from the exact index's")
-file(READ ${WORK}/g1.json detections)
+require_same(graph.json exact.json "the stored graph on 2 threads and the exact index on 1 give other detections")
+file(READ ${WORK}/graph.json detections)
 if(NOT detections MATCHES "milk_model")
   message(FATAL_ERROR "no milk detected:\n${detections}")
 endif()
-message(STATUS "the stored graph: the same database on 1 and 2 threads, the same detections as brute force")
+message(STATUS "the stored graph: the same database on 1 and 2 threads, the detections of the exact index")

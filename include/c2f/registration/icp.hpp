@@ -70,6 +70,187 @@ struct IcpAnchors {
   double weight = 0.1;      ///< their total weight as a share of the nearest-neighbour pairs' total, >= 0
 };
 
+namespace detail {
+
+inline void check_icp_inputs(const Eigen::Matrix3Xf& source, std::size_t target_size, bool target_normals,
+                             const Eigen::Matrix4f& T_init, const IcpParams& params, const IcpAnchors* anchors) {
+  const char* fn = "icp: ";
+  if (anchors) {
+    require(anchors->source.cols() == anchors->target.cols(), fn, "anchors have ", anchors->source.cols(),
+            " source but ", anchors->target.cols(), " target points");
+    require(anchors->source.allFinite() && anchors->target.allFinite(), fn, "an anchor is NaN or infinite");
+    require(anchors->weight >= 0.0 && std::isfinite(anchors->weight), fn, "anchor weight must be >= 0");
+  }
+  require(source.cols() > 0, fn, "the source has no points");
+  require(target_size > 0, fn, "the target has no points");
+  require(source.allFinite(), fn, "a source point is NaN or infinite");
+  require(T_init.allFinite(), fn, "T_init is NaN or infinite");
+  require(params.method == IcpMethod::point_to_point || target_normals, fn, "point_to_plane needs target normals");
+  require(params.max_correspondence_distance > 0.0f, fn, "max_correspondence_distance must be > 0 [m]");
+  require(params.trim_ratio > 0.0 && params.trim_ratio <= 1.0, fn, "trim_ratio must be in (0, 1], got ",
+          params.trim_ratio);
+  require(params.min_inlier_ratio >= 0.0 && params.min_inlier_ratio <= 1.0, fn, "min_inlier_ratio must be in [0, 1]");
+  require(params.degeneracy_ratio >= 0.0, fn, "degeneracy_ratio must be >= 0");
+}
+
+/// The association step both metrics share: every source point moved by T and its nearest target point within
+/// the maximum distance (searched in parallel), then the pairs one step uses.
+struct IcpPairs {
+  Eigen::Matrix3Xf moved;         ///< the source moved by the current pose
+  std::vector<std::size_t> nn;    ///< per source point: its nearest target point, or invalid_index
+  std::vector<float> nn_sq;       ///< ... and the squared distance (inf: none within the maximum)
+  std::vector<std::size_t> used;  ///< source points paired in this step: within the maximum, then trimmed
+
+  template <class Index>
+  void associate(const Eigen::Matrix3Xf& source, const IndexedCloud<Index>& target, const Eigen::Matrix4f& T,
+                 float max_sq, std::size_t threads) {
+    const std::size_t n = std::size_t(source.cols());
+    nn.resize(n), nn_sq.resize(n);
+    moved = transform_points(T, source);
+    constexpr std::size_t block = 256;
+    parallel_for((n + block - 1) / block, threads, [&](std::size_t b) {
+      for (std::size_t i = b * block; i < std::min(n, (b + 1) * block); ++i) {
+        std::size_t idx = invalid_index;
+        float sq = std::numeric_limits<float>::infinity();
+        // only pairs within max_correspondence_distance are used: the bounded search skips the rest early
+        if (traits::nearest_within(target.index(), moved.col(Eigen::Index(i)).data(), max_sq, &idx, &sq) == 0) {
+          idx = invalid_index;
+          sq = std::numeric_limits<float>::infinity();
+        }
+        nn[i] = idx;
+        nn_sq[i] = sq;
+      }
+    });
+  }
+  /// The pairs within the maximum distance, then the closest trim_ratio of them (ties by index).
+  void select(float max_sq, double trim_ratio) {
+    used.clear();
+    for (std::size_t i = 0; i < nn_sq.size(); ++i)
+      if (nn_sq[i] < max_sq) used.push_back(i);
+    if (trim_ratio < 1.0 && !used.empty()) {
+      const std::size_t keep = std::max<std::size_t>(1, std::size_t(std::ceil(trim_ratio * double(used.size()))));
+      std::nth_element(
+          used.begin(), used.begin() + std::ptrdiff_t(keep - 1), used.end(),
+          [&](std::size_t a, std::size_t b) { return nn_sq[a] < nn_sq[b] || (nn_sq[a] == nn_sq[b] && a < b); });
+      used.resize(keep);
+      std::sort(used.begin(), used.end());
+    }
+  }
+  /// RMS distance of the used pairs [m].
+  double used_rmse() const {
+    double sq = 0.0;
+    for (std::size_t i : used) sq += nn_sq[i];
+    return std::sqrt(sq / double(used.size()));
+  }
+};
+
+/// The anchors moved by the current pose, each weighing `weight` (all of them: IcpAnchors::weight times the pairs).
+struct IcpStepAnchors {
+  const IcpAnchors* anchors = nullptr;
+  Eigen::Matrix3Xf moved;
+  double weight = 0.0;
+  std::size_t size() const { return anchors ? std::size_t(anchors->source.cols()) : 0; }
+};
+
+/// Point-to-point step (Umeyama over the pairs and the anchors); false when it has no solution.
+template <class Index>
+bool icp_point_to_point_step(const IcpPairs& s, const IndexedCloud<Index>& target, const IcpStepAnchors& a,
+                             Eigen::Matrix4f& step) {
+  const std::size_t np = s.used.size();
+  const UmeyamaResult u = umeyama_pairs(
+      np + a.size(),
+      [&](std::size_t k, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
+        if (k < np) {
+          x = s.moved.col(Eigen::Index(s.used[k])).cast<double>();
+          y = target.points().col(Eigen::Index(s.nn[s.used[k]])).template cast<double>();
+          w = 1.0;
+        } else {
+          x = a.moved.col(Eigen::Index(k - np)).cast<double>();
+          y = a.anchors->target.col(Eigen::Index(k - np)).cast<double>();
+          w = a.weight;
+        }
+      },
+      UmeyamaParams{});
+  if (!u.valid) return false;
+  step = u.T_target_source;
+  return true;
+}
+
+/// Point-to-plane step; false when the system has no finite solution.
+/// Linearised about the pairs' centroid c, rotation scaled by their RMS radius L so that rotation and translation
+/// compare: rows [((p - c) x n) / L, n] . [L omega; t] = (q - p) . n (Low 2004). Directions the target does not
+/// constrain (a cylinder's axis, a plane's in-plane motion) have tiny eigenvalues; the step leaves them alone
+/// instead of sliding along noise (degeneracy-aware solution, Zhang et al., ICRA 2016).
+template <class Index>
+bool icp_point_to_plane_step(const IcpPairs& s, const IndexedCloud<Index>& target, const IcpStepAnchors& a,
+                             double degeneracy_ratio, Eigen::Matrix4f& step) {
+  Eigen::Vector3d c = Eigen::Vector3d::Zero();
+  for (std::size_t i : s.used) c += s.moved.col(Eigen::Index(i)).cast<double>();
+  c /= double(s.used.size());
+  double L2 = 0.0;
+  for (std::size_t i : s.used) L2 += (s.moved.col(Eigen::Index(i)).cast<double>() - c).squaredNorm();
+  const double L = std::max(1e-6, std::sqrt(L2 / double(s.used.size())));
+  Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
+  for (std::size_t i : s.used) {
+    const Eigen::Vector3d p = s.moved.col(Eigen::Index(i)).cast<double>();
+    const Eigen::Vector3d q = target.points().col(Eigen::Index(s.nn[i])).template cast<double>();
+    const Eigen::Vector3d nq = target.normals().col(Eigen::Index(s.nn[i])).template cast<double>();
+    Eigen::Matrix<double, 6, 1> row;
+    row << (p - c).cross(nq) / L, nq;
+    AtA.noalias() += row * row.transpose();
+    Atb.noalias() += row * (q - p).dot(nq);
+  }
+  for (std::size_t k = 0; k < a.size(); ++k) {  // three rows each: q - p = omega x (p - c) + t
+    const Eigen::Vector3d p = a.moved.col(Eigen::Index(k)).cast<double>();
+    const Eigen::Vector3d q = a.anchors->target.col(Eigen::Index(k)).cast<double>();
+    Eigen::Matrix<double, 3, 6> J;
+    const Eigen::Vector3d d = (p - c) / L;
+    J << 0, d.z(), -d.y(), 1, 0, 0,  //
+        -d.z(), 0, d.x(), 0, 1, 0,   //
+        d.y(), -d.x(), 0, 0, 0, 1;
+    AtA.noalias() += a.weight * J.transpose() * J;
+    Atb.noalias() += a.weight * J.transpose() * (q - p);
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(AtA);
+  if (eig.info() != Eigen::Success) return false;
+  const Eigen::Matrix<double, 6, 1> ev = eig.eigenvalues();  // ascending
+  const Eigen::Matrix<double, 6, 6> V = eig.eigenvectors();
+  Eigen::Matrix<double, 6, 1> x = Eigen::Matrix<double, 6, 1>::Zero();
+  for (int k = 0; k < 6; ++k)
+    if (ev(k) > degeneracy_ratio * ev(5) && ev(k) > 0.0) x += V.col(k) * (V.col(k).dot(Atb) / ev(k));
+  if (!x.allFinite()) return false;
+  const Eigen::Vector3d w = x.head<3>() / L;
+  const double angle = w.norm();
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  if (angle > 0.0) R = Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
+  step = Eigen::Matrix4f::Identity();
+  step.topLeftCorner<3, 3>() = R.cast<float>();
+  step.topRightCorner<3, 1>() = (c - R * c + x.tail<3>()).cast<float>();
+  return true;
+}
+
+/// When the pairs' error has settled: it changed by less than rmse_epsilon of itself, or has not improved on its
+/// best for three iterations. The steps may never vanish while the error no longer moves: sliding along a
+/// direction the surface leaves loose, or pairs that flip between two neighbours.
+struct IcpSettling {
+  double prev = -1.0, best = -1.0;
+  std::size_t stalled = 0;
+  bool settled(double rmse, double epsilon) {
+    if (prev >= 0.0 && std::abs(prev - rmse) <= epsilon * rmse) return true;
+    if (best < 0.0 || rmse < best * (1.0 - epsilon)) {
+      best = rmse;
+      stalled = 0;
+    } else if (++stalled >= 3) {
+      return true;
+    }
+    prev = rmse;
+    return false;
+  }
+};
+
+}  // namespace detail
+
 /// Refines `T_init` so that T source lies on the target.
 /// @param source 3 x N points [m] in the source frame
 /// @param target the target points, index and normals (point_to_plane needs them)
@@ -83,164 +264,33 @@ template <class Index>
 [[nodiscard]] IcpResult icp(const Eigen::Matrix3Xf& source, const IndexedCloud<Index>& target,
                             const Eigen::Matrix4f& T_init = Eigen::Matrix4f::Identity(), const IcpParams& params = {},
                             const IcpAnchors* anchors = nullptr) {
-  const char* fn = "icp: ";
-  if (anchors) {
-    detail::require(anchors->source.cols() == anchors->target.cols(), fn, "anchors have ", anchors->source.cols(),
-                    " source but ", anchors->target.cols(), " target points");
-    detail::require(anchors->source.allFinite() && anchors->target.allFinite(), fn, "an anchor is NaN or infinite");
-    detail::require(anchors->weight >= 0.0 && std::isfinite(anchors->weight), fn, "anchor weight must be >= 0");
-  }
-  const std::size_t num_anchors = anchors ? std::size_t(anchors->source.cols()) : 0;
-  detail::require(source.cols() > 0, fn, "the source has no points");
-  detail::require(target.size() > 0, fn, "the target has no points");
-  detail::require(source.allFinite(), fn, "a source point is NaN or infinite");
-  detail::require(T_init.allFinite(), fn, "T_init is NaN or infinite");
-  detail::require(params.method == IcpMethod::point_to_point || target.has_normals(), fn,
-                  "point_to_plane needs target normals");
-  detail::require(params.max_correspondence_distance > 0.0f, fn, "max_correspondence_distance must be > 0 [m]");
-  detail::require(params.trim_ratio > 0.0 && params.trim_ratio <= 1.0, fn, "trim_ratio must be in (0, 1], got ",
-                  params.trim_ratio);
-  detail::require(params.min_inlier_ratio >= 0.0 && params.min_inlier_ratio <= 1.0, fn,
-                  "min_inlier_ratio must be in [0, 1]");
-  detail::require(params.degeneracy_ratio >= 0.0, fn, "degeneracy_ratio must be >= 0");
-
+  detail::check_icp_inputs(source, target.size(), target.has_normals(), T_init, params, anchors);
   const std::size_t n = std::size_t(source.cols());
   const float max_sq = params.max_correspondence_distance * params.max_correspondence_distance;
-  std::vector<std::size_t> nn(n);
-  std::vector<float> nn_sq(n);
-  Eigen::Matrix3Xf moved(3, Eigen::Index(n)), moved_anchors;
-  auto associate = [&](const Eigen::Matrix4f& T) {
-    moved = transform_points(T, source);
-    constexpr std::size_t block = 256;
-    detail::parallel_for((n + block - 1) / block, params.num_threads, [&](std::size_t b) {
-      for (std::size_t i = b * block; i < std::min(n, (b + 1) * block); ++i) {
-        std::size_t idx = invalid_index;
-        float sq = std::numeric_limits<float>::infinity();
-        // only pairs within max_correspondence_distance are used: the bounded search skips the rest early
-        if (traits::nearest_within(target.index(), moved.col(Eigen::Index(i)).data(), max_sq, &idx, &sq) == 0) {
-          idx = invalid_index;
-          sq = std::numeric_limits<float>::infinity();
-        }
-        nn[i] = idx;
-        nn_sq[i] = sq;
-      }
-    });
-  };
-  // The pairs used in a step: within max distance, then the closest trim_ratio of them (ties by index).
-  std::vector<std::size_t> pairs;
-  auto select = [&] {
-    pairs.clear();
-    for (std::size_t i = 0; i < n; ++i)
-      if (nn_sq[i] < max_sq) pairs.push_back(i);
-    if (params.trim_ratio < 1.0 && !pairs.empty()) {
-      const std::size_t keep =
-          std::max<std::size_t>(1, std::size_t(std::ceil(params.trim_ratio * double(pairs.size()))));
-      std::nth_element(
-          pairs.begin(), pairs.begin() + std::ptrdiff_t(keep - 1), pairs.end(),
-          [&](std::size_t a, std::size_t b) { return nn_sq[a] < nn_sq[b] || (nn_sq[a] == nn_sq[b] && a < b); });
-      pairs.resize(keep);
-      std::sort(pairs.begin(), pairs.end());
-    }
-  };
-
-  IcpResult result;
+  const std::size_t min_pairs = std::max<std::size_t>(3, params.min_correspondences);
+  detail::IcpPairs s;
+  detail::IcpStepAnchors a;
+  a.anchors = anchors;
+  detail::IcpSettling settling;
   Eigen::Matrix4f T = T_init;
   bool settled = false;
   std::size_t it = 0;
-  double prev_rmse = -1.0, best_rmse = -1.0;
-  std::size_t stalled = 0;
   for (; it < params.max_iterations; ++it) {
-    associate(T);
-    select();
-    if (pairs.size() < std::max<std::size_t>(3, params.min_correspondences)) break;
-    double pair_sq = 0.0;
-    for (std::size_t i : pairs) pair_sq += nn_sq[i];
-    const double pair_rmse = std::sqrt(pair_sq / double(pairs.size()));
-    // The steps may never vanish while the error no longer moves: sliding along a direction the surface
-    // leaves loose, or pairs that flip between two neighbours. Settled when the error changed by less than
-    // rmse_epsilon, or has not improved on its best for three iterations.
-    if (prev_rmse >= 0.0 && std::abs(prev_rmse - pair_rmse) <= params.rmse_epsilon * pair_rmse) {
+    s.associate(source, target, T, max_sq, params.num_threads);
+    s.select(max_sq, params.trim_ratio);
+    if (s.used.size() < min_pairs) break;
+    if (settling.settled(s.used_rmse(), params.rmse_epsilon)) {
       settled = true;
       break;
     }
-    if (best_rmse < 0.0 || pair_rmse < best_rmse * (1.0 - params.rmse_epsilon)) {
-      best_rmse = pair_rmse;
-      stalled = 0;
-    } else if (++stalled >= 3) {
-      settled = true;
-      break;
-    }
-    prev_rmse = pair_rmse;
+    // each anchor weighs a.weight, so that all anchors weigh `weight` times all nearest-neighbour pairs
+    a.weight = a.size() ? anchors->weight * double(s.used.size()) / double(a.size()) : 0.0;
+    if (a.size()) a.moved = transform_points(T, anchors->source);
     Eigen::Matrix4f step = Eigen::Matrix4f::Identity();
-    // each anchor weighs anchor_w, so that all anchors weigh `weight` times all nearest-neighbour pairs
-    const double anchor_w = num_anchors ? anchors->weight * double(pairs.size()) / double(num_anchors) : 0.0;
-    if (num_anchors) moved_anchors = transform_points(T, anchors->source);
-    if (params.method == IcpMethod::point_to_point) {
-      const UmeyamaResult u = detail::umeyama_pairs(
-          pairs.size() + num_anchors,
-          [&](std::size_t k, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
-            if (k < pairs.size()) {
-              x = moved.col(Eigen::Index(pairs[k])).cast<double>();
-              y = target.points().col(Eigen::Index(nn[pairs[k]])).template cast<double>();
-              w = 1.0;
-            } else {
-              x = moved_anchors.col(Eigen::Index(k - pairs.size())).cast<double>();
-              y = anchors->target.col(Eigen::Index(k - pairs.size())).cast<double>();
-              w = anchor_w;
-            }
-          },
-          UmeyamaParams{});
-      if (!u.valid) break;
-      step = u.T_target_source;
-    } else {
-      // Linearised point-to-plane about the pairs' centroid c, rotation scaled by their RMS radius L so
-      // that rotation and translation compare: rows [((p - c) x n) / L, n] . [L omega; t] = (q - p) . n
-      // (Low 2004). Directions the target does not constrain (a cylinder's axis, a plane's in-plane
-      // motion) have tiny eigenvalues; the step leaves them alone instead of sliding along noise
-      // (degeneracy-aware solution, Zhang et al., ICRA 2016).
-      Eigen::Vector3d c = Eigen::Vector3d::Zero();
-      for (std::size_t i : pairs) c += moved.col(Eigen::Index(i)).cast<double>();
-      c /= double(pairs.size());
-      double L2 = 0.0;
-      for (std::size_t i : pairs) L2 += (moved.col(Eigen::Index(i)).cast<double>() - c).squaredNorm();
-      const double L = std::max(1e-6, std::sqrt(L2 / double(pairs.size())));
-      Eigen::Matrix<double, 6, 6> AtA = Eigen::Matrix<double, 6, 6>::Zero();
-      Eigen::Matrix<double, 6, 1> Atb = Eigen::Matrix<double, 6, 1>::Zero();
-      for (std::size_t i : pairs) {
-        const Eigen::Vector3d p = moved.col(Eigen::Index(i)).cast<double>();
-        const Eigen::Vector3d q = target.points().col(Eigen::Index(nn[i])).template cast<double>();
-        const Eigen::Vector3d nq = target.normals().col(Eigen::Index(nn[i])).template cast<double>();
-        Eigen::Matrix<double, 6, 1> a;
-        a << (p - c).cross(nq) / L, nq;
-        AtA.noalias() += a * a.transpose();
-        Atb.noalias() += a * (q - p).dot(nq);
-      }
-      for (std::size_t k = 0; k < num_anchors; ++k) {  // three rows each: q - p = omega x (p - c) + t
-        const Eigen::Vector3d p = moved_anchors.col(Eigen::Index(k)).cast<double>();
-        const Eigen::Vector3d q = anchors->target.col(Eigen::Index(k)).cast<double>();
-        Eigen::Matrix<double, 3, 6> J;
-        const Eigen::Vector3d d = (p - c) / L;
-        J << 0, d.z(), -d.y(), 1, 0, 0,  //
-            -d.z(), 0, d.x(), 0, 1, 0,   //
-            d.y(), -d.x(), 0, 0, 0, 1;
-        AtA.noalias() += anchor_w * J.transpose() * J;
-        Atb.noalias() += anchor_w * J.transpose() * (q - p);
-      }
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(AtA);
-      if (eig.info() != Eigen::Success) break;
-      const Eigen::Matrix<double, 6, 1> ev = eig.eigenvalues();  // ascending
-      const Eigen::Matrix<double, 6, 6> V = eig.eigenvectors();
-      Eigen::Matrix<double, 6, 1> x = Eigen::Matrix<double, 6, 1>::Zero();
-      for (int k = 0; k < 6; ++k)
-        if (ev(k) > params.degeneracy_ratio * ev(5) && ev(k) > 0.0) x += V.col(k) * (V.col(k).dot(Atb) / ev(k));
-      if (!x.allFinite()) break;
-      const Eigen::Vector3d w = x.head<3>() / L;
-      const double angle = w.norm();
-      Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-      if (angle > 0.0) R = Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
-      step.topLeftCorner<3, 3>() = R.cast<float>();
-      step.topRightCorner<3, 1>() = (c - R * c + x.tail<3>()).cast<float>();
-    }
+    const bool solved = params.method == IcpMethod::point_to_point
+                            ? detail::icp_point_to_point_step(s, target, a, step)
+                            : detail::icp_point_to_plane_step(s, target, a, params.degeneracy_ratio, step);
+    if (!solved) break;
     T = orthonormalize_pose(step * T);
     const double dt = step.topRightCorner<3, 1>().cast<double>().norm();  // includes the motion of c
     const double dr = pose_error(step, Eigen::Matrix4f::Identity()).rotation;
@@ -250,21 +300,21 @@ template <class Index>
       break;
     }
   }
-  associate(T);
+  s.associate(source, target, T, max_sq, params.num_threads);
   double sq = 0.0;
   std::size_t inl = 0;
   for (std::size_t i = 0; i < n; ++i)
-    if (nn_sq[i] < max_sq) {
-      sq += nn_sq[i];
+    if (s.nn_sq[i] < max_sq) {
+      sq += s.nn_sq[i];
       ++inl;
     }
+  IcpResult result;
   result.T_target_source = T;
   result.iterations = it;
   result.num_inliers = inl;
   result.inlier_ratio = double(inl) / double(n);
   result.rmse = inl ? std::sqrt(sq / double(inl)) : 0.0;
-  result.converged = settled && inl >= std::max<std::size_t>(3, params.min_correspondences) &&
-                     result.inlier_ratio >= params.min_inlier_ratio;
+  result.converged = settled && inl >= min_pairs && result.inlier_ratio >= params.min_inlier_ratio;
   return result;
 }
 
