@@ -44,80 +44,80 @@ struct RansacResult {
   std::vector<std::size_t> inliers;  ///< pair indices of the inliers, ascending
 };
 
-/// Robust rigid transform from pairs (source.col(i), target.col(i)) with outliers among them.
-/// Fewer than 3 pairs, or only degenerate samples, give `converged == false`.
-/// @throws c2f::invalid_argument on different sizes, NaN/inf points, or parameters out of range
-[[nodiscard]] inline RansacResult ransac(const Eigen::Matrix3Xf& source, const Eigen::Matrix3Xf& target,
-                                         const RansacParams& params = {}) {
+namespace detail {
+
+inline void check_ransac_inputs(const Eigen::Matrix3Xf& source, const Eigen::Matrix3Xf& target,
+                                const RansacParams& params) {
   const char* fn = "ransac: ";
-  detail::require(source.cols() == target.cols(), fn, "source has ", source.cols(), " points but target has ",
-                  target.cols());
-  detail::require(source.allFinite() && target.allFinite(), fn, "a point is NaN or infinite");
-  detail::require(params.confidence > 0.0 && params.confidence < 1.0, fn, "confidence must be in (0, 1), got ",
-                  params.confidence);
-  detail::require(params.inlier_threshold > 0.0f, fn, "inlier_threshold must be > 0 [m], got ",
-                  params.inlier_threshold);
-  detail::require(params.edge_similarity >= 0.0f && params.edge_similarity < 1.0f, fn,
-                  "edge_similarity must be in [0, 1), got ", params.edge_similarity);
-  detail::require(params.max_iterations > 0, fn, "max_iterations must be > 0");
+  require(source.cols() == target.cols(), fn, "source has ", source.cols(), " points but target has ", target.cols());
+  require(source.allFinite() && target.allFinite(), fn, "a point is NaN or infinite");
+  require(params.confidence > 0.0 && params.confidence < 1.0, fn, "confidence must be in (0, 1), got ",
+          params.confidence);
+  require(params.inlier_threshold > 0.0f, fn, "inlier_threshold must be > 0 [m], got ", params.inlier_threshold);
+  require(params.edge_similarity >= 0.0f && params.edge_similarity < 1.0f, fn,
+          "edge_similarity must be in [0, 1), got ", params.edge_similarity);
+  require(params.max_iterations > 0, fn, "max_iterations must be > 0");
+}
 
-  RansacResult result;
-  const std::size_t n = std::size_t(source.cols());
-  if (n < 3) return result;
-  const float thr2 = params.inlier_threshold * params.inlier_threshold;
-  const UmeyamaParams uparams;
-
+/// The pairs RANSAC fits, and what it does with one pose or one sample.
+class RansacPairs {
+ public:
   struct Hypothesis {
     Eigen::Matrix4f T;
     std::size_t inliers = 0;
     double sse = std::numeric_limits<double>::infinity();  // truncated squared residuals
     bool valid = false;
   };
-  auto residual_sq = [&](const Eigen::Matrix4f& T, std::size_t i) {  // |T source_i - target_i|^2
-    return (T.topLeftCorner<3, 3>() * source.col(Eigen::Index(i)) + T.topRightCorner<3, 1>() -
-            target.col(Eigen::Index(i)))
+
+  RansacPairs(const Eigen::Matrix3Xf& source, const Eigen::Matrix3Xf& target, const RansacParams& params)
+      : source_(source),
+        target_(target),
+        params_(params),
+        n_(std::size_t(source.cols())),
+        thr2_(params.inlier_threshold * params.inlier_threshold) {}
+
+  std::size_t size() const { return n_; }
+  /// |T source_i - target_i|^2
+  float residual_sq(const Eigen::Matrix4f& T, std::size_t i) const {
+    return (T.topLeftCorner<3, 3>() * source_.col(Eigen::Index(i)) + T.topRightCorner<3, 1>() -
+            target_.col(Eigen::Index(i)))
         .squaredNorm();
-  };
-  auto fit = [&](const std::size_t* pairs, std::size_t m) {  // Umeyama on the pairs listed
-    return detail::umeyama_pairs(
+  }
+  /// Umeyama on the pairs listed.
+  UmeyamaResult fit(const std::size_t* pairs, std::size_t m) const {
+    return umeyama_pairs(
         m,
         [&](std::size_t i, Eigen::Vector3d& x, Eigen::Vector3d& y, double& w) {
-          x = source.col(Eigen::Index(pairs[i])).cast<double>();
-          y = target.col(Eigen::Index(pairs[i])).cast<double>();
+          x = source_.col(Eigen::Index(pairs[i])).cast<double>();
+          y = target_.col(Eigen::Index(pairs[i])).cast<double>();
           w = 1.0;
         },
-        uparams);
-  };
-  auto score = [&](Hypothesis& h) {
-    std::size_t count = 0;
-    double sse = 0.0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const float e = residual_sq(h.T, i);
-      if (e < thr2) {
-        ++count;
-        sse += e;
-      } else {
-        sse += thr2;
-      }
-    }
-    h.inliers = count;
-    h.sse = sse;
-  };
-  auto draw = [&](std::size_t iteration, Hypothesis& h) {
-    detail::SplitMix64 rng(params.seed, iteration);
+        UmeyamaParams{});
+  }
+  /// The pairs within the inlier threshold of T, ascending.
+  std::vector<std::size_t> inliers_of(const Eigen::Matrix4f& T) const {
+    std::vector<std::size_t> in;
+    for (std::size_t i = 0; i < n_; ++i)
+      if (residual_sq(T, i) < thr2_) in.push_back(i);
+    return in;
+  }
+  /// Hypothesis `iteration` of the seed's streams: a sample of 3 pairs, pre-rejected when its triangle's edges
+  /// disagree, fitted and scored; left invalid when rejected or degenerate.
+  void draw(std::size_t iteration, Hypothesis& h) const {
+    SplitMix64 rng(params_.seed, iteration);
     std::size_t s[3];
-    s[0] = rng.below(n);
-    do s[1] = rng.below(n);
+    s[0] = rng.below(n_);
+    do s[1] = rng.below(n_);
     while (s[1] == s[0]);
-    do s[2] = rng.below(n);
+    do s[2] = rng.below(n_);
     while (s[2] == s[0] || s[2] == s[1]);
-    if (params.edge_similarity > 0.0f) {
+    if (params_.edge_similarity > 0.0f) {
       for (int a = 0; a < 3; ++a) {
         const int b = (a + 1) % 3;
-        const float ls = (source.col(Eigen::Index(s[a])) - source.col(Eigen::Index(s[b]))).norm();
-        const float lt = (target.col(Eigen::Index(s[a])) - target.col(Eigen::Index(s[b]))).norm();
+        const float ls = (source_.col(Eigen::Index(s[a])) - source_.col(Eigen::Index(s[b]))).norm();
+        const float lt = (target_.col(Eigen::Index(s[a])) - target_.col(Eigen::Index(s[b]))).norm();
         const float lo = std::min(ls, lt), hi = std::max(ls, lt);
-        if (!(hi > 0.0f) || lo < params.edge_similarity * hi) return;
+        if (!(hi > 0.0f) || lo < params_.edge_similarity * hi) return;
       }
     }
     const UmeyamaResult u = fit(s, 3);
@@ -125,27 +125,55 @@ struct RansacResult {
     h.T = u.T_target_source;
     h.valid = true;
     score(h);
-  };
-  auto better = [](const Hypothesis& a, const Hypothesis& b) {  // strict: earlier iterations win ties
+  }
+  /// Strict: earlier iterations win ties.
+  static bool better(const Hypothesis& a, const Hypothesis& b) {
     if (!a.valid) return false;
     if (!b.valid) return true;
     if (a.inliers != b.inliers) return a.inliers > b.inliers;
     return a.sse < b.sse;
-  };
+  }
 
+ private:
+  void score(Hypothesis& h) const {
+    std::size_t count = 0;
+    double sse = 0.0;
+    for (std::size_t i = 0; i < n_; ++i) {
+      const float e = residual_sq(h.T, i);
+      if (e < thr2_) {
+        ++count;
+        sse += e;
+      } else {
+        sse += thr2_;
+      }
+    }
+    h.inliers = count;
+    h.sse = sse;
+  }
+  const Eigen::Matrix3Xf& source_;
+  const Eigen::Matrix3Xf& target_;
+  const RansacParams& params_;
+  std::size_t n_;
+  float thr2_;
+};
+
+/// The best hypothesis, drawn in blocks of 256 (in parallel, in chunks of 32) until the confidence is reached or
+/// max_iterations were drawn; `drawn` gets how many were.
+inline RansacPairs::Hypothesis ransac_search(const RansacPairs& pairs, const RansacParams& params, std::size_t& drawn) {
   constexpr std::size_t block = 256, chunk = 32;
-  std::vector<Hypothesis> hyps(block);
-  Hypothesis best;
+  const std::size_t n = pairs.size();
+  std::vector<RansacPairs::Hypothesis> hyps(block);
+  RansacPairs::Hypothesis best;
   std::size_t done = 0, needed = params.max_iterations;
   const double log_fail = std::log(1.0 - params.confidence);
   while (done < needed) {
     const std::size_t count = std::min(block, needed - done);
-    for (auto& h : hyps) h = Hypothesis{};
-    detail::parallel_for((count + chunk - 1) / chunk, params.num_threads, [&](std::size_t c) {
-      for (std::size_t j = c * chunk; j < std::min(count, (c + 1) * chunk); ++j) draw(done + j, hyps[j]);
+    for (auto& h : hyps) h = RansacPairs::Hypothesis{};
+    parallel_for((count + chunk - 1) / chunk, params.num_threads, [&](std::size_t c) {
+      for (std::size_t j = c * chunk; j < std::min(count, (c + 1) * chunk); ++j) pairs.draw(done + j, hyps[j]);
     });
     for (std::size_t j = 0; j < count; ++j)
-      if (better(hyps[j], best)) best = hyps[j];
+      if (RansacPairs::better(hyps[j], best)) best = hyps[j];
     done += count;
     if (best.valid && best.inliers >= 3) {
       const double w = double(best.inliers) / double(n);
@@ -158,28 +186,39 @@ struct RansacResult {
       }
     }
   }
-  result.iterations = done;
-  if (!best.valid || best.inliers < std::max<std::size_t>(3, params.min_inliers)) return result;
+  drawn = done;
+  return best;
+}
 
-  auto inliers_of = [&](const Eigen::Matrix4f& T) {
-    std::vector<std::size_t> in;
-    for (std::size_t i = 0; i < n; ++i)
-      if (residual_sq(T, i) < thr2) in.push_back(i);
-    return in;
-  };
+}  // namespace detail
+
+/// Robust rigid transform from pairs (source.col(i), target.col(i)) with outliers among them.
+/// Fewer than 3 pairs, or only degenerate samples, give `converged == false`.
+/// @throws c2f::invalid_argument on different sizes, NaN/inf points, or parameters out of range
+[[nodiscard]] inline RansacResult ransac(const Eigen::Matrix3Xf& source, const Eigen::Matrix3Xf& target,
+                                         const RansacParams& params = {}) {
+  detail::check_ransac_inputs(source, target, params);
+  RansacResult result;
+  const std::size_t n = std::size_t(source.cols());
+  if (n < 3) return result;
+  const detail::RansacPairs pairs(source, target, params);
+  const detail::RansacPairs::Hypothesis best = detail::ransac_search(pairs, params, result.iterations);
+  const std::size_t min_inliers = std::max<std::size_t>(3, params.min_inliers);
+  if (!best.valid || best.inliers < min_inliers) return result;
+  // refits on all inliers, kept only while they do not lose consensus
   Eigen::Matrix4f T = best.T;
-  std::vector<std::size_t> in = inliers_of(T);
+  std::vector<std::size_t> in = pairs.inliers_of(T);
   for (std::size_t r = 0; r < params.refine_iterations && in.size() >= 3; ++r) {
-    const UmeyamaResult u = fit(in.data(), in.size());
+    const UmeyamaResult u = pairs.fit(in.data(), in.size());
     if (!u.valid) break;
-    std::vector<std::size_t> in2 = inliers_of(u.T_target_source);
-    if (in2.size() < in.size()) break;  // keep the refit only when it does not lose consensus
+    std::vector<std::size_t> in2 = pairs.inliers_of(u.T_target_source);
+    if (in2.size() < in.size()) break;
     T = u.T_target_source;
     in.swap(in2);
   }
-  if (in.size() < std::max<std::size_t>(3, params.min_inliers)) return result;
+  if (in.size() < min_inliers) return result;
   double sq = 0.0;
-  for (std::size_t i : in) sq += residual_sq(T, i);
+  for (std::size_t i : in) sq += pairs.residual_sq(T, i);
   result.T_target_source = T;
   result.converged = true;
   result.num_inliers = in.size();
