@@ -18,12 +18,16 @@ bool have_hnsw() {
 }
 
 namespace {
+/// Refuses "hnsw" in a build without hnswlib.
+void require_hnsw_if(const std::string& kind) {
+  detail::require(kind != "hnsw" || have_hnsw(),
+                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+}
 /// Refuses a kind this build cannot make, before any index is built.
 void require_kind(const std::string& kind, bool with_auto) {
   detail::require(kind == "brute_force" || kind == "hnsw" || (with_auto && kind == "auto"), "unknown index '", kind,
                   with_auto ? "' (auto, brute_force or hnsw)" : "' (brute_force or hnsw)");
-  detail::require(kind != "hnsw" || have_hnsw(),
-                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+  require_hnsw_if(kind);
 }
 }  // namespace
 
@@ -58,8 +62,7 @@ bool store_graph_index(TrainedModels& models, const std::string& kind,
                        [[maybe_unused]] const std::function<void(const std::string&)>& log) {
   detail::require(kind == "auto" || kind == "hnsw" || kind == "none", "unknown stored index '", kind,
                   "' (auto, hnsw or none)");
-  detail::require(kind != "hnsw" || have_hnsw(),
-                  "index 'hnsw': this build has no hnswlib (install libhnswlib-dev and reconfigure)");
+  require_hnsw_if(kind);
   models.graphs.clear();
   if (kind == "none" || (kind == "auto" && (!have_hnsw() || primary_rows(models) < kAutoGraphRows))) return false;
 #ifdef C2F_HAVE_HNSWLIB

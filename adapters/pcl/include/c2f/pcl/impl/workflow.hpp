@@ -592,7 +592,6 @@ C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const Recognizer
       return i;
     };
   };
-  t_merge = detail::Clock::now();
   FeatureDatabaseBuilder b;
   m.move_to(b);  // the rows are merged once, not copied first
   RecognizerParams p = params;
