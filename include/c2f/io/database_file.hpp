@@ -387,27 +387,93 @@ inline TrainedModels load_trained_models(const std::string& path) {
   return parse_trained_models(all.data(), all.size(), path);
 }
 
-/// Reads a database from the bytes of a database file; `path` names it in errors.
-/// @throws c2f::invalid_argument as load_trained_models()
-inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path) {
-  const std::string_view all(data, bytes);
-  const std::size_t header = sizeof(detail::db_magic) + 4 + 8 + 8;
-  detail::require(all.size() >= sizeof(detail::db_magic) &&
-                      std::memcmp(all.data(), detail::db_magic, sizeof(detail::db_magic)) == 0,
-                  "'", path, "' is not a c2f database (wrong magic bytes)");
-  detail::require(all.size() >= header, "corrupt database '", path, "': truncated header");
+namespace detail {
+/// The header of a database file's bytes checked (magic, version, size, checksum); returns the format version.
+inline std::uint32_t check_database_header(std::string_view all, const std::string& path) {
+  const std::size_t header = sizeof(db_magic) + 4 + 8 + 8;
+  require(all.size() >= sizeof(db_magic) && std::memcmp(all.data(), db_magic, sizeof(db_magic)) == 0, "'", path,
+          "' is not a c2f database (wrong magic bytes)");
+  require(all.size() >= header, "corrupt database '", path, "': truncated header");
   std::uint32_t version;
   std::uint64_t size, sum;
   std::memcpy(&version, all.data() + 8, 4);
   std::memcpy(&size, all.data() + 12, 8);
   std::memcpy(&sum, all.data() + 20, 8);
-  detail::require(version >= 1 && version <= detail::db_version, "database '", path, "' has format version ", version,
-                  "; this c2f reads versions 1 to ", detail::db_version, ": train it again");
-  detail::require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header,
-                  " of ", size, " payload bytes)");
-  detail::require(detail::payload_checksum(all.data() + header, size, version) == sum, "corrupt database '", path,
-                  "': checksum mismatch");
-  detail::Reader r(all.data() + header, size, path);
+  require(version >= 1 && version <= db_version, "database '", path, "' has format version ", version,
+          "; this c2f reads versions 1 to ", db_version, ": train it again");
+  require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header, " of ", size,
+          " payload bytes)");
+  require(payload_checksum(all.data() + header, size, version) == sum, "corrupt database '", path,
+          "': checksum mismatch");
+  return version;
+}
+
+/// One object's surfaces of one descriptor type.
+inline std::vector<TrainedSurface> read_surfaces(Reader& r, std::uint32_t version, const std::string& path) {
+  std::vector<TrainedSurface> out;
+  const std::uint32_t surfaces = r.pod<std::uint32_t>();
+  for (std::uint32_t s = 0; s < surfaces; ++s) {
+    const std::int64_t view = version >= 2 ? r.pod<std::int64_t>() : -1;
+    const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
+    require(n == 0 || (dim >= 1 && dim <= (1u << 16)), "corrupt database '", path, "': a surface of ", dim,
+            "-dimensional descriptors");
+    r.need_records(n, (6 + std::uint64_t(dim)) * sizeof(float));
+    TrainedSurface ts;
+    ts.view = view;
+    ts.keypoints = read_cloud(r, n);
+    ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
+    r.floats(ts.descriptors.data(), std::size_t(n) * dim);
+    out.push_back(std::move(ts));
+  }
+  return out;
+}
+
+/// One object: its name, primary surfaces, dense model (and its colours from version 3), extra types' surfaces.
+inline TrainedObject read_object(Reader& r, std::uint32_t version, std::size_t extra_types, const std::string& path) {
+  TrainedObject obj;
+  obj.name = r.str();
+  obj.surfaces = read_surfaces(r, version, path);
+  const std::uint32_t n = r.pod<std::uint32_t>();
+  r.need_records(n, 6 * sizeof(float));
+  obj.dense = read_cloud(r, n);
+  if (version >= 3) {
+    const std::uint32_t c = r.pod<std::uint32_t>();
+    require(c == 0 || c == n, "corrupt database '", path, "': '", obj.name, "' has ", c, " colours for ", n,
+            " dense points");
+    r.need_records(c, 3 * sizeof(float));
+    obj.dense_colours.resize(3, Eigen::Index(c));
+    r.floats(obj.dense_colours.data(), 3 * std::size_t(c));
+  }
+  for (std::size_t t = 0; t < extra_types; ++t) obj.extra.push_back(read_surfaces(r, version, path));
+  return obj;
+}
+
+/// Version 4's stored graphs, at most one per descriptor type (checked by GraphIndex::load when used).
+inline void read_graphs(Reader& r, TrainedModels& m, const std::string& path) {
+  const std::uint32_t graphs = r.pod<std::uint32_t>();
+  require(graphs <= 1 + m.extra_types.size(), "corrupt database '", path, "': ", graphs, " stored graphs for ",
+          1 + m.extra_types.size(), " descriptor types");
+  for (std::uint32_t i = 0; i < graphs; ++i) {
+    StoredGraph g;
+    g.type = r.pod<std::uint32_t>();
+    require(g.type <= m.extra_types.size() && !m.graph(g.type), "corrupt database '", path,
+            "': a stored graph of descriptor type ", g.type, " (unknown, or twice)");
+    const std::uint64_t n = r.pod<std::uint64_t>();
+    r.need_records(n, 1);
+    g.bytes.resize(std::size_t(n));
+    r.bytes(reinterpret_cast<char*>(g.bytes.data()), g.bytes.size());
+    m.graphs.push_back(std::move(g));
+  }
+}
+}  // namespace detail
+
+/// Reads a database from the bytes of a database file; `path` names it in errors.
+/// @throws c2f::invalid_argument as load_trained_models()
+inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path) {
+  const std::string_view all(data, bytes);
+  const std::uint32_t version = detail::check_database_header(all, path);
+  const std::size_t header = sizeof(detail::db_magic) + 4 + 8 + 8;
+  detail::Reader r(all.data() + header, all.size() - header, path);
   TrainedModels m;
   m.metadata = r.str();
   if (version >= 2) {
@@ -415,59 +481,10 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
     r.need_records(types, 4);
     for (std::uint32_t t = 0; t < types; ++t) m.extra_types.push_back(r.str());
   }
-  auto read_surfaces = [&]() {
-    std::vector<TrainedSurface> out;
-    const std::uint32_t surfaces = r.pod<std::uint32_t>();
-    for (std::uint32_t s = 0; s < surfaces; ++s) {
-      const std::int64_t view = version >= 2 ? r.pod<std::int64_t>() : -1;
-      const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
-      detail::require(n == 0 || (dim >= 1 && dim <= (1u << 16)), "corrupt database '", path, "': a surface of ", dim,
-                      "-dimensional descriptors");
-      r.need_records(n, (6 + std::uint64_t(dim)) * sizeof(float));
-      TrainedSurface ts;
-      ts.view = view;
-      ts.keypoints = detail::read_cloud(r, n);
-      ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
-      r.floats(ts.descriptors.data(), std::size_t(n) * dim);
-      out.push_back(std::move(ts));
-    }
-    return out;
-  };
   const std::uint32_t objects = r.pod<std::uint32_t>();
-  for (std::uint32_t o = 0; o < objects; ++o) {
-    TrainedObject obj;
-    obj.name = r.str();
-    obj.surfaces = read_surfaces();
-    const std::uint32_t n = r.pod<std::uint32_t>();
-    r.need_records(n, 6 * sizeof(float));
-    obj.dense = detail::read_cloud(r, n);
-    if (version >= 3) {
-      const std::uint32_t c = r.pod<std::uint32_t>();
-      detail::require(c == 0 || c == n, "corrupt database '", path, "': '", obj.name, "' has ", c, " colours for ", n,
-                      " dense points");
-      r.need_records(c, 3 * sizeof(float));
-      obj.dense_colours.resize(3, Eigen::Index(c));
-      r.floats(obj.dense_colours.data(), 3 * std::size_t(c));
-    }
-    for (std::size_t t = 0; t < m.extra_types.size(); ++t) obj.extra.push_back(read_surfaces());
-    m.objects.push_back(std::move(obj));
-  }
-  if (version >= 4) {
-    const std::uint32_t graphs = r.pod<std::uint32_t>();
-    detail::require(graphs <= 1 + m.extra_types.size(), "corrupt database '", path, "': ", graphs,
-                    " stored graphs for ", 1 + m.extra_types.size(), " descriptor types");
-    for (std::uint32_t i = 0; i < graphs; ++i) {
-      StoredGraph g;
-      g.type = r.pod<std::uint32_t>();
-      detail::require(g.type <= m.extra_types.size() && !m.graph(g.type), "corrupt database '", path,
-                      "': a stored graph of descriptor type ", g.type, " (unknown, or twice)");
-      const std::uint64_t n = r.pod<std::uint64_t>();
-      r.need_records(n, 1);
-      g.bytes.resize(std::size_t(n));
-      r.bytes(reinterpret_cast<char*>(g.bytes.data()), g.bytes.size());
-      m.graphs.push_back(std::move(g));
-    }
-  }
+  for (std::uint32_t o = 0; o < objects; ++o)
+    m.objects.push_back(detail::read_object(r, version, m.extra_types.size(), path));
+  if (version >= 4) detail::read_graphs(r, m, path);
   detail::require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
   return m;
 }

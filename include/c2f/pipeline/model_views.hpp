@@ -181,6 +181,52 @@ inline Eigen::Isometry3f look_at_model(const Eigen::Vector3f& centre, const Eige
   return T_model_view.inverse();
 }
 
+namespace detail {
+/// A surfel in the view's frame with its pixel box, and the model point it came from.
+struct SplatDisc {
+  Eigen::Vector3f p, n;
+  float r;
+  int u0, u1, v0, v1;
+  Eigen::Index i;
+};
+
+/// The discs a view sees: in front of the camera, facing it (normals turned towards it) by at least
+/// min_view_cosine, their box clipped to the image and not empty.
+inline std::vector<SplatDisc> visible_discs(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals,
+                                            const std::vector<float>& radius, const Eigen::Isometry3f& T_view_model,
+                                            const PinholeCamera& cam, float min_view_cosine) {
+  const int w = cam.width, h = cam.height;
+  std::vector<SplatDisc> discs;
+  discs.reserve(std::size_t(points.cols()));
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const Eigen::Vector3f p = T_view_model * Eigen::Vector3f(points.col(i));
+    Eigen::Vector3f n = T_view_model.linear() * Eigen::Vector3f(normals.col(i));
+    const float r = radius[std::size_t(i)];
+    if (p.z() - r <= 1e-3f) continue;
+    if (n.dot(p) > 0) n = -n;  // face the camera
+    if (std::abs(n.dot(p.normalized())) < min_view_cosine) continue;
+    const double u = cam.fx * p.x() / p.z() + cam.cx, v = cam.fy * p.y() / p.z() + cam.cy;
+    const double ru = cam.fx * r / (p.z() - r), rv = cam.fy * r / (p.z() - r);
+    const int u0 = std::max(0, int(std::ceil(u - ru))), u1 = std::min(w - 1, int(std::floor(u + ru)));
+    const int v0 = std::max(0, int(std::ceil(v - rv))), v1 = std::min(h - 1, int(std::floor(v + rv)));
+    if (u0 > u1 || v0 > v1) continue;
+    discs.push_back({p, n, r, u0, u1, v0, v1, i});
+  }
+  return discs;
+}
+
+/// The depth where pixel (u, v)'s ray meets a disc, or inf; `d2` the squared distance from its centre.
+inline float disc_hit(const SplatDisc& d, const PinholeCamera& cam, int u, int v, float& d2) {
+  const float inf = std::numeric_limits<float>::infinity();
+  const Eigen::Vector3f ray(float((u - cam.cx) / cam.fx), float((v - cam.cy) / cam.fy), 1.0f);
+  const float denom = d.n.dot(ray);
+  if (std::abs(denom) < 1e-6f) return inf;
+  const float z = d.n.dot(d.p) / denom;
+  d2 = (z * ray - d.p).squaredNorm();
+  return d2 <= d.r * d.r && z > 0 ? z : inf;
+}
+}  // namespace detail
+
 /// Renders one view of a point model with normals (any orientation: each disc is turned to the camera)
 /// and per-point disc radii by surfel splatting; colours (3 x N RGB in [0, 1], or empty) are blended as
 /// the normals are.
@@ -199,43 +245,14 @@ inline ModelView splat_view(const Eigen::Matrix3Xf& points, const Eigen::Matrix3
   view.T_view_model = T_view_model;
   const std::size_t w = std::size_t(cam.width), h = std::size_t(cam.height);
   const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<detail::SplatDisc> discs =
+      detail::visible_discs(points, normals, radius, T_view_model, cam, min_view_cosine);
   std::vector<float> front(w * h, inf);
-  struct Disc {
-    Eigen::Vector3f p, n;
-    float r;
-    int u0, u1, v0, v1;
-    Eigen::Index i;
-  };
-  std::vector<Disc> discs;
-  discs.reserve(std::size_t(points.cols()));
-  for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const Eigen::Vector3f p = T_view_model * Eigen::Vector3f(points.col(i));
-    Eigen::Vector3f n = T_view_model.linear() * Eigen::Vector3f(normals.col(i));
-    const float r = radius[std::size_t(i)];
-    if (p.z() - r <= 1e-3f) continue;
-    if (n.dot(p) > 0) n = -n;  // face the camera
-    if (std::abs(n.dot(p.normalized())) < min_view_cosine) continue;
-    const double u = cam.fx * p.x() / p.z() + cam.cx, v = cam.fy * p.y() / p.z() + cam.cy;
-    const double ru = cam.fx * r / (p.z() - r), rv = cam.fy * r / (p.z() - r);
-    const int u0 = std::max(0, int(std::ceil(u - ru))), u1 = std::min(int(w) - 1, int(std::floor(u + ru)));
-    const int v0 = std::max(0, int(std::ceil(v - rv))), v1 = std::min(int(h) - 1, int(std::floor(v + rv)));
-    if (u0 > u1 || v0 > v1) continue;
-    discs.push_back({p, n, r, u0, u1, v0, v1, i});
-  }
-  // the depth where pixel (u, v)'s ray meets a disc, or inf; `d2` the squared distance from its centre
-  auto hit = [&](const Disc& d, int u, int v, float& d2) {
-    const Eigen::Vector3f ray(float((u - cam.cx) / cam.fx), float((v - cam.cy) / cam.fy), 1.0f);
-    const float denom = d.n.dot(ray);
-    if (std::abs(denom) < 1e-6f) return inf;
-    const float z = d.n.dot(d.p) / denom;
-    d2 = (z * ray - d.p).squaredNorm();
-    return d2 <= d.r * d.r && z > 0 ? z : inf;
-  };
-  for (const Disc& d : discs)  // pass 1: the nearest disc of every pixel
+  for (const detail::SplatDisc& d : discs)  // pass 1: the nearest disc of every pixel
     for (int v = d.v0; v <= d.v1; ++v)
       for (int u = d.u0; u <= d.u1; ++u) {
         float d2 = 0;
-        const float z = hit(d, u, v, d2);
+        const float z = detail::disc_hit(d, cam, u, v, d2);
         float& f = front[std::size_t(v) * w + std::size_t(u)];
         if (z < f) f = z;
       }
@@ -244,12 +261,12 @@ inline ModelView splat_view(const Eigen::Matrix3Xf& points, const Eigen::Matrix3
   std::vector<Eigen::Vector3f> nsum(w * h, Eigen::Vector3f::Zero()), csum;
   const bool coloured = colours.cols() > 0;
   if (coloured) csum.assign(w * h, Eigen::Vector3f::Zero());
-  for (const Disc& d : discs)
+  for (const detail::SplatDisc& d : discs)
     for (int v = d.v0; v <= d.v1; ++v)
       for (int u = d.u0; u <= d.u1; ++u) {
         const std::size_t k = std::size_t(v) * w + std::size_t(u);
         float d2 = 0;
-        const float z = hit(d, u, v, d2);
+        const float z = detail::disc_hit(d, cam, u, v, d2);
         if (!(z <= front[k] + d.r)) continue;
         const float wt = std::max(1e-3f, 1.0f - d2 / (d.r * d.r));
         wsum[k] += wt, zsum[k] += wt * z, nsum[k] += wt * d.n;

@@ -384,22 +384,65 @@ class Recognizer {
                             explain ? &hyp_records[s] : nullptr, scene.size() > 0 ? &scene : nullptr, support_plane);
       report(s, "done", per_segment[s].size());
     });
+    if (explain) gather_records(segments, per_segment, seg_records, hyp_records, *explain);
     HypothesisRecord none;
     auto rec = [&](const Detection& d) -> HypothesisRecord& {
       return explain && d.hypothesis < explain->hypotheses.size() ? explain->hypotheses[d.hypothesis] : none;
     };
-    if (explain) {
-      explain->segments.clear();
-      explain->hypotheses.clear();
-      for (std::size_t s = 0; s < segments.size(); ++s) {
-        if (segments[s].points.cols() == 0) continue;
-        const std::size_t offset = explain->hypotheses.size();
-        for (auto& d : per_segment[s]) d.hypothesis += offset;
-        explain->segments.push_back(std::move(seg_records[s]));
-        for (auto& h : hyp_records[s]) explain->hypotheses.push_back(std::move(h));
-      }
-    }
     // hypotheses that fail validation go first, so that they cannot suppress a valid one below
+    std::vector<Detection> all = validated(per_segment, segments, depth, support_plane, rec);
+    auto box_of = [&](std::size_t object) { return models_[object].box(); };
+    std::vector<Detection> before = explain ? all : std::vector<Detection>{};
+    all = drop_outsupported(
+        std::move(all), box_of, [](const Detection& d) { return d.stats.ransac_inliers; },
+        SupportParams{params_.support_margin, params_.support_ratio}, params_.nms, params_.consistency.min_overlap);
+    if (explain) end_dropped(before, all, Stage::outsupported, "a competing pose with more RANSAC inliers: ", rec);
+    if (explain) before = all;
+    all = non_maximum_suppression(std::move(all), params_.nms);
+    if (explain) end_dropped(before, all, Stage::nms, "a duplicate of ", rec);
+    if (explain) before = all;
+    auto merge = [&](const Detection& kept, const Detection& weaker) {
+      return merge_detections(kept, weaker, segments, threads, depth, scene.size() > 0 ? &scene : nullptr);
+    };
+    all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
+    if (explain) end_dropped(before, all, Stage::consistency, "overlaps (or merged into) ", rec);
+    std::vector<Detection> out;
+    for (auto& d : all) {
+      if (!valid(d)) {
+        end_invalid(rec(d), d);
+        continue;
+      }
+      HypothesisRecord& h = rec(d);
+      h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio, h.T_scene_model = d.T_scene_model;
+      h.stage = Stage::detected;
+      h.reason.clear();
+      out.push_back(std::move(d));
+    }
+    return out;
+  }
+
+ private:
+  using Clock = detail::Clock;
+  // every segment's records into `explain`, in segment order, each detection's hypothesis index made global
+  static void gather_records(const std::vector<SceneSegment>& segments,
+                             std::vector<std::vector<Detection>>& per_segment, std::vector<SegmentRecord>& seg_records,
+                             std::vector<std::vector<HypothesisRecord>>& hyp_records, RecognitionExplanation& explain) {
+    explain.segments.clear();
+    explain.hypotheses.clear();
+    for (std::size_t s = 0; s < segments.size(); ++s) {
+      if (segments[s].points.cols() == 0) continue;
+      const std::size_t offset = explain.hypotheses.size();
+      for (auto& d : per_segment[s]) d.hypothesis += offset;
+      explain.segments.push_back(std::move(seg_records[s]));
+      for (auto& h : hyp_records[s]) explain.hypotheses.push_back(std::move(h));
+    }
+  }
+  // the hypotheses of every segment that pass validation (score and model inliers, free space, the support plane,
+  // colour); the others end in their records (`rec`: a detection's record)
+  template <class Rec>
+  std::vector<Detection> validated(std::vector<std::vector<Detection>>& per_segment,
+                                   const std::vector<SceneSegment>& segments, const DepthImage* depth,
+                                   const Eigen::Vector4f* support_plane, Rec& rec) const {
     std::vector<Detection> all;
     for (auto& v : per_segment)
       for (auto& d : v) {
@@ -428,56 +471,27 @@ class Recognizer {
         rec(d).colour_correlation = d.stats.colour_correlation;
         all.push_back(std::move(d));
       }
-    auto box_of = [&](std::size_t object) { return models_[object].box(); };
-    // the hypotheses a step dropped end at that step, beside the best kept one of the same object
-    auto ended = [&](const std::vector<Detection>& before, const std::vector<Detection>& after, Stage stage,
-                     const char* why) {
-      if (!explain) return;
-      for (const Detection& b : before) {
-        if (std::any_of(after.begin(), after.end(), [&](const Detection& a) { return a.hypothesis == b.hypothesis; }))
-          continue;
-        const Detection* by = nullptr;  // NMS, support: the best of its object; consistency: the nearest kept
-        auto dist = [&](const Detection& a) {
-          return (a.T_scene_model.topRightCorner<3, 1>() - b.T_scene_model.topRightCorner<3, 1>()).norm();
-        };
-        for (const Detection& a : after)
-          if (stage == Stage::consistency ? (!by || dist(a) < dist(*by))
-                                          : (a.object == b.object && (!by || a.score > by->score)))
-            by = &a;
-        close_record(rec(b), stage, why, by ? by->name : std::string("?"), " (score ", by ? by->score : 0.0, ")");
-      }
-    };
-    std::vector<Detection> before = explain ? all : std::vector<Detection>{};
-    all = drop_outsupported(
-        std::move(all), box_of, [](const Detection& d) { return d.stats.ransac_inliers; },
-        SupportParams{params_.support_margin, params_.support_ratio}, params_.nms, params_.consistency.min_overlap);
-    ended(before, all, Stage::outsupported, "a competing pose with more RANSAC inliers: ");
-    if (explain) before = all;
-    all = non_maximum_suppression(std::move(all), params_.nms);
-    ended(before, all, Stage::nms, "a duplicate of ");
-    if (explain) before = all;
-    auto merge = [&](const Detection& kept, const Detection& weaker) {
-      return merge_detections(kept, weaker, segments, threads, depth, scene.size() > 0 ? &scene : nullptr);
-    };
-    all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
-    ended(before, all, Stage::consistency, "overlaps (or merged into) ");
-    std::vector<Detection> out;
-    for (auto& d : all) {
-      if (!valid(d)) {
-        end_invalid(rec(d), d);
-        continue;
-      }
-      HypothesisRecord& h = rec(d);
-      h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio, h.T_scene_model = d.T_scene_model;
-      h.stage = Stage::detected;
-      h.reason.clear();
-      out.push_back(std::move(d));
-    }
-    return out;
+    return all;
   }
-
- private:
-  using Clock = detail::Clock;
+  // the hypotheses a step dropped end at that step, beside the best kept one of the same object (NMS, support) or
+  // the nearest kept one (consistency)
+  template <class Rec>
+  static void end_dropped(const std::vector<Detection>& before, const std::vector<Detection>& after, Stage stage,
+                          const char* why, Rec& rec) {
+    for (const Detection& b : before) {
+      if (std::any_of(after.begin(), after.end(), [&](const Detection& a) { return a.hypothesis == b.hypothesis; }))
+        continue;
+      const Detection* by = nullptr;
+      auto dist = [&](const Detection& a) {
+        return (a.T_scene_model.topRightCorner<3, 1>() - b.T_scene_model.topRightCorner<3, 1>()).norm();
+      };
+      for (const Detection& a : after)
+        if (stage == Stage::consistency ? (!by || dist(a) < dist(*by))
+                                        : (a.object == b.object && (!by || a.score > by->score)))
+          by = &a;
+      close_record(rec(b), stage, why, by ? by->name : std::string("?"), " (score ", by ? by->score : 0.0, ")");
+    }
+  }
   template <class... Parts>
   static void close_record(HypothesisRecord& h, Stage stage, const Parts&... parts) {
     h.stage = stage;
@@ -585,6 +599,160 @@ class Recognizer {
   }
   const FeatureDatabase<DbIndex>& type_db(std::size_t t) const { return t == 0 ? db_ : extra_[t - 1].db; }
 
+  // what the steps of one segment's recognition share
+  struct SegmentContext {
+    const SceneSegment& seg;
+    const IndexedCloud<PointIndex>& cloud;
+    std::size_t s, threads;
+    std::size_t support_base;  // the keypoints min_keypoint_support counts
+    const DepthImage* depth;
+    SegmentRecord* srec;
+    std::vector<HypothesisRecord>* hrec;
+    const IndexedCloud<PointIndex>* scene;
+    const Eigen::Vector4f* plane;
+  };
+
+  // one candidate's correspondences of every descriptor type, pooled: pair k is (Q.col(k), M.col(k))
+  struct CandidateMatches {
+    std::vector<Correspondence> matches;
+    Eigen::Matrix3Xf Q, M;  // scene and model keypoints
+    std::size_t candidate_surfaces = 0, extra_matches = 0;
+  };
+
+  CandidateMatches candidate_matches(const SegmentContext& ctx, const Candidate& cand) const {
+    CandidateMatches cm;
+    std::vector<Eigen::Vector3f> scene_pts, model_pts;
+    for (std::size_t t = 0; t < 1 + extra_.size(); ++t) {
+      const DescriptorMatrix* d = type_descriptors(ctx.seg, t);
+      if (!d || d->rows() == 0 || cand.surfaces[t].empty()) continue;
+      const Eigen::Matrix3Xf& kp = t == 0 ? ctx.seg.keypoints : ctx.seg.extra[t - 1].keypoints;
+      MatchParams mp = t == 0 ? params_.matching : extra_[t - 1].matching;
+      mp.num_threads = ctx.threads;
+      cm.candidate_surfaces += cand.surfaces[t].size();
+      for (const Correspondence& c : match_surfaces<MatchIndex>(type_db(t), make_view(*d), cand.surfaces[t], mp)) {
+        cm.matches.push_back({cm.matches.size(), cm.matches.size(), c.sq_dist});
+        scene_pts.push_back(kp.col(Eigen::Index(c.query)));
+        model_pts.push_back(type_db(t).points().col(Eigen::Index(c.model)));
+        cm.extra_matches += t > 0;
+      }
+    }
+    cm.Q.resize(3, Eigen::Index(cm.matches.size()));
+    cm.M.resize(3, Eigen::Index(cm.matches.size()));
+    for (std::size_t k = 0; k < cm.matches.size(); ++k)
+      cm.Q.col(Eigen::Index(k)) = scene_pts[k], cm.M.col(Eigen::Index(k)) = model_pts[k];
+    return cm;
+  }
+
+  // a hypothesis of a candidate in a segment, before its pose
+  Detection new_detection(const SegmentContext& ctx, const Candidate& cand, const CandidateMatches& cm) const {
+    Detection d;
+    d.object = cand.object;
+    d.name = db_.object_name(cand.object);
+    d.segments = {ctx.s};
+    d.stats.candidate_surfaces = cm.candidate_surfaces;
+    d.stats.vote_share = cand.vote_share;
+    d.stats.matches = cm.matches.size();
+    return d;
+  }
+
+  // point-pair-feature hypotheses for the ci-th candidate where its descriptors gave no acceptable pose (none of
+  // out[first_of_candidate...] passes validation)
+  void ppf_fallback(const SegmentContext& ctx, std::size_t ci, const Candidate& cand, const CandidateMatches& cm,
+                    std::size_t first_of_candidate, StageTimings& tm, CandidateRecord* crec,
+                    std::vector<Detection>& out) const {
+    if (ci >= params_.ppf_candidates || cand.object >= ppf_.size() || ppf_[cand.object].size() == 0) return;
+    for (std::size_t k = first_of_candidate; k < out.size(); ++k) {
+      Detection probe = out[k];
+      if (valid(probe) && free_space_ok(probe, ctx.depth) && plane_ok(probe, ctx.plane)) return;
+    }
+    const auto t0 = Clock::now();
+    const std::vector<PpfHypothesis> ph = ppf_[cand.object].hypotheses(ctx.seg.points, ctx.seg.normals);
+    tm.ransac_ms = detail::ms_since(t0);
+    for (std::size_t pi = 0; pi < ph.size(); ++pi) {
+      Detection d = new_detection(ctx, cand, cm);
+      d.stats.ppf_votes = ph[pi].votes;
+      d.T_scene_model = ph[pi].T_scene_model;
+      HypothesisRecord h;
+      if (ctx.hrec) {
+        h.segment = ctx.s, h.object = cand.object, h.group = pi, h.name = d.name + " (ppf)";
+        h.T_scene_model = d.T_scene_model;
+        if (crec) ++crec->hypotheses;
+      }
+      TurnEvidence evidence;
+      evidence.depth = ctx.depth;
+      evidence.free_space = params_.free_space;
+      with_colours(evidence, ctx.seg.colours, cand.object);
+      refine_and_verify(d, ctx.seg.points, ctx.cloud, ctx.threads, tm, evidence, ctx.scene);
+      d.timings = tm;
+      keep_hypothesis(std::move(d), std::move(h), out, ctx.hrec);
+    }
+  }
+
+  // the gi-th correspondence group of the ci-th candidate: Umeyama inside RANSAC, the keypoint-support check, then
+  // refinement and verification (refine_and_verify); the hypothesis joins `out` (keep_hypothesis) or is recorded
+  void group_hypothesis(const SegmentContext& ctx, std::size_t ci, std::size_t gi, const Candidate& cand,
+                        const CandidateMatches& cm, const std::vector<std::size_t>& members, StageTimings& tm,
+                        CandidateRecord* crec, std::vector<Detection>& out) const {
+    Eigen::Matrix3Xf src(3, Eigen::Index(members.size())), dst(3, Eigen::Index(members.size()));
+    for (std::size_t k = 0; k < members.size(); ++k) {
+      src.col(Eigen::Index(k)) = cm.M.col(Eigen::Index(members[k]));
+      dst.col(Eigen::Index(k)) = cm.Q.col(Eigen::Index(members[k]));
+    }
+    const auto t0 = Clock::now();
+    RansacParams rp = params_.ransac;
+    rp.num_threads = ctx.threads;
+    rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(ctx.s) << 32) ^ (ci << 16) ^ gi).next();
+    const RansacResult rr = ransac(src, dst, rp);
+    tm.ransac_ms = detail::ms_since(t0);
+    const double support = params_.min_keypoint_support * double(ctx.support_base);
+    const std::size_t required = std::size_t(std::ceil(support - 1e-9));
+    HypothesisRecord h;
+    if (ctx.hrec) {
+      h.segment = ctx.s, h.object = cand.object, h.group = gi, h.name = db_.object_name(cand.object);
+      h.group_size = members.size(), h.ransac_inliers = rr.num_inliers, h.required_inliers = required;
+      h.T_scene_model = rr.T_target_source;
+      if (crec) ++crec->hypotheses;
+    }
+    if (!rr.converged || double(rr.num_inliers) < support) {
+      if (ctx.hrec) {
+        if (!rr.converged)
+          close_record(h, Stage::ransac, "no consensus among ", members.size(), " pairs");
+        else
+          close_record(h, Stage::keypoint_support, rr.num_inliers, " RANSAC inliers < ", required,
+                       " (min_keypoint_support ", params_.min_keypoint_support, " of ", ctx.support_base,
+                       " keypoints)");
+        ctx.hrec->push_back(std::move(h));
+      }
+      return;
+    }
+    Detection d = new_detection(ctx, cand, cm);
+    d.stats.extra_matches = cm.extra_matches;
+    d.stats.group_size = members.size();
+    d.stats.ransac_iterations = rr.iterations;
+    d.stats.ransac_inliers = rr.num_inliers;
+    d.T_scene_model = rr.T_target_source;
+    IcpAnchors anchors;  // scene keypoint -> model keypoint, as ICP maps the segment onto the model
+    anchors.weight = params_.icp_anchor_weight;
+    anchors.source.resize(3, Eigen::Index(rr.inliers.size()));
+    anchors.target.resize(3, Eigen::Index(rr.inliers.size()));
+    for (std::size_t k = 0; k < rr.inliers.size(); ++k) {
+      anchors.source.col(Eigen::Index(k)) = dst.col(Eigen::Index(rr.inliers[k]));
+      anchors.target.col(Eigen::Index(k)) = src.col(Eigen::Index(rr.inliers[k]));
+    }
+    d.anchors = std::move(anchors);
+    TurnEvidence evidence;
+    evidence.depth = ctx.depth;
+    evidence.free_space = params_.free_space;
+    evidence.scene_keypoints = &cm.Q;
+    evidence.model_keypoints = &cm.M;
+    with_colours(evidence, ctx.seg.colours, cand.object);
+    refine_and_verify(d, ctx.seg.points, ctx.cloud, ctx.threads, tm, evidence, ctx.scene);
+    d.timings = tm;
+    keep_hypothesis(std::move(d), std::move(h), out, ctx.hrec);
+  }
+
+  // One segment: the coarse stage's candidates, then per candidate its matches, the match-number check, the
+  // geometric-consistency groups and a hypothesis per group, with PPF hypotheses where those give no valid pose.
   template <class Report>
   std::vector<Detection> recognize_segment(const SceneSegment& seg, const IndexedCloud<PointIndex>& cloud,
                                            std::size_t s, std::size_t threads, Report& report, const DepthImage* depth,
@@ -602,152 +770,36 @@ class Recognizer {
     // min_keypoint_support counts the primary type's keypoints (so extra types never raise the bar for
     // a pose the primary alone supports), or all of them when the primary has none
     const std::size_t support_base = seg.keypoints.cols() > 0 ? std::size_t(seg.keypoints.cols()) : num_keypoints;
+    const SegmentContext ctx{seg, cloud, s, threads, support_base, depth, srec, hrec, scene, plane};
     StageTimings base;
     auto t0 = Clock::now();
     const std::vector<Candidate> candidates = coarse_candidates(seg, threads);
     base.coarse_ms = detail::ms_since(t0);
     report(s, "coarse", 0);
-
-    const std::size_t types = 1 + extra_.size();
     for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
       const Candidate& cand = candidates[ci];
       StageTimings tm = base;
       t0 = Clock::now();
-      // every type's correspondences, pooled: pair k is (scene_pts.col(k), model_pts.col(k))
-      std::vector<Correspondence> matches;
-      std::vector<Eigen::Vector3f> scene_pts, model_pts;
-      std::size_t candidate_surfaces = 0, extra_matches = 0;
-      for (std::size_t t = 0; t < types; ++t) {
-        const DescriptorMatrix* d = type_descriptors(seg, t);
-        if (!d || d->rows() == 0 || cand.surfaces[t].empty()) continue;
-        const Eigen::Matrix3Xf& kp = t == 0 ? seg.keypoints : seg.extra[t - 1].keypoints;
-        MatchParams mp = t == 0 ? params_.matching : extra_[t - 1].matching;
-        mp.num_threads = threads;
-        candidate_surfaces += cand.surfaces[t].size();
-        for (const Correspondence& c : match_surfaces<MatchIndex>(type_db(t), make_view(*d), cand.surfaces[t], mp)) {
-          matches.push_back({matches.size(), matches.size(), c.sq_dist});
-          scene_pts.push_back(kp.col(Eigen::Index(c.query)));
-          model_pts.push_back(type_db(t).points().col(Eigen::Index(c.model)));
-          extra_matches += t > 0;
-        }
-      }
+      const CandidateMatches cm = candidate_matches(ctx, cand);
       tm.matching_ms = detail::ms_since(t0);
       CandidateRecord* crec = nullptr;
       if (srec) {
-        srec->candidates.push_back({cand.object, db_.object_name(cand.object), cand.vote_share, candidate_surfaces,
-                                    matches.size(), std::max<std::size_t>(3, params_.matching.min_matches), 0, 0});
+        srec->candidates.push_back({cand.object, db_.object_name(cand.object), cand.vote_share, cm.candidate_surfaces,
+                                    cm.matches.size(), std::max<std::size_t>(3, params_.matching.min_matches), 0, 0});
         crec = &srec->candidates.back();
       }
-      auto new_detection = [&]() {  // a hypothesis of this candidate in this segment, before its pose
-        Detection d;
-        d.object = cand.object;
-        d.name = db_.object_name(cand.object);
-        d.segments = {s};
-        d.stats.candidate_surfaces = candidate_surfaces;
-        d.stats.vote_share = cand.vote_share;
-        d.stats.matches = matches.size();
-        return d;
-      };
-      // point-pair-feature hypotheses where the descriptors gave this candidate no acceptable pose
       const std::size_t first_of_candidate = out.size();
-      auto ppf_fallback = [&]() {
-        if (ci >= params_.ppf_candidates || cand.object >= ppf_.size() || ppf_[cand.object].size() == 0) return;
-        for (std::size_t k = first_of_candidate; k < out.size(); ++k) {
-          Detection probe = out[k];
-          if (valid(probe) && free_space_ok(probe, depth) && plane_ok(probe, plane)) return;
-        }
-        t0 = Clock::now();
-        const std::vector<PpfHypothesis> ph = ppf_[cand.object].hypotheses(seg.points, seg.normals);
-        tm.ransac_ms = detail::ms_since(t0);
-        for (std::size_t pi = 0; pi < ph.size(); ++pi) {
-          Detection d = new_detection();
-          d.stats.ppf_votes = ph[pi].votes;
-          d.T_scene_model = ph[pi].T_scene_model;
-          HypothesisRecord h;
-          if (hrec) {
-            h.segment = s, h.object = cand.object, h.group = pi, h.name = d.name + " (ppf)";
-            h.T_scene_model = d.T_scene_model;
-            if (crec) ++crec->hypotheses;
-          }
-          TurnEvidence evidence;
-          evidence.depth = depth;
-          evidence.free_space = params_.free_space;
-          with_colours(evidence, seg.colours, cand.object);
-          refine_and_verify(d, seg.points, cloud, threads, tm, evidence, scene);
-          d.timings = tm;
-          keep_hypothesis(std::move(d), std::move(h), out, hrec);
-        }
-      };
-      if (!passes_match_number(matches, params_.matching)) {
-        ppf_fallback();
+      if (!passes_match_number(cm.matches, params_.matching)) {
+        ppf_fallback(ctx, ci, cand, cm, first_of_candidate, tm, crec, out);
         continue;
       }
-      Eigen::Matrix3Xf Q(3, Eigen::Index(matches.size())), M(3, Eigen::Index(matches.size()));
-      for (std::size_t k = 0; k < matches.size(); ++k)
-        Q.col(Eigen::Index(k)) = scene_pts[k], M.col(Eigen::Index(k)) = model_pts[k];
       t0 = Clock::now();
-      const std::vector<CorrespondenceGroup> groups = group_correspondences(matches, Q, M, params_.grouping);
+      const std::vector<CorrespondenceGroup> groups = group_correspondences(cm.matches, cm.Q, cm.M, params_.grouping);
       tm.grouping_ms = detail::ms_since(t0);
       if (crec) crec->groups = groups.size();
-      for (std::size_t gi = 0; gi < groups.size(); ++gi) {
-        const auto& members = groups[gi].members;
-        Eigen::Matrix3Xf src(3, Eigen::Index(members.size())), dst(3, Eigen::Index(members.size()));
-        for (std::size_t k = 0; k < members.size(); ++k) {
-          src.col(Eigen::Index(k)) = M.col(Eigen::Index(members[k]));
-          dst.col(Eigen::Index(k)) = Q.col(Eigen::Index(members[k]));
-        }
-        t0 = Clock::now();
-        RansacParams rp = params_.ransac;
-        rp.num_threads = threads;
-        rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(s) << 32) ^ (ci << 16) ^ gi).next();
-        const RansacResult rr = ransac(src, dst, rp);
-        tm.ransac_ms = detail::ms_since(t0);
-        const std::size_t required = std::size_t(std::ceil(params_.min_keypoint_support * double(support_base) - 1e-9));
-        HypothesisRecord h;
-        if (hrec) {
-          h.segment = s, h.object = cand.object, h.group = gi, h.name = db_.object_name(cand.object);
-          h.group_size = members.size(), h.ransac_inliers = rr.num_inliers, h.required_inliers = required;
-          h.T_scene_model = rr.T_target_source;
-          if (crec) ++crec->hypotheses;
-        }
-        if (!rr.converged || double(rr.num_inliers) < params_.min_keypoint_support * double(support_base)) {
-          if (hrec) {
-            if (!rr.converged)
-              close_record(h, Stage::ransac, "no consensus among ", members.size(), " pairs");
-            else
-              close_record(h, Stage::keypoint_support, rr.num_inliers, " RANSAC inliers < ", required,
-                           " (min_keypoint_support ", params_.min_keypoint_support, " of ", support_base,
-                           " keypoints)");
-            hrec->push_back(std::move(h));
-          }
-          continue;
-        }
-        Detection d = new_detection();
-        d.stats.extra_matches = extra_matches;
-        d.stats.group_size = members.size();
-        d.stats.ransac_iterations = rr.iterations;
-        d.stats.ransac_inliers = rr.num_inliers;
-        d.T_scene_model = rr.T_target_source;
-        IcpAnchors anchors;  // scene keypoint -> model keypoint, as ICP maps the segment onto the model
-        anchors.weight = params_.icp_anchor_weight;
-        anchors.source.resize(3, Eigen::Index(rr.inliers.size()));
-        anchors.target.resize(3, Eigen::Index(rr.inliers.size()));
-        for (std::size_t k = 0; k < rr.inliers.size(); ++k) {
-          anchors.source.col(Eigen::Index(k)) = dst.col(Eigen::Index(rr.inliers[k]));
-          anchors.target.col(Eigen::Index(k)) = src.col(Eigen::Index(rr.inliers[k]));
-        }
-        d.anchors = std::move(anchors);
-        TurnEvidence evidence;
-        evidence.depth = depth;
-        evidence.free_space = params_.free_space;
-        evidence.scene_keypoints = &Q;
-        evidence.model_keypoints = &M;
-        with_colours(evidence, seg.colours, cand.object);
-        refine_and_verify(d, seg.points, cloud, threads, tm, evidence, scene);
-        d.timings = tm;
-        keep_hypothesis(std::move(d), std::move(h), out, hrec);
-      }
-      ppf_fallback();
+      for (std::size_t gi = 0; gi < groups.size(); ++gi)
+        group_hypothesis(ctx, ci, gi, cand, cm, groups[gi].members, tm, crec, out);
+      ppf_fallback(ctx, ci, cand, cm, first_of_candidate, tm, crec, out);
       report(s, "fine", out.size());
     }
     return out;

@@ -86,6 +86,74 @@ struct RevolutionAxis {
   }
 };
 
+namespace detail {
+/// find_revolution_axis' candidate directions: the principal axes of the points and of the normals (a short, wide
+/// cylinder's axis is the normals' major axis, a tall one's their minor axis; a handle can tilt the points' axes
+/// when two of their spreads are close), each once (5 degrees apart).
+inline std::vector<Eigen::Vector3f> revolution_candidates(const Eigen::Matrix3Xd& centred,
+                                                          const Eigen::Matrix3Xd& normals) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(centred * centred.transpose());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_n(normals * normals.transpose());
+  std::vector<Eigen::Vector3f> candidates;
+  for (const Eigen::Matrix3d& axes : {eig.eigenvectors(), eig_n.eigenvectors()})
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3f d = axes.col(k).cast<float>().normalized();
+      if (std::none_of(candidates.begin(), candidates.end(),
+                       [&](const Eigen::Vector3f& c) { return std::abs(c.dot(d)) > 0.996f; }))
+        candidates.push_back(d);
+    }
+  return candidates;
+}
+
+/// An axis (p, d) refined: ICP of the quarter-turned model onto itself leaves the turn (the surface does not
+/// constrain it) and corrects the axis' tilt and offset; the axis of the rotation it ends at is the refined axis,
+/// taken where ICP converged within 20 degrees of the quarter turn.
+template <class Index>
+void refine_revolution_axis(const Eigen::Matrix3Xf& pts, const IndexedCloud<Index>& model,
+                            const RevolutionParams& params, Eigen::Vector3f& p, Eigen::Vector3f& d) {
+  constexpr float two_pi = 6.28318530717958647692f;
+  IcpParams ip;
+  ip.max_correspondence_distance = std::max(0.01f, 2.0f * params.tolerance);
+  ip.max_iterations = 30;
+  ip.num_threads = 1;
+  const IcpResult r = icp(pts, model, RevolutionAxis::turn_about(p, d, 0.25f * two_pi), ip);
+  if (!r.converged) return;
+  const Eigen::Matrix3f R = r.T_target_source.topLeftCorner<3, 3>();
+  const Eigen::AngleAxisf aa(R);
+  if (!(std::abs(aa.angle() - 0.25f * two_pi) < 0.35f)) return;
+  Eigen::Vector3f axis = aa.axis().normalized();
+  if (axis.dot(d) < 0.0f) axis = -axis;
+  // a point c on the axis: (I - R) c = t without its component along the axis, solved in the plane
+  // normal to the axis (where I - R is invertible), so c is the axis point nearest the centroid
+  const Eigen::Vector3d a = axis.cast<double>();
+  const Eigen::Vector3d t = r.T_target_source.topRightCorner<3, 1>().cast<double>();
+  Eigen::Matrix<double, 3, 2> P;
+  P.col(0) = a.unitOrthogonal();
+  P.col(1) = a.cross(P.col(0));
+  const Eigen::Matrix3d A = Eigen::Matrix3d::Identity() - R.cast<double>();
+  const Eigen::Matrix2d B = P.transpose() * A * P;
+  const Eigen::Vector3d c = P * (B.inverse() * (P.transpose() * t)) + a * a.dot(p.cast<double>());
+  if (c.allFinite() && axis.allFinite()) {
+    d = axis;
+    p = c.cast<float>();
+  }
+}
+
+/// The share of `pts` turned by `angle` about (p, d) that lies within sqrt(tol_sq) of the model.
+template <class Index>
+double turned_overlap(const IndexedCloud<Index>& model, const Eigen::Matrix3Xf& pts, const Eigen::Vector3f& p,
+                      const Eigen::Vector3f& d, float angle, float tol_sq) {
+  const Eigen::Matrix3Xf moved = transform_points(RevolutionAxis::turn_about(p, d, angle), pts);
+  std::size_t on = 0;
+  for (Eigen::Index i = 0; i < moved.cols(); ++i) {
+    std::size_t idx = 0;
+    float sq = 0.0f;
+    on += traits::nearest_within(model.index(), moved.col(i).data(), tol_sq, &idx, &sq) > 0;
+  }
+  return double(on) / double(moved.cols());
+}
+}  // namespace detail
+
 /// Looks for an axis about which `model` (with normals) turns onto itself. The candidates are the principal
 /// axes of the points and of the normals, through the centroid; each is refined by ICP of the model turned by 90
 /// degrees onto itself (the rotation ICP settles on has the true axis, wherever a handle put the centroid), then the
@@ -107,76 +175,22 @@ template <class Index>
       std::max<Eigen::Index>(1, (n + Eigen::Index(params.max_points) - 1) / Eigen::Index(params.max_points));
   Eigen::Matrix3Xf pts(3, (n + stride - 1) / stride);
   for (Eigen::Index i = 0, k = 0; i < n; i += stride, ++k) pts.col(k) = all.col(i);
-
   const Eigen::Matrix3Xd all_d = all.cast<double>();
   const Eigen::Vector3d mean = all_d.rowwise().mean();
-  const Eigen::Matrix3Xd centred = all_d.colwise() - mean;
-  // candidate directions: the principal axes of the points and of the normals (a short, wide cylinder's axis
-  // is the normals' major axis, a tall one's their minor axis; a handle can tilt the points' axes when two of
-  // their spreads are close), each once
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(centred * centred.transpose());
-  const Eigen::Matrix3Xd normals = model.normals().template cast<double>();
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig_n(normals * normals.transpose());
-  std::vector<Eigen::Vector3f> candidates;
-  for (const Eigen::Matrix3d& axes : {eig.eigenvectors(), eig_n.eigenvectors()})
-    for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector3f d = axes.col(k).cast<float>().normalized();
-      if (std::none_of(candidates.begin(), candidates.end(),
-                       [&](const Eigen::Vector3f& c) { return std::abs(c.dot(d)) > 0.996f; }))  // 5 degrees
-        candidates.push_back(d);
-    }
+  const std::vector<Eigen::Vector3f> candidates =
+      detail::revolution_candidates(all_d.colwise() - mean, model.normals().template cast<double>());
   const float tol_sq = params.tolerance * params.tolerance;
   constexpr float two_pi = 6.28318530717958647692f;
-
-  // share of `pts` turned by `angle` about (p, d) that lies on the model
-  auto overlap = [&](const Eigen::Vector3f& p, const Eigen::Vector3f& d, float angle) {
-    const Eigen::Matrix3Xf moved = transform_points(RevolutionAxis::turn_about(p, d, angle), pts);
-    std::size_t on = 0;
-    for (Eigen::Index i = 0; i < moved.cols(); ++i) {
-      std::size_t idx = 0;
-      float sq = 0.0f;
-      on += traits::nearest_within(model.index(), moved.col(i).data(), tol_sq, &idx, &sq) > 0;
-    }
-    return double(on) / double(moved.cols());
-  };
-
   RevolutionAxis best;
   best.min_overlap = -1.0;
   for (const Eigen::Vector3f& candidate : candidates) {
     Eigen::Vector3f d = candidate;
     Eigen::Vector3f p = mean.cast<float>();
-    // refine: ICP of the quarter-turned model onto itself leaves the turn (the surface does not constrain
-    // it) and corrects the axis' tilt and offset; the axis of the rotation it ends at is the refined axis
-    IcpParams ip;
-    ip.max_correspondence_distance = std::max(0.01f, 2.0f * params.tolerance);
-    ip.max_iterations = 30;
-    ip.num_threads = 1;
-    const IcpResult r = icp(pts, model, RevolutionAxis::turn_about(p, d, 0.25f * two_pi), ip);
-    if (r.converged) {
-      const Eigen::Matrix3f R = r.T_target_source.topLeftCorner<3, 3>();
-      const Eigen::AngleAxisf aa(R);
-      if (std::abs(aa.angle() - 0.25f * two_pi) < 0.35f) {  // still about a quarter turn (20 degrees)
-        Eigen::Vector3f axis = aa.axis().normalized();
-        if (axis.dot(d) < 0.0f) axis = -axis;
-        // a point c on the axis: (I - R) c = t without its component along the axis, solved in the plane
-        // normal to the axis (where I - R is invertible), so c is the axis point nearest the centroid
-        const Eigen::Vector3d a = axis.cast<double>();
-        const Eigen::Vector3d t = r.T_target_source.topRightCorner<3, 1>().cast<double>();
-        Eigen::Matrix<double, 3, 2> P;
-        P.col(0) = a.unitOrthogonal();
-        P.col(1) = a.cross(P.col(0));
-        const Eigen::Matrix3d A = Eigen::Matrix3d::Identity() - R.cast<double>();
-        const Eigen::Matrix2d B = P.transpose() * A * P;
-        const Eigen::Vector3d c = P * (B.inverse() * (P.transpose() * t)) + a * a.dot(p.cast<double>());
-        if (c.allFinite() && axis.allFinite()) {
-          d = axis;
-          p = c.cast<float>();
-        }
-      }
-    }
+    detail::refine_revolution_axis(pts, model, params, p, d);
     double lowest = 1.0;
     for (std::size_t k = 1; k < params.turns && lowest > best.min_overlap; ++k)
-      lowest = std::min(lowest, overlap(p, d, two_pi * float(k) / float(params.turns)));
+      lowest =
+          std::min(lowest, detail::turned_overlap(model, pts, p, d, two_pi * float(k) / float(params.turns), tol_sq));
     if (lowest > best.min_overlap) {
       best.point = p;
       best.direction = d;
@@ -253,6 +267,123 @@ struct TurnResult {
   VerificationResult verification;                              ///< the verifier on the refined pose
 };
 
+namespace detail {
+inline void check_turn_inputs(const RevolutionParams& params, const Eigen::Matrix3Xf& points, std::size_t model_size,
+                              const TurnEvidence& evidence) {
+  const char* fn = "resolve_turn: ";
+  require(params.turns >= 2, fn, "turns must be >= 2, got ", params.turns);
+  check_revolution_params(params, fn);
+  const bool pairs = evidence.scene_keypoints && evidence.model_keypoints;
+  require(!pairs || evidence.scene_keypoints->cols() == evidence.model_keypoints->cols(), fn,
+          evidence.scene_keypoints ? evidence.scene_keypoints->cols() : 0, " scene but ",
+          evidence.model_keypoints ? evidence.model_keypoints->cols() : 0, " model keypoints");
+  const bool colours = evidence.scene_colours && evidence.model_colours;
+  require(!colours || (evidence.scene_colours->cols() == points.cols() &&
+                       std::size_t(evidence.model_colours->cols()) == model_size),
+          fn, "colours for ", evidence.scene_colours ? evidence.scene_colours->cols() : 0, " of ", points.cols(),
+          " segment points and ", evidence.model_colours ? evidence.model_colours->cols() : 0, " of ", model_size,
+          " model points");
+  require(bool(evidence.scene_colours) == bool(evidence.model_colours), fn,
+          "colours of the segment and of the model go together");
+}
+
+/// The pose turned by k of `turns` steps about the model's axis.
+inline Eigen::Matrix4f turned_pose(const Eigen::Matrix4f& T_scene_model, const RevolutionAxis& axis, std::size_t k,
+                                   std::size_t turns) {
+  return Eigen::Matrix4f(T_scene_model * axis.turn(6.28318530717958647692f * float(k) / float(turns)));
+}
+
+/// The verifier on a pose and the fit resolve_turn takes from it (verify_pose requires the model's normals).
+struct TurnFit {
+  VerificationResult v;
+  double fit = 0.0;
+};
+template <class ModelIndex, class SegmentIndex>
+TurnFit turn_fit(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
+                 const Eigen::Matrix4f& T, const VerificationParams& verification, const RevolutionParams& params,
+                 const TurnEvidence& evidence) {
+  TurnFit r{verify_pose(model, segment, T, verification)};
+  r.fit = evidence.depth && !evidence.depth->empty()
+              ? r.v.scene_inlier_ratio -
+                    params.free_space_weight * free_space_check(model.points(), model.normals(), Eigen::Isometry3f(T),
+                                                                *evidence.depth, evidence.free_space)
+                                                   .violation_ratio()
+              : r.v.scene_inlier_ratio + r.v.model_inlier_ratio;
+  return r;
+}
+
+/// How well the correspondences agree with a pose: each pair within keypoint_distance adds 1 - (d / that)^2.
+inline double keypoint_agreement(const Eigen::Matrix4f& T, const TurnEvidence& evidence, float keypoint_distance) {
+  const Eigen::Matrix3Xf moved = transform_points(T, *evidence.model_keypoints);
+  const double tau_sq = double(keypoint_distance) * double(keypoint_distance);
+  double a = 0.0;
+  for (Eigen::Index i = 0; i < moved.cols(); ++i)
+    a += std::max(0.0, 1.0 - double((moved.col(i) - evidence.scene_keypoints->col(i)).squaredNorm()) / tau_sq);
+  return a;
+}
+
+/// The plausible turn of the best colour agreement where it reaches min_colour_correlation, with `left` reduced to
+/// the turns within colour_margin of it; else params.turns (colours do not decide) and `left` as it was.
+template <class ModelIndex>
+std::size_t colour_turn(const IndexedCloud<ModelIndex>& model, const RevolutionAxis& axis,
+                        const Eigen::Matrix3Xf& points, const Eigen::Matrix4f& T_scene_model,
+                        const RevolutionParams& params, float inlier_distance, const TurnEvidence& evidence,
+                        std::vector<std::size_t>& left) {
+  std::size_t by_colour = params.turns;
+  std::vector<double> r(params.turns, std::numeric_limits<double>::quiet_NaN());
+  for (std::size_t k : left)
+    r[k] = colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours,
+                              turned_pose(T_scene_model, axis, k, params.turns), inlier_distance, params.max_points);
+  for (std::size_t k : left)
+    if (std::isfinite(r[k]) && (by_colour == params.turns || r[k] > r[by_colour])) by_colour = k;
+  if (by_colour == params.turns || !(r[by_colour] >= params.min_colour_correlation)) return params.turns;
+  const double bar = r[by_colour] - params.colour_margin;
+  left.erase(std::remove_if(left.begin(), left.end(), [&](std::size_t k) { return !(r[k] >= bar); }), left.end());
+  return by_colour;
+}
+
+/// The turn resolve_turn takes among the plausible ones `left` (ascending): with correspondences the one they agree
+/// with best (ties: the pose itself, then the better fit); else the pose when it is left, else the colour's turn
+/// (by_colour < turns) or the best fit's.
+inline std::size_t chosen_turn(const std::vector<std::size_t>& left, const std::vector<double>& fits,
+                               std::size_t by_colour, const Eigen::Matrix4f& T_scene_model, const RevolutionAxis& axis,
+                               const RevolutionParams& params, const TurnEvidence& evidence) {
+  std::size_t chosen = 0;
+  if (evidence.scene_keypoints && evidence.model_keypoints) {
+    double most = 0.0;
+    bool any = false;
+    for (std::size_t k : left) {
+      const double a =
+          keypoint_agreement(turned_pose(T_scene_model, axis, k, params.turns), evidence, params.keypoint_distance);
+      if (!any || a > most || (a == most && chosen != 0 && fits[k] > fits[chosen])) most = a, chosen = k;
+      any = true;
+    }
+  } else if (left.empty() || left.front() != 0) {
+    chosen =
+        by_colour < params.turns ? by_colour : std::size_t(std::max_element(fits.begin(), fits.end()) - fits.begin());
+  }
+  return chosen;
+}
+
+/// ICP leaves the turn loose where the shape cannot hold it: the pose turned to the best colour agreement within one
+/// step either way, in sixths of a step.
+template <class ModelIndex>
+Eigen::Matrix4f print_turn(const IndexedCloud<ModelIndex>& model, const RevolutionAxis& axis,
+                           const Eigen::Matrix3Xf& points, const Eigen::Matrix4f& T, const RevolutionParams& params,
+                           float inlier_distance, const TurnEvidence& evidence) {
+  const float step = 6.28318530717958647692f / float(params.turns);
+  double best_r = -2.0;
+  Eigen::Matrix4f best = T;
+  for (int j = -6; j <= 6; ++j) {
+    const Eigen::Matrix4f Tj = T * axis.turn(step * float(j) / 6.0f);
+    const double r = colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours, Tj,
+                                        inlier_distance, params.max_points);
+    if (std::isfinite(r) && r > best_r) best_r = r, best = Tj;
+  }
+  return best;
+}
+}  // namespace detail
+
 /// Tries every turn of a pose about the model's axis of near rotational symmetry (turn 0 is the pose itself).
 /// Each turn's fit is the verifier's scene inlier ratio (segment points the posed model explains) and, with
 /// evidence.depth, less free_space_weight times its free-space violation ratio (model points where the sensor
@@ -283,106 +414,34 @@ template <class ModelIndex, class SegmentIndex>
                                       const Eigen::Matrix4f& T_scene_model, const RevolutionParams& params = {},
                                       const VerificationParams& verification = {}, IcpParams icp_params = {},
                                       const TurnEvidence& evidence = {}) {
-  const char* fn = "resolve_turn: ";
-  detail::require(params.turns >= 2, fn, "turns must be >= 2, got ", params.turns);
-  detail::check_revolution_params(params, fn);
-  const bool pairs = evidence.scene_keypoints && evidence.model_keypoints;
-  detail::require(!pairs || evidence.scene_keypoints->cols() == evidence.model_keypoints->cols(), fn,
-                  evidence.scene_keypoints ? evidence.scene_keypoints->cols() : 0, " scene but ",
-                  evidence.model_keypoints ? evidence.model_keypoints->cols() : 0, " model keypoints");
-  const bool colours = evidence.scene_colours && evidence.model_colours;
-  detail::require(!colours || (evidence.scene_colours->cols() == points.cols() &&
-                               std::size_t(evidence.model_colours->cols()) == model.size()),
-                  fn, "colours for ", evidence.scene_colours ? evidence.scene_colours->cols() : 0, " of ",
-                  points.cols(), " segment points and ", evidence.model_colours ? evidence.model_colours->cols() : 0,
-                  " of ", model.size(), " model points");
-  detail::require(bool(evidence.scene_colours) == bool(evidence.model_colours), fn,
-                  "colours of the segment and of the model go together");
+  detail::check_turn_inputs(params, points, model.size(), evidence);
   TurnResult out;
+  const bool colours = evidence.scene_colours && evidence.model_colours;
   const bool exact = axis.min_overlap > params.exact_overlap;
   if (!axis.found || (exact && (!colours || params.min_colour_correlation > 1.0))) return out;
-  const bool use_depth = evidence.depth && !evidence.depth->empty();
-  // the verifier on a pose and the fit taken from it (verify_pose requires the model's normals)
-  struct Scored {
-    VerificationResult v;
-    double fit = 0.0;
-  };
-  auto score = [&](const Eigen::Matrix4f& T) {
-    Scored r{verify_pose(model, segment, T, verification)};
-    r.fit = use_depth
-                ? r.v.scene_inlier_ratio -
-                      params.free_space_weight * free_space_check(model.points(), model.normals(), Eigen::Isometry3f(T),
-                                                                  *evidence.depth, evidence.free_space)
-                                                     .violation_ratio()
-                : r.v.scene_inlier_ratio + r.v.model_inlier_ratio;
-    return r;
-  };
-  // how well the correspondences agree with a pose: each pair within keypoint_distance adds 1 - (d / that)^2
-  auto agreeing = [&](const Eigen::Matrix4f& T) {
-    const Eigen::Matrix3Xf moved = transform_points(T, *evidence.model_keypoints);
-    const double tau_sq = double(params.keypoint_distance) * double(params.keypoint_distance);
-    double a = 0.0;
-    for (Eigen::Index i = 0; i < moved.cols(); ++i)
-      a += std::max(0.0, 1.0 - double((moved.col(i) - evidence.scene_keypoints->col(i)).squaredNorm()) / tau_sq);
-    return a;
-  };
-  auto turned = [&](std::size_t k) {
-    return Eigen::Matrix4f(T_scene_model * axis.turn(6.28318530717958647692f * float(k) / float(params.turns)));
-  };
   std::vector<double> fits(params.turns);
-  for (std::size_t k = 0; k < params.turns; ++k) fits[k] = score(turned(k)).fit;
+  for (std::size_t k = 0; k < params.turns; ++k)
+    fits[k] = detail::turn_fit(model, segment, detail::turned_pose(T_scene_model, axis, k, params.turns), verification,
+                               params, evidence)
+                  .fit;
   const double best_fit = *std::max_element(fits.begin(), fits.end());
   std::vector<std::size_t> left;  // the plausible turns, ascending (turn 0 first when it is one)
   for (std::size_t k = 0; k < params.turns; ++k)
     if (fits[k] >= best_fit - params.margin) left.push_back(k);
-  std::size_t by_colour = params.turns;  // the best colour agreement, when colours decide
-  if (colours) {
-    std::vector<double> r(params.turns, std::numeric_limits<double>::quiet_NaN());
-    for (std::size_t k : left)
-      r[k] = detail::colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours, turned(k),
-                                        verification.inlier_distance, params.max_points);
-    for (std::size_t k : left)
-      if (std::isfinite(r[k]) && (by_colour == params.turns || r[k] > r[by_colour])) by_colour = k;
-    if (by_colour < params.turns && r[by_colour] >= params.min_colour_correlation) {
-      const double bar = r[by_colour] - params.colour_margin;
-      left.erase(std::remove_if(left.begin(), left.end(), [&](std::size_t k) { return !(r[k] >= bar); }), left.end());
-    } else {
-      by_colour = params.turns;
-    }
-  }
+  const std::size_t by_colour =  // the best colour agreement, when colours decide
+      colours ? detail::colour_turn(model, axis, points, T_scene_model, params, verification.inlier_distance, evidence,
+                                    left)
+              : params.turns;
   if (exact && by_colour == params.turns) return out;  // only a print tells an exact surface's turns apart
-  const bool pose_left = !left.empty() && left.front() == 0;
-  std::size_t chosen = 0;
-  if (pairs) {  // the turn left the correspondences agree with best; ties: the pose itself, then the better fit
-    double most = 0.0;
-    bool any = false;
-    for (std::size_t k : left) {
-      const double a = agreeing(turned(k));
-      if (!any || a > most || (a == most && chosen != 0 && fits[k] > fits[chosen])) most = a, chosen = k;
-      any = true;
-    }
-  } else if (!pose_left) {
-    chosen =
-        by_colour < params.turns ? by_colour : std::size_t(std::max_element(fits.begin(), fits.end()) - fits.begin());
-  }
+  const std::size_t chosen = detail::chosen_turn(left, fits, by_colour, T_scene_model, axis, params, evidence);
   const bool by_print = by_colour < params.turns;
   if (chosen == 0 && !by_print) return out;
-  const IcpResult ir = icp(points, model, inverse_pose(turned(chosen)), icp_params);
+  const IcpResult ir =
+      icp(points, model, inverse_pose(detail::turned_pose(T_scene_model, axis, chosen, params.turns)), icp_params);
   if (!ir.converged) return out;
   Eigen::Matrix4f T = inverse_pose(ir.T_target_source);
-  if (by_print) {  // ICP leaves the turn loose where the shape cannot hold it: the print sets it, to a sixth of a step
-    const float step = 6.28318530717958647692f / float(params.turns);
-    double best_r = -2.0;
-    Eigen::Matrix4f best = T;
-    for (int j = -6; j <= 6; ++j) {
-      const Eigen::Matrix4f Tj = T * axis.turn(step * float(j) / 6.0f);
-      const double r = detail::colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours, Tj,
-                                                  verification.inlier_distance, params.max_points);
-      if (std::isfinite(r) && r > best_r) best_r = r, best = Tj;
-    }
-    T = best;
-  }
-  const Scored refined = score(T);
+  if (by_print) T = detail::print_turn(model, axis, points, T, params, verification.inlier_distance, evidence);
+  const detail::TurnFit refined = detail::turn_fit(model, segment, T, verification, params, evidence);
   if (refined.fit < best_fit - params.margin) return out;
   out.changed = true;
   out.turn = chosen;

@@ -303,6 +303,14 @@ TEST_CASE("radii out of proportion are refused with what they would cost", "[pcl
   m.metadata =
       R"({"descriptor":"SHOT352","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":0.05})";
   CHECK_NOTHROW(workflow::SceneRecognizer(m));
+  // SHOT-colour rows without their shape part (the first 352 values): scenes would never match them
+  m.metadata =
+      R"({"descriptor":"SHOT1344","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":0.05})";
+  m.objects[0].surfaces[0].descriptors = DescriptorMatrix::Random(20, 1344).cwiseAbs();
+  m.objects[0].surfaces[0].descriptors.leftCols(352).setZero();
+  CHECK_THROWS_WITH(workflow::SceneRecognizer(m), Contains("no shape part") && Contains("train it again"));
+  m.objects[0].surfaces[0].descriptors.col(3).setConstant(0.1f);
+  CHECK_NOTHROW(workflow::SceneRecognizer(m));
 }
 
 TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors dropped", "[pcl][features]") {
@@ -322,6 +330,21 @@ TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors d
   const pcl_adapter::CloudFeatures color = pcl_adapter::extract_features(*model, p);
   CHECK(color.descriptors.cols() == 1344);
   CHECK(color.descriptors.allFinite());
+  // SHOT-colour is the shape histogram (the first 352 values) and the colour histogram (the other 992), on any
+  // number of threads: every descriptor has both parts, and 0 (all cores), 1 and 2 threads give the same bits
+  REQUIRE(color.descriptors.rows() > 50);
+  for (Eigen::Index k = 0; k < color.descriptors.rows(); ++k) {
+    CHECK(color.descriptors.row(k).head(352).cwiseAbs().sum() > 0.05f);
+    CHECK(color.descriptors.row(k).tail(992).cwiseAbs().sum() > 0.05f);
+  }
+  for (int threads : {1, 2}) {
+    pcl_adapter::FeatureParams pt = p;
+    pt.num_threads = threads;
+    CHECK(pcl_adapter::extract_features(*model, pt).descriptors == color.descriptors);
+    pt.color = false;
+    pt.keypoint_radius = 0.01f;
+    CHECK(pcl_adapter::extract_features(*model, pt).descriptors == shot.descriptors);
+  }
   // a radius in multiples of the measured resolution: -k means k * resolution
   pcl_adapter::FeatureParams rel;
   rel.keypoint_radius = -10.0f;

@@ -240,14 +240,7 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
   return out;
 }
 
-}  // namespace detail
-
-/// Builds an object model from RGB-D frames taken around it (see the file comment for the steps).
-/// @param progress optional, told about each frame and step
-/// @throws c2f::invalid_argument on no frames, a frame without colour or with bad sizes, parameters out of
-///         range, or when fewer than one frame can be used
-[[nodiscard]] inline BuiltModel build_model(const std::vector<RgbdFrame>& frames, const ModelBuildingParams& p = {},
-                                            const BuildProgress& progress = {}) {
+inline void check_build_inputs(const std::vector<RgbdFrame>& frames, const ModelBuildingParams& p) {
   const char* fn = "build_model: ";
   ::c2f::detail::require(!frames.empty(), fn, "no frames");
   ::c2f::detail::require(p.ratio > 0 && p.ratio <= 1, fn, "ratio must be in (0, 1]");
@@ -261,14 +254,17 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
                          fn, "normal window, refine_distance and plane_threshold must be > 0, spacings and crops >= 0");
   for (const auto& f : frames)
     ::c2f::detail::require(!f.color.empty(), fn, "frame '", f.name, "' has no colour image (SIFT needs one)");
-  auto say = [&](const std::string& s) {
-    if (progress) progress(s);
-  };
-  BuiltModel model;
-  std::vector<detail::PreparedFrame> prep(frames.size());
+}
+
+using Say = std::function<void(const std::string&)>;
+
+// step 1: every frame prepared, and its report (too little texture) started
+inline std::vector<PreparedFrame> prepare_frames(const std::vector<RgbdFrame>& frames, const ModelBuildingParams& p,
+                                                 BuiltModel& model) {
+  std::vector<PreparedFrame> prep(frames.size());
   model.frames.resize(frames.size());
   for (std::size_t i = 0; i < frames.size(); ++i) {
-    prep[i] = detail::prepare(frames[i], p);
+    prep[i] = prepare(frames[i], p);
     FrameReport& r = model.frames[i];
     r.frame = i;
     r.name = frames[i].name;
@@ -278,30 +274,39 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
       r.problem = "too little texture: " + std::to_string(r.keypoints) + " SIFT keypoints with depth (need " +
                   std::to_string(p.min_keypoints) + ")";
   }
-  // the chain: each usable frame registered onto the last registered one
+  return prep;
+}
+
+// the registered frames and the pose graph over them
+struct Chain {
   std::vector<std::size_t> kept;     // input indices of the registered frames
   std::vector<Eigen::Matrix4d> T_w;  // their chained T_world_camera
   std::vector<PoseGraphEdge> edges;
-  for (std::size_t i = 0; i < frames.size(); ++i) {
+};
+
+// step 2: each usable frame registered onto the last registered one; failing that, onto the ones before it
+inline Chain register_chain(const std::vector<PreparedFrame>& prep, const ModelBuildingParams& p, BuiltModel& model,
+                            const Say& say) {
+  Chain c;
+  for (std::size_t i = 0; i < prep.size(); ++i) {
     FrameReport& r = model.frames[i];
     if (!r.problem.empty()) {
       say("frame " + std::to_string(i) + " '" + r.name + "' left out: " + r.problem);
       continue;
     }
-    if (kept.empty()) {
-      kept.push_back(i);
-      T_w.push_back(Eigen::Matrix4d::Identity());
+    if (c.kept.empty()) {
+      c.kept.push_back(i);
+      c.T_w.push_back(Eigen::Matrix4d::Identity());
       r.registered = true;
       say("frame " + std::to_string(i) + " '" + r.name + "': " + std::to_string(r.keypoints) +
           " keypoints, the world frame");
       continue;
     }
-    // onto the last registered frame; failing that, onto the ones before it
-    detail::PairResult pr;
-    std::size_t back = 1, prev = kept.back();
-    for (; back <= std::min(p.max_back, kept.size()); ++back) {
-      const std::size_t cand = kept[kept.size() - back];
-      detail::PairResult t = detail::register_pair(prep[i], prep[cand], p, p.ransac.seed ^ (i << 8) ^ cand);
+    PairResult pr;
+    std::size_t back = 1, prev = c.kept.back();
+    for (; back <= std::min(p.max_back, c.kept.size()); ++back) {
+      const std::size_t cand = c.kept[c.kept.size() - back];
+      PairResult t = register_pair(prep[i], prep[cand], p, p.ransac.seed ^ (i << 8) ^ cand);
       if (back == 1 || t.ok) pr = std::move(t), prev = cand;
       if (pr.ok) break;
     }
@@ -314,28 +319,33 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
       say("frame " + std::to_string(i) + " '" + r.name + "' left out: " + r.problem);
       continue;
     }
-    const std::size_t node = std::size_t(std::find(kept.begin(), kept.end(), prev) - kept.begin());
+    const std::size_t node = std::size_t(std::find(c.kept.begin(), c.kept.end(), prev) - c.kept.begin());
     r.problem = pr.problem;
     r.registered = true;
-    edges.push_back({node, kept.size(), pr.T_b_a.cast<double>(), 1.0});
-    T_w.push_back(T_w[node] * pr.T_b_a.cast<double>());
-    kept.push_back(i);
+    c.edges.push_back({node, c.kept.size(), pr.T_b_a.cast<double>(), 1.0});
+    c.T_w.push_back(c.T_w[node] * pr.T_b_a.cast<double>());
+    c.kept.push_back(i);
     say("frame " + std::to_string(i) + " '" + r.name + "': " + std::to_string(pr.inliers) + "/" +
         std::to_string(pr.matches) + " inliers with frame " + std::to_string(prev) + ", ICP " +
         std::to_string(int(100 * pr.icp_inlier_ratio)) + "% paired" + (pr.problem.empty() ? "" : "; " + pr.problem));
   }
-  ::c2f::detail::require(!kept.empty(), fn, "no frame is usable (", model.frames.front().problem, ")");
-  // extra edges: two back, and the loop
+  return c;
+}
+
+// step 2, extra edges: two back, and the loop; each only where it agrees with the chain roughly (a wrong loop
+// closure would bend every pose)
+inline void add_extra_edges(const std::vector<PreparedFrame>& prep, const ModelBuildingParams& p, Chain& c,
+                            BuiltModel& model, const Say& say) {
+  const std::vector<std::size_t>& kept = c.kept;
   auto add_edge = [&](std::size_t a, std::size_t b, bool loop) {  // node a registered onto node b
-    const detail::PairResult pr =
-        detail::register_pair(prep[kept[a]], prep[kept[b]], p, p.ransac.seed ^ (kept[a] << 8) ^ (kept[b] << 20));
+    const PairResult pr =
+        register_pair(prep[kept[a]], prep[kept[b]], p, p.ransac.seed ^ (kept[a] << 8) ^ (kept[b] << 20));
     if (!pr.ok) return false;
-    // accept only edges that agree with the chain roughly (a wrong loop closure would bend every pose)
-    const Eigen::Matrix4f chain = (::c2f::detail::inverse_rigid(T_w[b]) * T_w[a]).cast<float>();
+    const Eigen::Matrix4f chain = (::c2f::detail::inverse_rigid(c.T_w[b]) * c.T_w[a]).cast<float>();
     const PoseError e = pose_error(pr.T_b_a, chain);
     const double tol_t = loop ? 0.10 + 0.01 * double(kept.size()) : 0.05, tol_r = loop ? 20.0 : 10.0;
     if (e.translation > tol_t || e.rotation * 180.0 / 3.14159265358979323846 > tol_r) return false;
-    edges.push_back({b, a, pr.T_b_a.cast<double>(), 1.0});
+    c.edges.push_back({b, a, pr.T_b_a.cast<double>(), 1.0});
     return true;
   };
   if (p.skip_edges)
@@ -345,19 +355,21 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
     say(model.loop_closed ? "loop closed: the last frame registered onto the first"
                           : "no loop closure: the last frame does not register onto the first");
   }
-  model.edges = edges.size();
-  const PoseGraphResult g = optimize_pose_graph(T_w, edges, p.graph);
-  model.graph_initial_cost = g.initial_cost;
-  model.graph_final_cost = g.final_cost;
-  say("pose graph: " + std::to_string(kept.size()) + " poses, " + std::to_string(edges.size()) + " edges, cost " +
-      std::to_string(g.initial_cost) + " -> " + std::to_string(g.final_cost));
+}
 
-  // every registered frame's surface in the world frame
-  struct Raw {
-    Eigen::Matrix3Xf pts, nrm;
-    std::vector<std::array<std::uint8_t, 3>> rgb;
-  };
-  std::vector<Raw> raw(kept.size());
+// one registered frame's points, normals and colours in the world frame
+struct WorldSurface {
+  Eigen::Matrix3Xf pts, nrm;
+  std::vector<std::array<std::uint8_t, 3>> rgb;
+};
+
+// every registered frame's surface (every surface_stride-th pixel with a normal) in the world frame
+inline std::vector<WorldSurface> world_surfaces(const std::vector<RgbdFrame>& frames,
+                                                const std::vector<PreparedFrame>& prep,
+                                                const std::vector<std::size_t>& kept,
+                                                const std::vector<Eigen::Matrix4d>& poses,
+                                                const ModelBuildingParams& p) {
+  std::vector<WorldSurface> raw(kept.size());
   for (std::size_t k = 0; k < kept.size(); ++k) {
     const cv::Mat& xyz = prep[kept[k]].xyz;
     const cv::Mat& color = frames[kept[k]].color;
@@ -372,7 +384,7 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
         const cv::Vec3b c = color.at<cv::Vec3b>(v, u);
         raw[k].rgb.push_back({c[2], c[1], c[0]});
       }
-    const Eigen::Matrix4f T = g.poses[k].cast<float>();
+    const Eigen::Matrix4f T = poses[k].cast<float>();
     raw[k].pts.resize(3, Eigen::Index(pts.size()));
     raw[k].nrm.resize(3, Eigen::Index(pts.size()));
     for (std::size_t j = 0; j < pts.size(); ++j) {
@@ -380,107 +392,134 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
       raw[k].nrm.col(Eigen::Index(j)) = T.topLeftCorner<3, 3>() * nrm[j];
     }
   }
-  // the support plane and the object frame
-  std::vector<std::vector<bool>> keep(kept.size());
-  for (std::size_t k = 0; k < kept.size(); ++k) keep[k].assign(std::size_t(raw[k].pts.cols()), true);
-  std::vector<std::vector<bool>> near = keep;  // the object and the table around it: what refinement registers
-  if (p.remove_plane) {
-    Eigen::Index total = 0;
-    for (const auto& r : raw) total += r.pts.cols();
-    Eigen::Matrix3Xf all(3, total);
-    total = 0;
-    for (const auto& r : raw) all.middleCols(total, r.pts.cols()) = r.pts, total += r.pts.cols();
-    PlaneFitParams pp;
-    pp.inlier_threshold = p.plane_threshold;
-    pp.seed = p.ransac.seed;
-    Plane plane = fit_plane(all, pp);
-    ::c2f::detail::require(plane.found, fn,
-                           "no support plane found (set remove_plane = false for a scene without one)");
-    if (plane.d < 0) plane.normal = -plane.normal, plane.d = -plane.d;  // the first camera (origin) is above it
-    model.plane = plane;
-    const Eigen::Vector3f up = plane.normal;
-    // the object's axis: points above the plane near the first camera's central ray
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    std::size_t cnt = 0;
-    const Eigen::Vector3f ray = Eigen::Vector3f::UnitZ();  // the first camera's optical axis, world frame
-    for (const auto& r : raw)
-      for (Eigen::Index j = 0; j < r.pts.cols(); ++j) {
-        const Eigen::Vector3f q = r.pts.col(j);
-        const float h = plane.distance(q);
-        if (h < p.plane_threshold || (p.crop_height > 0 && h > p.crop_height)) continue;
-        if (p.crop_radius > 0 && (q - ray * ray.dot(q)).norm() > p.crop_radius) continue;
-        sum += q.cast<double>(), ++cnt;
-      }
-    ::c2f::detail::require(cnt > 0, fn, "nothing lies above the support plane");
-    Eigen::Vector3f centre = (sum / double(cnt)).cast<float>();
-    centre -= up * plane.distance(centre);  // its foot on the plane
-    for (std::size_t k = 0; k < raw.size(); ++k)
-      for (Eigen::Index j = 0; j < raw[k].pts.cols(); ++j) {
-        const Eigen::Vector3f q = raw[k].pts.col(j);
-        const float h = plane.distance(q);
-        const Eigen::Vector3f rel = q - centre;
-        const float horizontal = (rel - up * up.dot(rel)).norm();
-        const bool inside =
-            (p.crop_height <= 0 || h <= p.crop_height) && (p.crop_radius <= 0 || horizontal <= p.crop_radius);
-        keep[k][std::size_t(j)] = inside && h >= p.plane_threshold;
-        near[k][std::size_t(j)] = inside && h >= -p.plane_threshold;
-      }
-    // object frame: z = up, x = the first camera's x axis in the plane, origin at the foot
-    Eigen::Vector3f x = Eigen::Vector3f::UnitX() - up * up.x();
-    if (x.norm() < 1e-3f) x = Eigen::Vector3f::UnitY() - up * up.y();
-    x.normalize();
-    Eigen::Matrix3f R_world_model;
-    R_world_model << x, up.cross(x), up;
-    Eigen::Matrix4f T_world_model = Eigen::Matrix4f::Identity();
-    T_world_model.topLeftCorner<3, 3>() = R_world_model;
-    T_world_model.topRightCorner<3, 1>() = centre;
-    model.T_model_world = inverse_pose(T_world_model);
-  }
-  // multi-view refinement: each frame's points near the object (the object and the table around it,
-  // which pins what two faces of a box leave free) by ICP onto all the other frames'; frame 0 stays
-  // where it is
-  std::vector<Eigen::Matrix4d> poses = g.poses;
-  for (std::size_t round = 0; round < p.refine_rounds && kept.size() > 1; ++round) {
-    auto subset = [&](std::size_t k) {
-      std::vector<std::size_t> idx;
-      for (std::size_t j = 0; j < near[k].size(); j += 2)
-        if (near[k][j]) idx.push_back(j);
-      return select_points(PointNormalCloud{raw[k].pts, raw[k].nrm}, idx);
-    };
-    std::vector<PointNormalCloud> sub(kept.size());
-    for (std::size_t k = 0; k < kept.size(); ++k) sub[k] = subset(k);
-    std::vector<Eigen::Matrix4f> delta(kept.size(), Eigen::Matrix4f::Identity());
-    std::size_t moved = 0;
-    for (std::size_t k = 0; k < kept.size(); ++k) {
-      Eigen::Index n = 0;
-      for (std::size_t o = 0; o < kept.size(); ++o)
-        if (o != k) n += sub[o].points.cols();
-      if (sub[k].points.cols() < 50 || n < 50) continue;
-      Eigen::Matrix3Xf tp(3, n), tn(3, n);
-      n = 0;
-      for (std::size_t o = 0; o < kept.size(); ++o)
-        if (o != k) {
-          tp.middleCols(n, sub[o].points.cols()) = sub[o].points;
-          tn.middleCols(n, sub[o].points.cols()) = sub[o].normals;
-          n += sub[o].points.cols();
-        }
-      const IndexedCloud<KdTreeIndex> target(tp, tn);
-      IcpParams ip = p.icp;
-      ip.max_correspondence_distance = p.refine_distance;
-      ip.num_threads = p.num_threads;
-      const IcpResult ir = icp(sub[k].points, target, Eigen::Matrix4f::Identity(), ip);
-      if (ir.converged && ir.inlier_ratio >= p.min_icp_inlier_ratio) delta[k] = ir.T_target_source, ++moved;
+  return raw;
+}
+
+// which points of each surface are the object (keep) and the object with the table around it (near: what the
+// multi-view refinement registers, the table pins what two faces of a box leave free)
+struct ObjectMasks {
+  std::vector<std::vector<bool>> keep, near;
+};
+
+// step 4's plane: RANSAC over every surface's points, turned so that the first camera (the origin) is above it
+inline Plane support_plane(const std::vector<WorldSurface>& raw, const ModelBuildingParams& p) {
+  Eigen::Index total = 0;
+  for (const auto& r : raw) total += r.pts.cols();
+  Eigen::Matrix3Xf all(3, total);
+  total = 0;
+  for (const auto& r : raw) all.middleCols(total, r.pts.cols()) = r.pts, total += r.pts.cols();
+  PlaneFitParams pp;
+  pp.inlier_threshold = p.plane_threshold;
+  pp.seed = p.ransac.seed;
+  Plane plane = fit_plane(all, pp);
+  ::c2f::detail::require(plane.found,
+                         "build_model: ", "no support plane found (set remove_plane = false for a scene without one)");
+  if (plane.d < 0) plane.normal = -plane.normal, plane.d = -plane.d;
+  return plane;
+}
+
+// the object's foot on the plane: the mean of the points above it near the first camera's central ray
+inline Eigen::Vector3f object_foot(const std::vector<WorldSurface>& raw, const Plane& plane,
+                                   const ModelBuildingParams& p) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  std::size_t cnt = 0;
+  const Eigen::Vector3f ray = Eigen::Vector3f::UnitZ();  // the first camera's optical axis, world frame
+  for (const auto& r : raw)
+    for (Eigen::Index j = 0; j < r.pts.cols(); ++j) {
+      const Eigen::Vector3f q = r.pts.col(j);
+      const float h = plane.distance(q);
+      if (h < p.plane_threshold || (p.crop_height > 0 && h > p.crop_height)) continue;
+      if (p.crop_radius > 0 && (q - ray * ray.dot(q)).norm() > p.crop_radius) continue;
+      sum += q.cast<double>(), ++cnt;
     }
-    const Eigen::Matrix4f undo0 = inverse_pose(delta[0]);
-    for (std::size_t k = 0; k < kept.size(); ++k) {
-      const Eigen::Matrix4f D = undo0 * delta[k];
-      poses[k] = D.cast<double>() * poses[k];
-      raw[k].pts = transform_points(D, raw[k].pts);
-      raw[k].nrm = transform_normals(D, raw[k].nrm);
+  ::c2f::detail::require(cnt > 0, "build_model: ", "nothing lies above the support plane");
+  const Eigen::Vector3f centre = (sum / double(cnt)).cast<float>();
+  return centre - plane.normal * plane.distance(centre);
+}
+
+// step 4: the support plane cut away and the rest cropped to the object (model.plane, model.T_model_world: z up,
+// x the first camera's x axis in the plane, origin at the foot); everything kept without remove_plane
+inline ObjectMasks object_frame(const std::vector<WorldSurface>& raw, const ModelBuildingParams& p, BuiltModel& model) {
+  ObjectMasks m;
+  m.keep.resize(raw.size());
+  for (std::size_t k = 0; k < raw.size(); ++k) m.keep[k].assign(std::size_t(raw[k].pts.cols()), true);
+  m.near = m.keep;
+  if (!p.remove_plane) return m;
+  const Plane plane = support_plane(raw, p);
+  model.plane = plane;
+  const Eigen::Vector3f up = plane.normal;
+  const Eigen::Vector3f centre = object_foot(raw, plane, p);
+  for (std::size_t k = 0; k < raw.size(); ++k)
+    for (Eigen::Index j = 0; j < raw[k].pts.cols(); ++j) {
+      const Eigen::Vector3f q = raw[k].pts.col(j);
+      const float h = plane.distance(q);
+      const Eigen::Vector3f rel = q - centre;
+      const float horizontal = (rel - up * up.dot(rel)).norm();
+      const bool inside =
+          (p.crop_height <= 0 || h <= p.crop_height) && (p.crop_radius <= 0 || horizontal <= p.crop_radius);
+      m.keep[k][std::size_t(j)] = inside && h >= p.plane_threshold;
+      m.near[k][std::size_t(j)] = inside && h >= -p.plane_threshold;
     }
-    say("multi-view refinement " + std::to_string(round + 1) + ": " + std::to_string(moved) + " of " +
-        std::to_string(kept.size()) + " frames moved");
+  Eigen::Vector3f x = Eigen::Vector3f::UnitX() - up * up.x();
+  if (x.norm() < 1e-3f) x = Eigen::Vector3f::UnitY() - up * up.y();
+  x.normalize();
+  Eigen::Matrix3f R_world_model;
+  R_world_model << x, up.cross(x), up;
+  Eigen::Matrix4f T_world_model = Eigen::Matrix4f::Identity();
+  T_world_model.topLeftCorner<3, 3>() = R_world_model;
+  T_world_model.topRightCorner<3, 1>() = centre;
+  model.T_model_world = inverse_pose(T_world_model);
+  return m;
+}
+
+// one round of step 5: each frame's points near the object (every second one) by ICP onto all the other frames';
+// frame 0 stays where it is. Moves `raw` and `poses`; returns the frames ICP moved.
+inline std::size_t refine_round(std::vector<WorldSurface>& raw, const std::vector<std::vector<bool>>& near,
+                                std::vector<Eigen::Matrix4d>& poses, const ModelBuildingParams& p) {
+  const std::size_t n_frames = raw.size();
+  std::vector<PointNormalCloud> sub(n_frames);
+  for (std::size_t k = 0; k < n_frames; ++k) {
+    std::vector<std::size_t> idx;
+    for (std::size_t j = 0; j < near[k].size(); j += 2)
+      if (near[k][j]) idx.push_back(j);
+    sub[k] = select_points(PointNormalCloud{raw[k].pts, raw[k].nrm}, idx);
   }
+  std::vector<Eigen::Matrix4f> delta(n_frames, Eigen::Matrix4f::Identity());
+  std::size_t moved = 0;
+  for (std::size_t k = 0; k < n_frames; ++k) {
+    Eigen::Index n = 0;
+    for (std::size_t o = 0; o < n_frames; ++o)
+      if (o != k) n += sub[o].points.cols();
+    if (sub[k].points.cols() < 50 || n < 50) continue;
+    Eigen::Matrix3Xf tp(3, n), tn(3, n);
+    n = 0;
+    for (std::size_t o = 0; o < n_frames; ++o)
+      if (o != k) {
+        tp.middleCols(n, sub[o].points.cols()) = sub[o].points;
+        tn.middleCols(n, sub[o].points.cols()) = sub[o].normals;
+        n += sub[o].points.cols();
+      }
+    const IndexedCloud<KdTreeIndex> target(tp, tn);
+    IcpParams ip = p.icp;
+    ip.max_correspondence_distance = p.refine_distance;
+    ip.num_threads = p.num_threads;
+    const IcpResult ir = icp(sub[k].points, target, Eigen::Matrix4f::Identity(), ip);
+    if (ir.converged && ir.inlier_ratio >= p.min_icp_inlier_ratio) delta[k] = ir.T_target_source, ++moved;
+  }
+  const Eigen::Matrix4f undo0 = inverse_pose(delta[0]);
+  for (std::size_t k = 0; k < n_frames; ++k) {
+    const Eigen::Matrix4f D = undo0 * delta[k];
+    poses[k] = D.cast<double>() * poses[k];
+    raw[k].pts = transform_points(D, raw[k].pts);
+    raw[k].nrm = transform_normals(D, raw[k].nrm);
+  }
+  return moved;
+}
+
+// step 6: one surface per registered frame, the object's points only, thinned, in the object frame
+inline void model_surfaces(const std::vector<WorldSurface>& raw, const std::vector<std::vector<bool>>& keep,
+                           const std::vector<std::size_t>& kept, const std::vector<Eigen::Matrix4d>& poses,
+                           const ModelBuildingParams& p, BuiltModel& model) {
   for (std::size_t k = 0; k < kept.size(); ++k) {
     ModelSurface s;
     s.frame = kept[k];
@@ -504,6 +543,41 @@ inline PreparedFrame prepare(const RgbdFrame& f, const ModelBuildingParams& p) {
     s.rgb = std::move(rgb);
     model.surfaces.push_back(std::move(s));
   }
+}
+
+}  // namespace detail
+
+/// Builds an object model from RGB-D frames taken around it (see the file comment for the steps).
+/// @param progress optional, told about each frame and step
+/// @throws c2f::invalid_argument on no frames, a frame without colour or with bad sizes, parameters out of
+///         range, or when fewer than one frame can be used
+[[nodiscard]] inline BuiltModel build_model(const std::vector<RgbdFrame>& frames, const ModelBuildingParams& p = {},
+                                            const BuildProgress& progress = {}) {
+  detail::check_build_inputs(frames, p);
+  const detail::Say say = [&](const std::string& s) {
+    if (progress) progress(s);
+  };
+  BuiltModel model;
+  const std::vector<detail::PreparedFrame> prep = detail::prepare_frames(frames, p, model);
+  detail::Chain chain = detail::register_chain(prep, p, model, say);
+  ::c2f::detail::require(!chain.kept.empty(), "build_model: ", "no frame is usable (", model.frames.front().problem,
+                         ")");
+  detail::add_extra_edges(prep, p, chain, model, say);
+  model.edges = chain.edges.size();
+  const PoseGraphResult g = optimize_pose_graph(chain.T_w, chain.edges, p.graph);
+  model.graph_initial_cost = g.initial_cost;
+  model.graph_final_cost = g.final_cost;
+  say("pose graph: " + std::to_string(chain.kept.size()) + " poses, " + std::to_string(chain.edges.size()) +
+      " edges, cost " + std::to_string(g.initial_cost) + " -> " + std::to_string(g.final_cost));
+  std::vector<detail::WorldSurface> raw = detail::world_surfaces(frames, prep, chain.kept, g.poses, p);
+  const detail::ObjectMasks masks = detail::object_frame(raw, p, model);
+  std::vector<Eigen::Matrix4d> poses = g.poses;
+  for (std::size_t round = 0; round < p.refine_rounds && chain.kept.size() > 1; ++round) {
+    const std::size_t moved = detail::refine_round(raw, masks.near, poses, p);
+    say("multi-view refinement " + std::to_string(round + 1) + ": " + std::to_string(moved) + " of " +
+        std::to_string(chain.kept.size()) + " frames moved");
+  }
+  detail::model_surfaces(raw, masks.keep, chain.kept, poses, p, model);
   say("model: " + std::to_string(model.surfaces.size()) + " of " + std::to_string(frames.size()) + " frames, " +
       std::to_string(model.num_points()) + " points");
   return model;

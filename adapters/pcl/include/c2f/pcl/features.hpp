@@ -39,25 +39,18 @@
 
 namespace c2f::pcl_adapter {
 
-/// Normals of an organized cloud by integral images of 3D gradients: PCL's
-/// IntegralImageNormalEstimation with AVERAGE_3D_GRADIENT, a depth-change map (factor
-/// `max_depth_change`), the chamfer distance to the nearest depth change, and a window of
-/// min(distance, smoothing) pixels, the border of `smoothing` pixels left NaN (PCL's
-/// BORDER_POLICY_IGNORE) -- the same arithmetic, so the same normals up to rounding, but with the
-/// rows in parallel and without PCL's per-call allocations. Normals are not oriented (the caller
-/// turns them towards the sensor); NaN where there is none. One per pixel, row-major.
-/// @throws c2f::invalid_argument when the cloud is not organized or smoothing is not positive
+namespace pcl_detail {
+/// Integral images (w+1) x (h+1) of an organized cloud's central differences along x and y (zero on the image
+/// border, as PCL leaves them) and of their finite count, in double as PCL's.
+struct GradientIntegrals {
+  std::size_t W = 0;  ///< w + 1
+  std::vector<Eigen::Vector3d> ix, iy;
+  std::vector<std::uint32_t> cx, cy;
+};
+
 template <class PointT>
-std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<PointT>& cloud, float max_depth_change,
-                                                    float smoothing, int num_threads = 0) {
-  ::c2f::detail::require(cloud.isOrganized() && cloud.height > 2 && cloud.width > 2,
-                         "integral_image_normals: the cloud must be organized (width x height, both > 2)");
-  ::c2f::detail::require(smoothing > 0.0f && std::isfinite(smoothing),
-                         "integral_image_normals: smoothing must be > 0 pixels, got ", smoothing);
+GradientIntegrals gradient_integrals(const ::pcl::PointCloud<PointT>& cloud, std::size_t threads) {
   const std::size_t w = cloud.width, h = cloud.height, n = w * h;
-  const std::size_t threads = num_threads > 0 ? std::size_t(num_threads) : 0;
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  std::vector<Eigen::Vector3f> out(n, Eigen::Vector3f::Constant(nan));
   // central differences (zero on the image border, as PCL leaves them)
   std::vector<Eigen::Vector3f> dx(n, Eigen::Vector3f::Zero()), dy(n, Eigen::Vector3f::Zero());
   ::c2f::detail::parallel_for(h - 2, threads, [&](std::size_t t) {
@@ -68,9 +61,14 @@ std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<Poin
     }
   });
   // integral images (w+1) x (h+1) of the finite differences and of their count, in double as PCL's
-  const std::size_t W = w + 1;
-  std::vector<Eigen::Vector3d> ix(W * (h + 1), Eigen::Vector3d::Zero()), iy(ix.size(), Eigen::Vector3d::Zero());
-  std::vector<std::uint32_t> cx(ix.size(), 0), cy(ix.size(), 0);
+  GradientIntegrals g;
+  const std::size_t W = g.W = w + 1;
+  g.ix.assign(W * (h + 1), Eigen::Vector3d::Zero());
+  g.iy.assign(g.ix.size(), Eigen::Vector3d::Zero());
+  g.cx.assign(g.ix.size(), 0);
+  g.cy.assign(g.ix.size(), 0);
+  auto &ix = g.ix, &iy = g.iy;
+  auto &cx = g.cx, &cy = g.cy;
   ::c2f::detail::parallel_for(h, threads, [&](std::size_t r) {  // prefix sums along each row
     Eigen::Vector3d sx = Eigen::Vector3d::Zero(), sy = Eigen::Vector3d::Zero();
     std::uint32_t nx = 0, ny = 0;
@@ -92,7 +90,14 @@ std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<Poin
         cx[r * W + c] += cx[(r - 1) * W + c], cy[r * W + c] += cy[(r - 1) * W + c];
       }
   });
-  // depth-change map and its chamfer distance (1 and 1.4), as PCL's
+  return g;
+}
+
+/// PCL's depth-change map of an organized cloud (a step over 2 max_depth_change (z + 1), or a missing depth) and
+/// the chamfer distance (1 and 1.4) of every pixel to the nearest change [pixels].
+template <class PointT>
+std::vector<float> depth_change_distance(const ::pcl::PointCloud<PointT>& cloud, float max_depth_change) {
+  const std::size_t w = cloud.width, h = cloud.height, n = w * h;
   std::vector<float> dist(n, float(w + h));
   for (std::size_t r = 0; r + 1 < h; ++r)
     for (std::size_t c = 0; c + 1 < w; ++c) {
@@ -120,6 +125,34 @@ std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<Poin
                                std::min(dist[r * w + c + 1] + 1.0f, down[c + 1] + 1.4f));
       if (m < d) d = m;
     }
+  return dist;
+}
+}  // namespace pcl_detail
+
+/// Normals of an organized cloud by integral images of 3D gradients: PCL's
+/// IntegralImageNormalEstimation with AVERAGE_3D_GRADIENT, a depth-change map (factor
+/// `max_depth_change`), the chamfer distance to the nearest depth change, and a window of
+/// min(distance, smoothing) pixels, the border of `smoothing` pixels left NaN (PCL's
+/// BORDER_POLICY_IGNORE) -- the same arithmetic, so the same normals up to rounding, but with the
+/// rows in parallel and without PCL's per-call allocations. Normals are not oriented (the caller
+/// turns them towards the sensor); NaN where there is none. One per pixel, row-major.
+/// @throws c2f::invalid_argument when the cloud is not organized or smoothing is not positive
+template <class PointT>
+std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<PointT>& cloud, float max_depth_change,
+                                                    float smoothing, int num_threads = 0) {
+  ::c2f::detail::require(cloud.isOrganized() && cloud.height > 2 && cloud.width > 2,
+                         "integral_image_normals: the cloud must be organized (width x height, both > 2)");
+  ::c2f::detail::require(smoothing > 0.0f && std::isfinite(smoothing),
+                         "integral_image_normals: smoothing must be > 0 pixels, got ", smoothing);
+  const std::size_t w = cloud.width, h = cloud.height, n = w * h;
+  const std::size_t threads = num_threads > 0 ? std::size_t(num_threads) : 0;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::vector<Eigen::Vector3f> out(n, Eigen::Vector3f::Constant(nan));
+  const pcl_detail::GradientIntegrals g = pcl_detail::gradient_integrals(cloud, threads);
+  const std::vector<float> dist = pcl_detail::depth_change_distance(cloud, max_depth_change);
+  const std::size_t W = g.W;
+  const auto &ix = g.ix, &iy = g.iy;
+  const auto &cx = g.cx, &cy = g.cy;
   // normals: the window's summed gradients, n = sum(dy) x sum(dx)
   const std::size_t border = std::size_t(int(smoothing));
   if (h <= 2 * border || w <= 2 * border) return out;
@@ -326,29 +359,14 @@ inline std::vector<std::size_t> points_near(const Eigen::Matrix3Xf& points, cons
 }
 }  // namespace pcl_detail
 
-/// Normals, keypoints and SHOT descriptors of a cloud of PointT (x, y, z, and RGB for `color`).
-/// @param keypoint_mask optional, one per input point: keypoints (and descriptors) only where it is non-zero,
-///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
-///        surface, or with FeatureParams::mask_support the masked points only
-/// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor,
-///         a radius is not positive, or edge_normal_radius_px / edge_normal_distance are out of range
-template <class PointT>
-CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params = {},
-                               const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
-  ::c2f::detail::require(!keypoint_mask || keypoint_mask->size() == cloud.size(), "extract_features: the mask has ",
-                         keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
-  ::c2f::detail::require(
-      params.edge_normal_radius_px >= 0 && params.edge_normal_radius_px <= 1000 && params.edge_normal_distance > 0.0f,
-      "extract_features: edge_normal_radius_px must be in [0, 1000] and edge_normal_distance > 0");
-  using Cloud = ::pcl::PointCloud<PointT>;
-  CloudFeatures out;
-  auto t0 = ::c2f::detail::Clock::now();
-  const FinitePoints finite = finite_points(cloud, "the cloud");
-  // the resolution costs a KD tree over the whole cloud: measured only when a radius is given in it
-  if (params.normal_radius < 0 || params.keypoint_radius < 0 || params.shot_radius < 0 || params.dense_radius < 0)
-    out.resolution = cloud_resolution(finite.points);
+namespace pcl_detail {
 
-  // normals over the input (organized: integral images need the grid)
+/// Step 1: a normal per input point (NaN where there is none): integral images on an organized cloud (with the
+/// edge normals filled), else a KD neighbourhood over the finite points, turned towards the sensor.
+template <class PointT>
+::pcl::PointCloud<::pcl::Normal> cloud_normals(const ::pcl::PointCloud<PointT>& cloud, const FinitePoints& finite,
+                                               const FeatureParams& params, float resolution) {
+  using Cloud = ::pcl::PointCloud<PointT>;
   ::pcl::PointCloud<::pcl::Normal> normals;
   if (params.organized_normals && cloud.isOrganized() && cloud.height > 1) {
     std::vector<Eigen::Vector3f> nv =
@@ -357,21 +375,28 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
       fill_edge_normals(cloud, nv, params.edge_normal_radius_px, params.edge_normal_distance, params.num_threads);
     normals.resize(cloud.size());
     for (std::size_t i = 0; i < nv.size(); ++i) normals[i].getNormalVector3fMap() = nv[i];
-  } else {
-    typename Cloud::Ptr dense(new Cloud);
-    dense->reserve(finite.index.size());
-    for (std::size_t i : finite.index) dense->push_back(cloud[i]);
-    ::pcl::NormalEstimationOMP<PointT, ::pcl::Normal> ne(params.num_threads > 0 ? params.num_threads : 0);
-    ne.setInputCloud(dense);
-    ne.setRadiusSearch(pcl_detail::resolve_radius(params.normal_radius, out.resolution, "normal_radius"));
-    ne.setViewPoint(cloud.sensor_origin_.x(), cloud.sensor_origin_.y(), cloud.sensor_origin_.z());
-    ::pcl::PointCloud<::pcl::Normal> dn;
-    ne.compute(dn);
-    normals.resize(cloud.size());
-    for (auto& n : normals) n.normal_x = n.normal_y = n.normal_z = std::numeric_limits<float>::quiet_NaN();
-    for (std::size_t k = 0; k < finite.index.size(); ++k) normals[finite.index[k]] = dn[k];
+    return normals;
   }
-  // the surface: finite points with a valid normal, oriented towards the sensor
+  typename Cloud::Ptr dense(new Cloud);
+  dense->reserve(finite.index.size());
+  for (std::size_t i : finite.index) dense->push_back(cloud[i]);
+  ::pcl::NormalEstimationOMP<PointT, ::pcl::Normal> ne(params.num_threads > 0 ? params.num_threads : 0);
+  ne.setInputCloud(dense);
+  ne.setRadiusSearch(resolve_radius(params.normal_radius, resolution, "normal_radius"));
+  ne.setViewPoint(cloud.sensor_origin_.x(), cloud.sensor_origin_.y(), cloud.sensor_origin_.z());
+  ::pcl::PointCloud<::pcl::Normal> dn;
+  ne.compute(dn);
+  normals.resize(cloud.size());
+  for (auto& n : normals) n.normal_x = n.normal_y = n.normal_z = std::numeric_limits<float>::quiet_NaN();
+  for (std::size_t k = 0; k < finite.index.size(); ++k) normals[finite.index[k]] = dn[k];
+  return normals;
+}
+
+/// Step 1's surface: the finite points with a valid normal (out.surface_index, out.surface), the normals made unit
+/// length and turned towards the sensor (in `normals` too, for SHOT), and their colours (point types with RGB).
+template <class PointT>
+void oriented_surface(const ::pcl::PointCloud<PointT>& cloud, const FinitePoints& finite,
+                      ::pcl::PointCloud<::pcl::Normal>& normals, CloudFeatures& out) {
   const Eigen::Vector3f origin = cloud.sensor_origin_.template head<3>();
   for (std::size_t i : finite.index) {
     const Eigen::Vector3f n = normals[i].getNormalVector3fMap();
@@ -399,24 +424,189 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
       out.colours.col(Eigen::Index(k)) = Eigen::Vector3f(float(q.r), float(q.g), float(q.b)) / 255.0f;
     }
   }
+}
+
+/// Step 2: the dense points (out.dense, a cube edge of `dense_radius`) and the keypoint candidates (returned,
+/// `keypoint_radius`) by uniform sampling of the surface; with a mask, of its masked points only. Surface indices.
+inline std::vector<std::size_t> sample_keypoints(CloudFeatures& out, float keypoint_radius, float dense_radius,
+                                                 const std::vector<std::uint32_t>* keypoint_mask) {
+  std::vector<std::size_t> candidates;
+  if (!keypoint_mask) {
+    out.dense = uniform_sample(out.surface.points, dense_radius);
+    return uniform_sample(out.surface.points, keypoint_radius);
+  }
+  std::vector<std::size_t> masked;
+  for (std::size_t k = 0; k < out.surface_index.size(); ++k)
+    if ((*keypoint_mask)[out.surface_index[k]] != 0) masked.push_back(k);
+  const Eigen::Matrix3Xf mp = select_points(out.surface, masked).points;
+  for (std::size_t j : uniform_sample(mp, dense_radius)) out.dense.push_back(masked[j]);
+  for (std::size_t j : uniform_sample(mp, keypoint_radius)) candidates.push_back(masked[j]);
+  return candidates;
+}
+
+/// What SHOT and its local frames read: the keypoints, the search surface with its oriented normals, the search.
+template <class PointT>
+struct ShotInputs {
+  typename ::pcl::PointCloud<PointT>::Ptr keys, surface;
+  ::pcl::PointCloud<::pcl::Normal>::Ptr surface_normals;
+  typename ::pcl::search::Search<PointT>::Ptr tree;
+};
+
+/// The search surface is the surface points near a keypoint (a superset of every point within the SHOT radius of
+/// one, so each descriptor sees the same neighbours as on the whole surface, and the search tree is built over a
+/// fraction of a scene); with mask_support, the masked ones among them.
+template <class PointT>
+ShotInputs<PointT> shot_inputs(const ::pcl::PointCloud<PointT>& cloud, const CloudFeatures& out,
+                               const ::pcl::PointCloud<::pcl::Normal>& normals,
+                               const std::vector<std::size_t>& candidates, const FeatureParams& params,
+                               float shot_radius, const std::vector<std::uint32_t>* keypoint_mask) {
+  using Cloud = ::pcl::PointCloud<PointT>;
+  std::vector<std::size_t> support = points_near(out.surface.points, candidates, shot_radius);
+  if (keypoint_mask && params.mask_support)
+    support.erase(std::remove_if(support.begin(), support.end(),
+                                 [&](std::size_t k) { return (*keypoint_mask)[out.surface_index[k]] == 0; }),
+                  support.end());
+  ShotInputs<PointT> in;
+  in.surface.reset(new Cloud);
+  in.surface_normals.reset(new ::pcl::PointCloud<::pcl::Normal>);
+  in.surface->reserve(support.size());
+  in.surface_normals->reserve(support.size());
+  for (std::size_t k : support) {
+    in.surface->push_back(cloud[out.surface_index[k]]);
+    in.surface_normals->push_back(normals[out.surface_index[k]]);
+  }
+  in.keys.reset(new Cloud);
+  in.keys->reserve(candidates.size());
+  for (std::size_t k : candidates) in.keys->push_back(cloud[out.surface_index[k]]);
+  if (params.grid_search) {
+    auto grid = std::make_shared<GridRadiusSearch<PointT>>(shot_radius);
+    grid->setInputCloud(in.surface);
+    grid->cache(*in.keys, shot_radius, std::size_t(std::max(0, params.num_threads)));
+    in.tree = grid;
+  } else {
+    in.tree = std::make_shared<::pcl::search::KdTree<PointT>>();
+  }
+  return in;
+}
+
+/// SHOT's local frames, each turned by a half turn about x where its z axis disagrees with the keypoint's oriented
+/// normal (FeatureParams::orient_lrf_by_normal).
+template <class PointT>
+::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr oriented_frames(const ShotInputs<PointT>& in, const CloudFeatures& out,
+                                                              const ::pcl::PointCloud<::pcl::Normal>& normals,
+                                                              const std::vector<std::size_t>& candidates,
+                                                              int num_threads, float shot_radius) {
+  ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames(new ::pcl::PointCloud<::pcl::ReferenceFrame>);
+  ::pcl::SHOTLocalReferenceFrameEstimationOMP<PointT, ::pcl::ReferenceFrame> lrf;
+  lrf.setNumberOfThreads(unsigned(std::max(0, num_threads)));
+  lrf.setRadiusSearch(shot_radius);
+  lrf.setSearchMethod(in.tree);
+  lrf.setInputCloud(in.keys);
+  lrf.setSearchSurface(in.surface);
+  lrf.compute(*frames);
+  for (std::size_t k = 0; k < frames->size() && k < candidates.size(); ++k) {
+    float* y = (*frames)[k].y_axis;
+    float* z = (*frames)[k].z_axis;
+    const auto& n = normals[out.surface_index[candidates[k]]];
+    if (z[0] * n.normal_x + z[1] * n.normal_y + z[2] * n.normal_z < 0.0f)
+      for (int c = 0; c < 3; ++c) {  // the frame stays right-handed
+        z[c] = -z[c];
+        y[c] = -y[c];
+      }
+  }
+  return frames;
+}
+
+/// The candidates' descriptors (`dim` floats each) that are finite and not all zero (no neighbours: says nothing)
+/// as out.descriptors and out.keypoints; the others counted in out.dropped_descriptors.
+inline void keep_valid_rows(const std::vector<const float*>& rows, std::size_t dim,
+                            const std::vector<std::size_t>& candidates, CloudFeatures& out) {
+  std::vector<std::size_t> kept;
+  for (std::size_t k = 0; k < rows.size() && k < candidates.size(); ++k) {
+    bool ok = true;
+    float sum = 0.0f;
+    for (std::size_t j = 0; j < dim && ok; ++j) {
+      ok = std::isfinite(rows[k][j]);
+      sum += std::abs(rows[k][j]);
+    }
+    if (ok && sum > 0.0f) kept.push_back(k);
+  }
+  out.dropped_descriptors = candidates.size() - kept.size();
+  out.descriptors.resize(Eigen::Index(kept.size()), Eigen::Index(dim));
+  for (std::size_t r = 0; r < kept.size(); ++r) {
+    std::copy(rows[kept[r]], rows[kept[r]] + dim, out.descriptors.row(Eigen::Index(r)).data());
+    out.keypoints.push_back(candidates[kept[r]]);
+  }
+}
+
+/// Step 3: SHOT (352) or SHOT-colour (1344) of the candidates, the valid ones kept (keep_valid_rows).
+template <class PointT>
+void shot_descriptors(const ShotInputs<PointT>& in, const ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr& frames,
+                      const std::vector<std::size_t>& candidates, const FeatureParams& params, float shot_radius,
+                      CloudFeatures& out) {
+  std::vector<const float*> rows;
+  std::size_t dim = 0;
+  ::pcl::PointCloud<::pcl::SHOT352> shot;
+  ::pcl::PointCloud<::pcl::SHOT1344> shot_color;
+  auto compute = [&](auto& est, auto& result) {  // SHOT and SHOT-colour take the same inputs
+    est.setRadiusSearch(shot_radius);
+    est.setSearchMethod(in.tree);
+    est.setInputCloud(in.keys);
+    est.setInputNormals(in.surface_normals);
+    est.setSearchSurface(in.surface);
+    if (frames) est.setInputReferenceFrames(frames);
+    est.compute(result);
+    for (const auto& d : result) rows.push_back(d.descriptor);
+  };
+  if (params.color) {
+    if constexpr (::pcl::traits::has_color_v<PointT>) {
+      // PCL's constructor takes (describe_shape, describe_color, nr_threads): both parts, and the threads
+      ::pcl::SHOTColorEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT1344> est(
+          true, true, unsigned(std::max(0, params.num_threads)));
+      compute(est, shot_color);
+      dim = 1344;
+    } else {
+      ::c2f::detail::throw_invalid("extract_features: SHOT-colour needs a point type with RGB");
+    }
+  } else {
+    ::pcl::SHOTEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT352> est(unsigned(std::max(0, params.num_threads)));
+    compute(est, shot);
+    dim = 352;
+  }
+  keep_valid_rows(rows, dim, candidates, out);
+}
+
+}  // namespace pcl_detail
+
+/// Normals, keypoints and SHOT descriptors of a cloud of PointT (x, y, z, and RGB for `color`).
+/// @param keypoint_mask optional, one per input point: keypoints (and descriptors) only where it is non-zero,
+///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
+///        surface, or with FeatureParams::mask_support the masked points only
+/// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor,
+///         a radius is not positive, or edge_normal_radius_px / edge_normal_distance are out of range
+template <class PointT>
+CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params = {},
+                               const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
+  ::c2f::detail::require(!keypoint_mask || keypoint_mask->size() == cloud.size(), "extract_features: the mask has ",
+                         keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
+  ::c2f::detail::require(
+      params.edge_normal_radius_px >= 0 && params.edge_normal_radius_px <= 1000 && params.edge_normal_distance > 0.0f,
+      "extract_features: edge_normal_radius_px must be in [0, 1000] and edge_normal_distance > 0");
+  CloudFeatures out;
+  auto t0 = ::c2f::detail::Clock::now();
+  const FinitePoints finite = finite_points(cloud, "the cloud");
+  // the resolution costs a KD tree over the whole cloud: measured only when a radius is given in it
+  if (params.normal_radius < 0 || params.keypoint_radius < 0 || params.shot_radius < 0 || params.dense_radius < 0)
+    out.resolution = cloud_resolution(finite.points);
+  ::pcl::PointCloud<::pcl::Normal> normals = pcl_detail::cloud_normals(cloud, finite, params, out.resolution);
+  pcl_detail::oriented_surface(cloud, finite, normals, out);
   out.normals_ms = ::c2f::detail::ms_since(t0);
 
   t0 = ::c2f::detail::Clock::now();
   const float kr = pcl_detail::resolve_radius(params.keypoint_radius, out.resolution, "keypoint_radius");
   const float sr = pcl_detail::resolve_radius(params.shot_radius, out.resolution, "shot_radius");
   const float dr = pcl_detail::resolve_radius(params.dense_radius, out.resolution, "dense_radius");
-  std::vector<std::size_t> candidates;
-  if (keypoint_mask) {  // keypoints and the dense points among the masked points only
-    std::vector<std::size_t> masked;
-    for (std::size_t k = 0; k < out.surface_index.size(); ++k)
-      if ((*keypoint_mask)[out.surface_index[k]] != 0) masked.push_back(k);
-    const Eigen::Matrix3Xf mp = select_points(out.surface, masked).points;
-    for (std::size_t j : uniform_sample(mp, dr)) out.dense.push_back(masked[j]);
-    for (std::size_t j : uniform_sample(mp, kr)) candidates.push_back(masked[j]);
-  } else {
-    out.dense = uniform_sample(out.surface.points, dr);
-    candidates = uniform_sample(out.surface.points, kr);
-  }
+  const std::vector<std::size_t> candidates = pcl_detail::sample_keypoints(out, kr, dr, keypoint_mask);
   out.keypoints_ms = ::c2f::detail::ms_since(t0);
   const std::uint64_t cost = std::uint64_t(candidates.size()) * (params.color ? 1344u : 352u) * sizeof(float);
   ::c2f::detail::require(cost <= params.max_descriptor_bytes, "extract_features: a keypoint radius of ", kr, " gives ",
@@ -426,98 +616,12 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
                          " MB); use a larger keypoint radius");
 
   t0 = ::c2f::detail::Clock::now();
-  // the search surface: the surface points near a keypoint (a superset of every point within the SHOT
-  // radius of one, so each descriptor sees the same neighbours as on the whole surface, and the search
-  // tree is built over a fraction of a scene); with mask_support, the masked ones among them
-  std::vector<std::size_t> support = pcl_detail::points_near(out.surface.points, candidates, sr);
-  if (keypoint_mask && params.mask_support)
-    support.erase(std::remove_if(support.begin(), support.end(),
-                                 [&](std::size_t k) { return (*keypoint_mask)[out.surface_index[k]] == 0; }),
-                  support.end());
-  typename Cloud::Ptr surface(new Cloud);
-  ::pcl::PointCloud<::pcl::Normal>::Ptr surface_normals(new ::pcl::PointCloud<::pcl::Normal>);
-  surface->reserve(support.size());
-  surface_normals->reserve(support.size());
-  for (std::size_t k : support) {
-    surface->push_back(cloud[out.surface_index[k]]);
-    surface_normals->push_back(normals[out.surface_index[k]]);
-  }
-  typename Cloud::Ptr keys(new Cloud);
-  keys->reserve(candidates.size());
-  for (std::size_t k : candidates) keys->push_back(cloud[out.surface_index[k]]);
-  typename ::pcl::search::Search<PointT>::Ptr tree;
-  if (params.grid_search) {
-    auto grid = std::make_shared<GridRadiusSearch<PointT>>(sr);
-    grid->setInputCloud(surface);
-    grid->cache(*keys, sr, std::size_t(std::max(0, params.num_threads)));
-    tree = grid;
-  } else {
-    tree = std::make_shared<::pcl::search::KdTree<PointT>>();
-  }
+  const pcl_detail::ShotInputs<PointT> in =
+      pcl_detail::shot_inputs(cloud, out, normals, candidates, params, sr, keypoint_mask);
   ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames;
-  if (params.orient_lrf_by_normal) {
-    frames.reset(new ::pcl::PointCloud<::pcl::ReferenceFrame>);
-    ::pcl::SHOTLocalReferenceFrameEstimationOMP<PointT, ::pcl::ReferenceFrame> lrf;
-    lrf.setNumberOfThreads(unsigned(std::max(0, params.num_threads)));
-    lrf.setRadiusSearch(sr);
-    lrf.setSearchMethod(tree);
-    lrf.setInputCloud(keys);
-    lrf.setSearchSurface(surface);
-    lrf.compute(*frames);
-    for (std::size_t k = 0; k < frames->size() && k < candidates.size(); ++k) {
-      float* y = (*frames)[k].y_axis;
-      float* z = (*frames)[k].z_axis;
-      const auto& n = normals[out.surface_index[candidates[k]]];
-      if (z[0] * n.normal_x + z[1] * n.normal_y + z[2] * n.normal_z < 0.0f)
-        for (int c = 0; c < 3; ++c) {  // a half turn about x: z and y flip, the frame stays right-handed
-          z[c] = -z[c];
-          y[c] = -y[c];
-        }
-    }
-  }
-  std::vector<const float*> rows;
-  std::size_t dim = 0;
-  ::pcl::PointCloud<::pcl::SHOT352> shot;
-  ::pcl::PointCloud<::pcl::SHOT1344> shot_color;
-  auto compute = [&](auto& est, auto& result) {  // SHOT and SHOT-colour take the same inputs
-    est.setRadiusSearch(sr);
-    est.setSearchMethod(tree);
-    est.setInputCloud(keys);
-    est.setInputNormals(surface_normals);
-    est.setSearchSurface(surface);
-    if (frames) est.setInputReferenceFrames(frames);
-    est.compute(result);
-    for (const auto& d : result) rows.push_back(d.descriptor);
-  };
-  if (params.color) {
-    if constexpr (::pcl::traits::has_color_v<PointT>) {
-      ::pcl::SHOTColorEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT1344> est(params.num_threads);
-      compute(est, shot_color);
-      dim = 1344;
-    } else {
-      ::c2f::detail::throw_invalid("extract_features: SHOT-colour needs a point type with RGB");
-    }
-  } else {
-    ::pcl::SHOTEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT352> est(params.num_threads);
-    compute(est, shot);
-    dim = 352;
-  }
-  std::vector<std::size_t> kept;
-  for (std::size_t k = 0; k < rows.size() && k < candidates.size(); ++k) {
-    bool ok = true;
-    float sum = 0.0f;
-    for (std::size_t j = 0; j < dim && ok; ++j) {
-      ok = std::isfinite(rows[k][j]);
-      sum += std::abs(rows[k][j]);
-    }
-    if (ok && sum > 0.0f) kept.push_back(k);  // an all-zero descriptor (no neighbours) says nothing either
-  }
-  out.dropped_descriptors = candidates.size() - kept.size();
-  out.descriptors.resize(Eigen::Index(kept.size()), Eigen::Index(dim));
-  for (std::size_t r = 0; r < kept.size(); ++r) {
-    std::copy(rows[kept[r]], rows[kept[r]] + dim, out.descriptors.row(Eigen::Index(r)).data());
-    out.keypoints.push_back(candidates[kept[r]]);
-  }
+  if (params.orient_lrf_by_normal)
+    frames = pcl_detail::oriented_frames(in, out, normals, candidates, params.num_threads, sr);
+  pcl_detail::shot_descriptors(in, frames, candidates, params, sr, out);
   out.descriptors_ms = ::c2f::detail::ms_since(t0);
   ::c2f::detail::require(!out.keypoints.empty() || keypoint_mask,
                          "extract_features: no keypoint got a valid descriptor (", candidates.size(),

@@ -62,24 +62,16 @@ struct SceneSegmentation {
   double plane_ms = 0, supervoxel_ms = 0, merge_ms = 0;  ///< time per step
 };
 
-/// Segments a scene. Without a support plane (fewer than 3% of the points fit one), every finite point
-/// is segmented.
-/// @throws c2f::invalid_argument when the cloud has no finite point or a parameter is not positive
-template <class PointT>
-SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const SegmentationParams& params = {}) {
-  using detail::Clock;
-  using detail::ms_since;
-  detail::require(params.plane_distance > 0 && params.voxel_resolution > 0 && params.seed_resolution > 0,
-                  "segment_scene: plane_distance, voxel_resolution and seed_resolution must be > 0 [m]");
-  SceneSegmentation out;
-  out.labels.assign(cloud.size(), 0);
-  auto t0 = Clock::now();
-  const FinitePoints finite = finite_points(cloud, "the scene");
-  typename ::pcl::PointCloud<PointT>::Ptr pts(new ::pcl::PointCloud<PointT>);
-  pts->reserve(finite.index.size());
-  for (std::size_t i : finite.index) pts->push_back(cloud[i]);
+namespace pcl_detail {
 
-  // support plane
+/// The support plane of `pts` by PCL's RANSAC (out.plane, normal towards the sensor, and out.plane_inliers) and the
+/// points to segment (indices into pts): those between min_height and max_height above it, within its inliers'
+/// extent; every point where no plane holds 3% of them.
+template <class PointT>
+std::vector<std::size_t> above_support_plane(const typename ::pcl::PointCloud<PointT>::Ptr& points,
+                                             const Eigen::Vector3f& origin, const SegmentationParams& params,
+                                             SceneSegmentation& out) {
+  const ::pcl::PointCloud<PointT>& pts = *points;
   ::pcl::SACSegmentation<PointT> sac;
   sac.setOptimizeCoefficients(true);
   sac.setModelType(::pcl::SACMODEL_PLANE);
@@ -87,50 +79,50 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   sac.setDistanceThreshold(params.plane_distance);
   sac.setMaxIterations(params.plane_iterations);
   sac.setNumberOfThreads(params.num_threads == 1 ? -1 : std::max(0, params.num_threads));  // PCL: -1 serial, 0 auto
-  sac.setInputCloud(pts);
+  sac.setInputCloud(points);
   ::pcl::PointIndices inliers;
   ::pcl::ModelCoefficients coef;
   sac.segment(inliers, coef);
-  std::vector<std::size_t> keep;  // indices into pts
-  if (coef.values.size() == 4 && inliers.indices.size() >= std::max<std::size_t>(3, pts->size() * 3 / 100)) {
-    Eigen::Vector4f pl(coef.values[0], coef.values[1], coef.values[2], coef.values[3]);
-    pl /= pl.head<3>().norm();
-    const Eigen::Vector3f origin = cloud.sensor_origin_.template head<3>();
-    if (pl.head<3>().dot(origin) + pl(3) < 0) pl = -pl;  // normal towards the camera
-    out.plane = pl;
-    out.plane_inliers = inliers.indices.size();
-    // the plane's extent: its inliers' box in a frame on the plane
-    const Eigen::Vector3f n = pl.head<3>();
-    const Eigen::Vector3f u =
-        (std::abs(n.x()) < 0.9f ? Eigen::Vector3f::UnitX() : Eigen::Vector3f::UnitY()).cross(n).normalized();
-    const Eigen::Vector3f v = n.cross(u);
-    Eigen::Vector2f lo = Eigen::Vector2f::Constant(1e9f), hi = Eigen::Vector2f::Constant(-1e9f);
-    for (int i : inliers.indices) {
-      const Eigen::Vector3f p = (*pts)[std::size_t(i)].getVector3fMap();
-      const Eigen::Vector2f q(p.dot(u), p.dot(v));
-      lo = lo.cwiseMin(q);
-      hi = hi.cwiseMax(q);
-    }
-    lo.array() -= params.extent_margin;
-    hi.array() += params.extent_margin;
-    for (std::size_t i = 0; i < pts->size(); ++i) {
-      const Eigen::Vector3f p = (*pts)[i].getVector3fMap();
-      const float h = n.dot(p) + pl(3);
-      const Eigen::Vector2f q(p.dot(u), p.dot(v));
-      if (h >= params.min_height && h <= params.max_height && (q.array() >= lo.array()).all() &&
-          (q.array() <= hi.array()).all())
-        keep.push_back(i);
-    }
-  } else {
-    for (std::size_t i = 0; i < pts->size(); ++i) keep.push_back(i);
+  std::vector<std::size_t> keep;
+  if (coef.values.size() != 4 || inliers.indices.size() < std::max<std::size_t>(3, pts.size() * 3 / 100)) {
+    for (std::size_t i = 0; i < pts.size(); ++i) keep.push_back(i);
+    return keep;
   }
-  out.plane_ms = ms_since(t0);
-  if (keep.size() < params.min_segment_points) return out;
+  Eigen::Vector4f pl(coef.values[0], coef.values[1], coef.values[2], coef.values[3]);
+  pl /= pl.head<3>().norm();
+  if (pl.head<3>().dot(origin) + pl(3) < 0) pl = -pl;  // normal towards the camera
+  out.plane = pl;
+  out.plane_inliers = inliers.indices.size();
+  // the plane's extent: its inliers' box in a frame on the plane
+  const Eigen::Vector3f n = pl.head<3>();
+  const Eigen::Vector3f u =
+      (std::abs(n.x()) < 0.9f ? Eigen::Vector3f::UnitX() : Eigen::Vector3f::UnitY()).cross(n).normalized();
+  const Eigen::Vector3f v = n.cross(u);
+  Eigen::Vector2f lo = Eigen::Vector2f::Constant(1e9f), hi = Eigen::Vector2f::Constant(-1e9f);
+  for (int i : inliers.indices) {
+    const Eigen::Vector3f p = pts[std::size_t(i)].getVector3fMap();
+    const Eigen::Vector2f q(p.dot(u), p.dot(v));
+    lo = lo.cwiseMin(q);
+    hi = hi.cwiseMax(q);
+  }
+  lo.array() -= params.extent_margin;
+  hi.array() += params.extent_margin;
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const Eigen::Vector3f p = pts[i].getVector3fMap();
+    const float h = n.dot(p) + pl(3);
+    const Eigen::Vector2f q(p.dot(u), p.dot(v));
+    if (h >= params.min_height && h <= params.max_height && (q.array() >= lo.array()).all() &&
+        (q.array() <= hi.array()).all())
+      keep.push_back(i);
+  }
+  return keep;
+}
 
-  t0 = Clock::now();
-  typename ::pcl::PointCloud<PointT>::Ptr objects(new ::pcl::PointCloud<PointT>);
-  objects->reserve(keep.size());
-  for (std::size_t i : keep) objects->push_back((*pts)[i]);
+/// Supervoxels of `objects` merged by LCCP: a label per point of `objects` (0: none); empty without supervoxels.
+template <class PointT>
+::pcl::PointCloud<::pcl::PointXYZL>::Ptr merged_supervoxels(const typename ::pcl::PointCloud<PointT>::Ptr& objects,
+                                                            const SegmentationParams& params, SceneSegmentation& out) {
+  auto t0 = detail::Clock::now();
   ::pcl::SupervoxelClustering<PointT> super(params.voxel_resolution, params.seed_resolution);
   super.setUseSingleCameraTransform(false);
   super.setInputCloud(objects);
@@ -139,10 +131,10 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   super.setNormalImportance(params.normal_importance);
   std::map<std::uint32_t, typename ::pcl::Supervoxel<PointT>::Ptr> clusters;
   super.extract(clusters);
-  out.supervoxel_ms = ms_since(t0);
+  out.supervoxel_ms = detail::ms_since(t0);
   out.supervoxels = clusters.size();
-  if (clusters.empty()) return out;
-  t0 = Clock::now();
+  if (clusters.empty()) return nullptr;
+  t0 = detail::Clock::now();
   std::multimap<std::uint32_t, std::uint32_t> adjacency;
   super.getSupervoxelAdjacency(adjacency);
   ::pcl::LCCPSegmentation<PointT> lccp;
@@ -155,26 +147,64 @@ SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const Se
   lccp.segment();
   ::pcl::PointCloud<::pcl::PointXYZL>::Ptr labeled = super.getLabeledCloud();
   lccp.relabelCloud(*labeled);
-  out.merge_ms = ms_since(t0);
+  out.merge_ms = detail::ms_since(t0);
+  return labeled;
+}
 
-  // labels back onto the input, renumbered 1..n by size (largest first), small ones to background
+/// The merged labels back onto the input (out.labels; `input_index` maps a point of `labeled` to the input),
+/// renumbered 1..n by size (largest first), segments under min_segment_points to the background.
+inline void renumber_segments(const ::pcl::PointCloud<::pcl::PointXYZL>& labeled,
+                              const std::vector<std::size_t>& input_index, std::size_t min_segment_points,
+                              SceneSegmentation& out) {
   std::map<std::uint32_t, std::size_t> sizes;
-  for (const auto& p : *labeled)
+  for (const auto& p : labeled)
     if (p.label != 0) ++sizes[p.label];
   std::vector<std::pair<std::size_t, std::uint32_t>> order;
   for (const auto& [l, s] : sizes)
-    if (s >= params.min_segment_points) order.push_back({s, l});
+    if (s >= min_segment_points) order.push_back({s, l});
   std::sort(order.begin(), order.end(), [](const auto& a, const auto& b) {
     return a.first > b.first || (a.first == b.first && a.second < b.second);
   });
   std::map<std::uint32_t, std::uint32_t> renumber;
   for (std::size_t k = 0; k < order.size(); ++k) renumber[order[k].second] = std::uint32_t(k + 1);
   out.num_segments = order.size();
-  const std::size_t n = std::min(labeled->size(), keep.size());
+  const std::size_t n = std::min(labeled.size(), input_index.size());
   for (std::size_t k = 0; k < n; ++k) {
-    const auto it = renumber.find((*labeled)[k].label);
-    if (it != renumber.end()) out.labels[finite.index[keep[k]]] = it->second;
+    const auto it = renumber.find(labeled[k].label);
+    if (it != renumber.end()) out.labels[input_index[k]] = it->second;
   }
+}
+
+}  // namespace pcl_detail
+
+/// Segments a scene. Without a support plane (fewer than 3% of the points fit one), every finite point
+/// is segmented.
+/// @throws c2f::invalid_argument when the cloud has no finite point or a parameter is not positive
+template <class PointT>
+SceneSegmentation segment_scene(const ::pcl::PointCloud<PointT>& cloud, const SegmentationParams& params = {}) {
+  detail::require(params.plane_distance > 0 && params.voxel_resolution > 0 && params.seed_resolution > 0,
+                  "segment_scene: plane_distance, voxel_resolution and seed_resolution must be > 0 [m]");
+  SceneSegmentation out;
+  out.labels.assign(cloud.size(), 0);
+  const auto t0 = detail::Clock::now();
+  const FinitePoints finite = finite_points(cloud, "the scene");
+  typename ::pcl::PointCloud<PointT>::Ptr pts(new ::pcl::PointCloud<PointT>);
+  pts->reserve(finite.index.size());
+  for (std::size_t i : finite.index) pts->push_back(cloud[i]);
+  const std::vector<std::size_t> keep =
+      pcl_detail::above_support_plane<PointT>(pts, cloud.sensor_origin_.template head<3>(), params, out);
+  out.plane_ms = detail::ms_since(t0);
+  if (keep.size() < params.min_segment_points) return out;
+  typename ::pcl::PointCloud<PointT>::Ptr objects(new ::pcl::PointCloud<PointT>);
+  objects->reserve(keep.size());
+  std::vector<std::size_t> input_index;  // of each point of `objects`
+  input_index.reserve(keep.size());
+  for (std::size_t i : keep) {
+    objects->push_back((*pts)[i]);
+    input_index.push_back(finite.index[i]);
+  }
+  const ::pcl::PointCloud<::pcl::PointXYZL>::Ptr labeled = pcl_detail::merged_supervoxels<PointT>(objects, params, out);
+  if (labeled) pcl_detail::renumber_segments(*labeled, input_index, params.min_segment_points, out);
   return out;
 }
 

@@ -350,6 +350,127 @@ C2F_WORKFLOW_DECL FeatureSettings resolve_scale(FeatureSettings s, const std::ve
   return s;
 }
 
+namespace internal {
+/// What training one object's views gathers besides its surfaces: each view's dense part and the counts.
+struct ObjectViews {
+  std::vector<PointNormalCloud> dense;
+  std::vector<Eigen::Matrix3Xf> dense_rgb;  // per view, empty where the cloud has no colour
+  std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0, sift_keypoints = 0, sift_views = 0;
+};
+
+/// A view's points and normals in the model frame: p_model = T_view_model^-1 p_view.
+inline PointNormalCloud to_model(PointNormalCloud c, const Eigen::Isometry3f& T_model_view) {
+  c.points = T_model_view * c.points;
+  c.normals = T_model_view.linear() * c.normals;
+  return c;
+}
+
+/// View `vi`'s features into `o` (a surface, its SIFT beside it) and `acc` (its dense part); a view without
+/// enough descriptors is skipped and logged, or refused where it is the object's only view.
+inline void train_view(const SourceViews& views, std::size_t vi, const FeatureSettings& settings,
+                       const pcl_adapter::FeatureParams& params, TrainedObject& o, ObjectViews& acc,
+                       std::vector<float>& spacings, const Log& log) {
+  const auto [cloud, T_view_model] = views.view(vi);
+  const std::string view_name = views.name(vi);
+  acc.points += cloud->size();
+  pcl_adapter::CloudFeatures f;
+  try {
+    f = pcl_adapter::extract_features(*cloud, params);
+  } catch (const c2f::invalid_argument& e) {
+    if (views.size() == 1) detail::throw_invalid("model '", view_name, "': ", e.what());
+    ++acc.skipped;
+    if (log) log("  skipped view '" + view_name + "': " + e.what());
+    return;
+  }
+  if (f.keypoints.size() < 3) {
+    detail::require(views.size() > 1, "model '", view_name, "' gives only ", f.keypoints.size(),
+                    " keypoints with descriptors; at least 3 are needed");
+    ++acc.skipped;
+    if (log) log("  skipped view '" + view_name + "': " + std::to_string(f.keypoints.size()) + " keypoints");
+    return;
+  }
+  const Eigen::Isometry3f T_model_view(Eigen::Isometry3f(T_view_model).inverse());
+  o.surfaces.push_back({to_model(pcl_adapter::keypoint_cloud(f), T_model_view), f.descriptors});
+  acc.dense.push_back(to_model(pcl_adapter::dense_surface(f), T_model_view));
+  acc.dense_rgb.emplace_back(3, f.colours.cols() > 0 ? Eigen::Index(f.dense.size()) : 0);
+  for (Eigen::Index k = 0; k < acc.dense_rgb.back().cols(); ++k)
+    acc.dense_rgb.back().col(k) = f.colours.col(Eigen::Index(f.dense[std::size_t(k)]));
+  acc.keypoints += f.keypoints.size();
+  if (vi < 3) spacings.push_back(pcl_adapter::cloud_resolution(f.surface.points, 500));
+  PointNormalCloud sk;
+  DescriptorMatrix sd;
+  if (settings.sift && organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
+    o.extra[0].push_back({to_model(std::move(sk), T_model_view), std::move(sd), std::int64_t(o.surfaces.size() - 1)});
+    acc.sift_keypoints += std::size_t(o.extra[0].back().descriptors.rows());
+    ++acc.sift_views;
+  }
+  acc.dropped += f.dropped_descriptors;
+}
+
+/// The object's dense model: its only view's, or the union of the views thinned to the dense spacing; with the
+/// colours where every view has them.
+inline void dense_model(ObjectViews& acc, TrainedObject& o) {
+  const bool coloured =
+      std::all_of(acc.dense_rgb.begin(), acc.dense_rgb.end(), [](const Eigen::Matrix3Xf& c) { return c.cols() > 0; });
+  if (acc.dense.size() == 1) {
+    o.dense = std::move(acc.dense.front());
+    if (coloured) o.dense_colours = std::move(acc.dense_rgb.front());
+    return;
+  }
+  Eigen::Index n = 0;
+  for (const auto& d : acc.dense) n += d.points.cols();
+  PointNormalCloud all;
+  all.points.resize(3, n);
+  all.normals.resize(3, n);
+  Eigen::Matrix3Xf rgb(3, coloured ? n : 0);
+  n = 0;
+  for (std::size_t v = 0; v < acc.dense.size(); ++v) {
+    const PointNormalCloud& d = acc.dense[v];
+    all.points.middleCols(n, d.points.cols()) = d.points;
+    all.normals.middleCols(n, d.points.cols()) = d.normals;
+    if (coloured) rgb.middleCols(n, d.points.cols()) = acc.dense_rgb[v];
+    n += d.points.cols();
+  }
+  const std::vector<std::size_t> kept = uniform_sample(all.points, pcl_adapter::FeatureParams{}.dense_radius);
+  o.dense = select_points(all, kept);
+  if (coloured) {
+    o.dense_colours.resize(3, Eigen::Index(kept.size()));
+    for (std::size_t k = 0; k < kept.size(); ++k) o.dense_colours.col(Eigen::Index(k)) = rgb.col(Eigen::Index(kept[k]));
+  }
+}
+
+/// One model's trained-line of the log.
+inline std::string trained_line(const TrainedObject& o, const ObjectViews& acc, bool sift, double ms) {
+  return "trained '" + o.name + "': " + std::to_string(o.surfaces.size()) + " surface(s) from " +
+         std::to_string(acc.points) + " points, " + std::to_string(acc.keypoints) + " keypoints (" +
+         std::to_string(acc.dropped) + " dropped: invalid reference frame" +
+         (acc.skipped ? ", " + std::to_string(acc.skipped) + " views skipped" : "") + "), " +
+         (sift
+              ? std::to_string(acc.sift_keypoints) + " SIFT keypoints in " + std::to_string(acc.sift_views) + " views, "
+              : std::string()) +
+         "dense model " + std::to_string(o.dense.points.cols()) + " points (diameter " +
+         std::to_string(approximate_diameter(o.dense.points)) + " m), " + std::to_string(int(ms)) + " ms";
+}
+
+/// One object from its views: a surface per view that gives descriptors, the dense model of them all.
+inline TrainedObject train_object(const ModelSource& src, const SourceViews& views, const FeatureSettings& settings,
+                                  const pcl_adapter::FeatureParams& params, std::vector<float>& spacings,
+                                  const Log& log) {
+  const auto t0 = Clock::now();
+  TrainedObject o;
+  o.name = src.name;
+  if (settings.sift) o.extra.resize(1);
+  ObjectViews acc;
+  for (std::size_t vi = 0; vi < views.size(); ++vi) train_view(views, vi, settings, params, o, acc, spacings, log);
+  detail::require(!o.surfaces.empty(), "model '", src.name, "': no view gives descriptors");
+  if (settings.sift && acc.sift_views == 0 && log)
+    log("  no SIFT features for '" + src.name + "': SIFT needs organized views (colour images)");
+  dense_model(acc, o);
+  if (log) log(trained_line(o, acc, settings.sift, ms_since(t0)));
+  return o;
+}
+}  // namespace internal
+
 C2F_WORKFLOW_DECL TrainedModels train(const std::vector<ModelSource>& models, const FeatureSettings& given,
                                       const Log& log) {
   detail::require(!models.empty(), "train: no model file given");
@@ -366,103 +487,8 @@ C2F_WORKFLOW_DECL TrainedModels train(const std::vector<ModelSource>& models, co
   std::vector<float> spacings;  // of the first views of each model
   if (settings.sift) m.extra_types = {"sift"};
   const pcl_adapter::FeatureParams params = internal::feature_params(settings, false);
-  for (std::size_t si = 0; si < models.size(); ++si) {
-    const ModelSource& src = models[si];
-    const auto t0 = internal::Clock::now();
-    TrainedObject o;
-    o.name = src.name;
-    std::vector<PointNormalCloud> dense;
-    std::vector<Eigen::Matrix3Xf> dense_rgb;  // per view, empty where the cloud has no colour
-    std::size_t points = 0, keypoints = 0, dropped = 0, skipped = 0, sift_keypoints = 0, sift_views = 0;
-    if (settings.sift) o.extra.resize(1);
-    const internal::SourceViews& views = *sources[si];
-    for (std::size_t vi = 0; vi < views.size(); ++vi) {
-      const auto [cloud, T_view_model] = views.view(vi);
-      const std::string view_name = views.name(vi);
-      points += cloud->size();
-      pcl_adapter::CloudFeatures f;
-      try {
-        f = pcl_adapter::extract_features(*cloud, params);
-      } catch (const c2f::invalid_argument& e) {
-        if (views.size() == 1) detail::throw_invalid("model '", view_name, "': ", e.what());
-        ++skipped;
-        if (log) log("  skipped view '" + view_name + "': " + e.what());
-        continue;
-      }
-      if (f.keypoints.size() < 3) {
-        detail::require(views.size() > 1, "model '", view_name, "' gives only ", f.keypoints.size(),
-                        " keypoints with descriptors; at least 3 are needed");
-        ++skipped;
-        if (log) log("  skipped view '" + view_name + "': " + std::to_string(f.keypoints.size()) + " keypoints");
-        continue;
-      }
-      // into the model frame: p_model = T_view_model^-1 p_view
-      const Eigen::Isometry3f T_model_view(Eigen::Isometry3f(T_view_model).inverse());
-      auto to_model = [&](PointNormalCloud c) {
-        c.points = T_model_view * c.points;
-        c.normals = T_model_view.linear() * c.normals;
-        return c;
-      };
-      o.surfaces.push_back({to_model(pcl_adapter::keypoint_cloud(f)), f.descriptors});
-      dense.push_back(to_model(pcl_adapter::dense_surface(f)));
-      dense_rgb.emplace_back(3, f.colours.cols() > 0 ? Eigen::Index(f.dense.size()) : 0);
-      for (Eigen::Index k = 0; k < dense_rgb.back().cols(); ++k)
-        dense_rgb.back().col(k) = f.colours.col(Eigen::Index(f.dense[std::size_t(k)]));
-      keypoints += f.keypoints.size();
-      if (vi < 3) spacings.push_back(pcl_adapter::cloud_resolution(f.surface.points, 500));
-      PointNormalCloud sk;
-      DescriptorMatrix sd;
-      if (settings.sift && internal::organized_sift(*cloud, sk, sd) && sk.points.cols() >= 3) {
-        o.extra[0].push_back({to_model(std::move(sk)), std::move(sd), std::int64_t(o.surfaces.size() - 1)});
-        sift_keypoints += std::size_t(o.extra[0].back().descriptors.rows());
-        ++sift_views;
-      }
-      dropped += f.dropped_descriptors;
-    }
-    detail::require(!o.surfaces.empty(), "model '", src.name, "': no view gives descriptors");
-    if (settings.sift && sift_views == 0 && log)
-      log("  no SIFT features for '" + src.name + "': SIFT needs organized views (colour images)");
-    const bool coloured =
-        std::all_of(dense_rgb.begin(), dense_rgb.end(), [](const Eigen::Matrix3Xf& c) { return c.cols() > 0; });
-    if (dense.size() == 1) {
-      o.dense = std::move(dense.front());
-      if (coloured) o.dense_colours = std::move(dense_rgb.front());
-    } else {  // the union of the views, thinned to the dense spacing
-      Eigen::Index n = 0;
-      for (const auto& d : dense) n += d.points.cols();
-      PointNormalCloud all;
-      all.points.resize(3, n);
-      all.normals.resize(3, n);
-      Eigen::Matrix3Xf rgb(3, coloured ? n : 0);
-      n = 0;
-      for (std::size_t v = 0; v < dense.size(); ++v) {
-        const PointNormalCloud& d = dense[v];
-        all.points.middleCols(n, d.points.cols()) = d.points;
-        all.normals.middleCols(n, d.points.cols()) = d.normals;
-        if (coloured) rgb.middleCols(n, d.points.cols()) = dense_rgb[v];
-        n += d.points.cols();
-      }
-      const std::vector<std::size_t> kept = uniform_sample(all.points, pcl_adapter::FeatureParams{}.dense_radius);
-      o.dense = select_points(all, kept);
-      if (coloured) {
-        o.dense_colours.resize(3, Eigen::Index(kept.size()));
-        for (std::size_t k = 0; k < kept.size(); ++k)
-          o.dense_colours.col(Eigen::Index(k)) = rgb.col(Eigen::Index(kept[k]));
-      }
-    }
-    if (log)
-      log("trained '" + o.name + "': " + std::to_string(o.surfaces.size()) + " surface(s) from " +
-          std::to_string(points) + " points, " + std::to_string(keypoints) + " keypoints (" + std::to_string(dropped) +
-          " dropped: invalid reference frame" + (skipped ? ", " + std::to_string(skipped) + " views skipped" : "") +
-          "), " +
-          (settings.sift
-               ? std::to_string(sift_keypoints) + " SIFT keypoints in " + std::to_string(sift_views) + " views, "
-               : std::string()) +
-          "dense model " + std::to_string(o.dense.points.cols()) + " points (diameter " +
-          std::to_string(approximate_diameter(o.dense.points)) + " m), " + std::to_string(int(internal::ms_since(t0))) +
-          " ms");
-    m.objects.push_back(std::move(o));
-  }
+  for (std::size_t si = 0; si < models.size(); ++si)
+    m.objects.push_back(internal::train_object(models[si], *sources[si], settings, params, spacings, log));
   spacings.erase(std::remove_if(spacings.begin(), spacings.end(), [](float x) { return !(x > 0.0f); }), spacings.end());
   if (!spacings.empty()) {
     std::nth_element(spacings.begin(), spacings.begin() + std::ptrdiff_t(spacings.size() / 2), spacings.end());
@@ -563,10 +589,28 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const
   init(TrainedModels(m), params, make_index);  // copied once, then moved into the database
 }
 
+namespace internal {
+/// SHOT-colour rows are the shape histogram (352 values) and the colour histogram (992). A database whose rows
+/// have no shape part was trained by a c2f that dropped it (at `--threads 0`, before 2026-12-20); scenes are now
+/// described with both parts, so such a database would match nothing: refused.
+inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings& settings) {
+  if (!settings.color) return;
+  for (const TrainedObject& o : m.objects)
+    for (const TrainedSurface& s : o.surfaces) {
+      if (s.descriptors.rows() == 0 || s.descriptors.cols() != 1344) continue;
+      detail::require(s.descriptors.leftCols(352).cwiseAbs().maxCoeff() > 0.0f,
+                      "the database's SHOT-colour descriptors have no shape part (object '", o.name,
+                      "'): it was trained by a c2f that left it out at --threads 0; train it again");
+      return;  // one surface tells: every surface of a database is described alike
+    }
+}
+}  // namespace internal
+
 C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const RecognizerParams& params,
                                              const IndexFactory& make_index) {
   const auto t0 = detail::Clock::now();
   settings_ = FeatureSettings::from_json(m.metadata);
+  internal::check_shot_color_rows(m, settings_);
   settings_.threads = int(std::min<std::size_t>(params.num_threads, 4096));  // the scene's features too
   double max_diameter = 0;
   for (const TrainedObject& o : m.objects) max_diameter = std::max(max_diameter, approximate_diameter(o.dense.points));
@@ -656,6 +700,57 @@ inline pcl::PointCloud<PointT>::Ptr thin_scene(const Scene& sc, float spacing, s
         " points, the models' spacing (" + std::to_string(1e3 * spacing) + " mm)");
   return out;
 }
+
+// SIFT keypoints of an organized scene given to the segment of their pixel (none on the background), as each
+// segment's extra descriptor type; returns how many (0 where the scene has no colour image)
+inline std::size_t segment_sift(const pcl::PointCloud<PointT>& scene, const std::vector<std::uint32_t>& labels,
+                                std::vector<SceneSegment>& segments, const Log& log) {
+  PointNormalCloud sk;
+  DescriptorMatrix sd;
+  std::vector<std::size_t> pixel;
+  if (!organized_sift(scene, sk, sd, &pixel)) return 0;
+  std::vector<std::vector<Eigen::Index>> of(segments.size());
+  for (std::size_t k = 0; k < pixel.size(); ++k)
+    if (const std::uint32_t l = labels[pixel[k]]; l > 0 && l <= segments.size()) of[l - 1].push_back(Eigen::Index(k));
+  std::size_t n = 0;
+  for (std::size_t s = 0; s < segments.size(); ++s) {
+    SegmentFeatures sf;
+    sf.keypoints.resize(3, Eigen::Index(of[s].size()));
+    sf.descriptors.resize(Eigen::Index(of[s].size()), sd.cols());
+    for (std::size_t j = 0; j < of[s].size(); ++j) {
+      sf.keypoints.col(Eigen::Index(j)) = sk.points.col(of[s][j]);
+      sf.descriptors.row(Eigen::Index(j)) = sd.row(of[s][j]);
+    }
+    n += of[s].size();
+    segments[s].extra = {std::move(sf)};
+  }
+  if (log) log("SIFT: " + std::to_string(n) + " keypoints on the segments");
+  return n;
+}
+
+// the scene's depth image for the free-space check, with a warning where there is none or points lie off its rays
+inline DepthImage scene_depth(const Scene& sc, std::vector<std::string>& warnings) {
+  std::string no_depth;
+  DepthImage depth = depth_image(sc, &no_depth);
+  if (!no_depth.empty()) warnings.push_back("the free-space check is off for this scene: " + no_depth);
+  if (depth.outliers > 0)
+    warnings.push_back(std::to_string(depth.outliers) +
+                       " points lie off the camera's rays fitted to the scene; the free-space check skips them");
+  return depth;
+}
+
+// the coarse and fine stage times of the segments that gave detections, each segment once
+inline void add_stage_times(SceneResult& r) {
+  std::map<std::size_t, std::pair<double, double>> per_segment;
+  for (const Detection& d : r.detections)
+    per_segment[d.segments.front()] = {d.timings.coarse_ms, d.timings.matching_ms + d.timings.grouping_ms +
+                                                                d.timings.ransac_ms + d.timings.icp_ms +
+                                                                d.timings.verification_ms};
+  for (const auto& [s, t] : per_segment) {
+    r.timings.coarse += t.first;
+    r.timings.fine += t.second;
+  }
+}
 }  // namespace internal
 
 C2F_WORKFLOW_DECL SceneResult SceneRecognizer::recognize(const Scene& sc, const Log& log,
@@ -689,54 +784,18 @@ C2F_WORKFLOW_DECL SceneResult SceneRecognizer::recognize(const Scene& sc, const 
         std::to_string(f.keypoints.size()) + " keypoints (" + std::to_string(f.dropped_descriptors) + " dropped)");
   t0 = internal::Clock::now();
   std::vector<SceneSegment> segments = pcl_adapter::make_segments(f, seg.labels, scene.size());
-  if (sift_) {  // SIFT keypoints go to the segment of their pixel (none on the background)
+  if (sift_) {
     const auto t_sift = internal::Clock::now();
-    PointNormalCloud sk;
-    DescriptorMatrix sd;
-    std::vector<std::size_t> pixel;
-    if (internal::organized_sift(scene, sk, sd, &pixel)) {
-      std::vector<std::vector<Eigen::Index>> of(segments.size());
-      for (std::size_t k = 0; k < pixel.size(); ++k)
-        if (const std::uint32_t l = seg.labels[pixel[k]]; l > 0 && l <= segments.size())
-          of[l - 1].push_back(Eigen::Index(k));
-      std::size_t n = 0;
-      for (std::size_t s = 0; s < segments.size(); ++s) {
-        SegmentFeatures sf;
-        sf.keypoints.resize(3, Eigen::Index(of[s].size()));
-        sf.descriptors.resize(Eigen::Index(of[s].size()), sd.cols());
-        for (std::size_t j = 0; j < of[s].size(); ++j) {
-          sf.keypoints.col(Eigen::Index(j)) = sk.points.col(of[s][j]);
-          sf.descriptors.row(Eigen::Index(j)) = sd.row(of[s][j]);
-        }
-        n += of[s].size();
-        segments[s].extra = {std::move(sf)};
-      }
-      r.num_sift_keypoints = n;
-      if (log) log("SIFT: " + std::to_string(n) + " keypoints on the segments");
-    }
+    r.num_sift_keypoints = internal::segment_sift(scene, seg.labels, segments, log);
     r.timings.sift = internal::ms_since(t_sift);
   }
-  std::string no_depth;
-  const DepthImage depth = depth_image(sc, &no_depth);  // organized scenes: for the free-space check
-  if (!no_depth.empty()) r.warnings.push_back("the free-space check is off for this scene: " + no_depth);
-  if (depth.outliers > 0)
-    r.warnings.push_back(std::to_string(depth.outliers) +
-                         " points lie off the camera's rays fitted to the scene; the free-space check skips them");
+  const DepthImage depth = internal::scene_depth(sc, r.warnings);  // organized scenes: for the free-space check
   if (log)
     for (const std::string& w : r.warnings) log("warning: " + w);
   const Eigen::Vector4f plane = seg.plane;  // zero without one: no check
   r.detections = rec_->recognize(segments, {}, &depth, explain, &plane);
   r.timings.recognition = internal::ms_since(t0);
-  // stage times of the segments that gave detections, each segment once
-  std::map<std::size_t, std::pair<double, double>> per_segment;
-  for (const Detection& d : r.detections)
-    per_segment[d.segments.front()] = {d.timings.coarse_ms, d.timings.matching_ms + d.timings.grouping_ms +
-                                                                d.timings.ransac_ms + d.timings.icp_ms +
-                                                                d.timings.verification_ms};
-  for (const auto& [s, t] : per_segment) {
-    r.timings.coarse += t.first;
-    r.timings.fine += t.second;
-  }
+  internal::add_stage_times(r);
   r.timings.total = internal::ms_since(t_all) + sc.load_ms();
   return r;
 }
