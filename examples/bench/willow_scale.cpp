@@ -160,7 +160,7 @@ struct Run {
 };
 
 Run run_configuration(const Options& o, const std::string& db, const std::string& features, const std::string& index,
-                      const SceneSet& set) {
+                      const SceneSet& set, bool check_threads) {
   Run r;
   r.features = features;
   const double rss0 = status_mb("VmRSS");
@@ -184,11 +184,11 @@ Run run_configuration(const Options& o, const std::string& db, const std::string
     c2f::eval::DetScene d;
     d.scene = set.truth[s].scene;
     for (const auto& x : res.detections) d.detections.push_back({x.name, x.T_scene_model.cast<double>(), x.score});
-    det.push_back(std::move(d));
-    r.detections.push_back(res.detections);
     std::fprintf(stderr, "  %s %s scene %zu/%zu %s: %.0f ms, %zu segments, %zu keypoints, %zu detections\n",
                  features.c_str(), r.index.c_str(), s + 1, set.files.size(), d.scene.c_str(), ms, res.num_segments,
                  res.num_keypoints, res.detections.size());
+    det.push_back(std::move(d));
+    r.detections.push_back(res.detections);
   }
   r.peak_mb = status_mb("VmHWM") - rss0;
   r.p50 = quantile(r.totals, 0.5);
@@ -208,7 +208,7 @@ Run run_configuration(const Options& o, const std::string& db, const std::string
   r.stage_means.fine = stage(&wf::SceneTimings::fine);
   r.stage_means.recognition = stage(&wf::SceneTimings::recognition);
   r.eval = c2f::eval::evaluate(set.truth, det);
-  if (o.check_threads) {  // the same database on one thread: the same detections, pose for pose, bit for bit
+  if (check_threads) {  // the same database on one thread: the same detections, pose for pose, bit for bit
     params.num_threads = 1;
     const wf::SceneRecognizer one(db, params, index == "auto" ? wf::IndexFactory{} : wf::index_factory(index, 1));
     std::size_t equal = 0;
@@ -219,8 +219,9 @@ Run run_configuration(const Options& o, const std::string& db, const std::string
         same = d1[i].name == r.detections[s][i].name && d1[i].T_scene_model == r.detections[s][i].T_scene_model;
       equal += same;
     }
-    std::printf("threads: %s %s: %zu of %zu scenes give the same detections (bitwise poses) on 1 thread as on %d\n",
-                features.c_str(), r.index.c_str(), equal, set.files.size(), o.threads);
+    std::printf("threads: %s %s: %zu of %zu scenes give the same detections (bitwise poses) on 1 thread as on %zu\n",
+                features.c_str(), r.index.c_str(), equal, set.files.size(),
+                c2f::resolve_threads(std::size_t(std::max(0, o.threads))));
   }
   return r;
 }
@@ -273,7 +274,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"auto", "brute_force", "hnsw"}));
   app.add_flag("--sift", o.sift, "also a database with SIFT beside SHOT-colour");
   app.add_flag("--check-threads", o.check_threads,
-               "recognise every scene again on one thread and count the scenes with bitwise-equal detections");
+               "recognise every scene again on one thread with the first --index and count the scenes with "
+               "bitwise-equal detections");
   CLI11_PARSE(app, argc, argv);
   try {
     c2f::detail::require(o.min_per_scene <= o.max_per_scene, "--min-per-scene ", o.min_per_scene,
@@ -290,7 +292,8 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     for (const auto& [features, db] : dbs) {
       std::vector<Run> runs;
-      for (const auto& index : o.indices) runs.push_back(run_configuration(o, db, features, index, set));
+      for (std::size_t i = 0; i < o.indices.size(); ++i)  // the thread check on the first index (the default)
+        runs.push_back(run_configuration(o, db, features, o.indices[i], set, o.check_threads && i == 0));
       for (const auto& r : runs) print(o, r, &runs.back());
     }
     return 0;

@@ -10,10 +10,11 @@
 ///
 /// A feature (descriptor) container F is usable when `c2f::traits::feature_traits<F>` is
 /// specialised with
-///   static constexpr int dim_at_compile_time;          // Eigen::Dynamic when only known at run time
 ///   static std::size_t size(const F&);                 // number of descriptors
 ///   static std::size_t dim(const F&);                  // floats per descriptor
 ///   static const float* row(const F&, std::size_t i);  // contiguous descriptor i
+/// The specialisations c2f ships also give `static constexpr int dim_at_compile_time` (Eigen::Dynamic when only
+/// known at run time) for code that wants the width as a constant; no stage reads it, so a user's type may omit it.
 /// Descriptors are read a whole row at a time, never per coordinate (352-D SHOT).
 
 #include <Eigen/Core>

@@ -14,7 +14,17 @@
 ///   static void knn_search_batch(const I&, DescriptorView queries, std::size_t k,
 ///                                std::size_t* out_indices, float* out_sq_dists,
 ///                                std::size_t* out_found, std::size_t num_threads);
-/// (or a member of that name) answers many queries at once; otherwise c2f loops in parallel.
+/// (or a member of that name) answers many queries at once; otherwise c2f loops in parallel. An optional
+///   std::size_t nearest_within(const float* query, float max_sq, std::size_t* out_index, float* out_sq_dist) const;
+/// answers "the nearest row within sqrt(max_sq)" (see traits::nearest_within); otherwise knn_search(k = 1) does.
+///
+/// Construction. Recognizer<DbIndex, PointIndex, MatchIndex> builds two of its indices itself, so PointIndex and
+/// MatchIndex also need a constructor from the rows they index (a view: the rows outlive the index):
+///   explicit I(DescriptorView rows);  // N x D row-major floats
+/// PointIndex indexes 3-D points (IndexedCloud<I>, search/indexed_cloud.hpp: an N x 3 view of the model's and
+/// each segment's points); MatchIndex a candidate's descriptor rows in the fine stage (match_surfaces(),
+/// recognition/matching.hpp). DbIndex, the merged index of every trained surface, is built by the factory given
+/// to FeatureDatabaseBuilder::build, so it needs no such constructor (examples/03_custom_index.cpp plugs one in).
 
 #include <algorithm>
 #include <cstddef>
