@@ -24,9 +24,13 @@
 #include "common/index_factory.hpp"
 #include "common/keep_memory.hpp"
 #include "common/plot.hpp"
+#include "common/process_memory.hpp"
 
 namespace fs = std::filesystem;
 namespace wf = c2f::workflow;
+using c2f::bench::current_mb;
+using c2f::bench::peak_mb;
+using c2f::bench::reset_peak;
 using c2f::detail::Clock;
 using c2f::detail::ms_since;
 
@@ -38,19 +42,6 @@ double median(std::vector<double> v) {
   const std::size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
-
-/// A memory figure of /proc/self/status [MB]: "VmRSS" (resident now) or "VmHWM" (peak since the last
-/// reset_peak()); 0 where there is none (not Linux).
-double status_mb(const std::string& field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) / 1024.0;
-  return 0;
-}
-double current_mb() { return status_mb("VmRSS"); }
-double peak_mb() { return status_mb("VmHWM"); }
-void reset_peak() { std::ofstream("/proc/self/clear_refs") << "5"; }
 
 /// Per-stage times of one pipeline, one vector of runs per stage and scene.
 struct StageTimes {

@@ -23,10 +23,14 @@
 #include "common/evaluate.hpp"
 #include "common/index_factory.hpp"
 #include "common/keep_memory.hpp"
+#include "common/process_memory.hpp"
 #include "common/synth.hpp"
 
 namespace fs = std::filesystem;
 namespace wf = c2f::workflow;
+using c2f::bench::current_mb;
+using c2f::bench::peak_mb;
+using c2f::bench::reset_peak;
 using c2f::detail::Clock;
 using c2f::detail::ms_since;
 
@@ -44,16 +48,6 @@ double mean(const std::vector<double>& v) {
   for (double x : v) s += x;
   return v.empty() ? 0 : s / double(v.size());
 }
-
-/// A memory figure of /proc/self/status [MB] ("VmRSS" now, "VmHWM" the peak); 0 where there is none.
-double status_mb(const std::string& field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) / 1024.0;
-  return 0;
-}
-void reset_peak() { std::ofstream("/proc/self/clear_refs") << "5"; }
 
 std::string read_text(const fs::path& p) {
   std::ifstream in(p);
@@ -163,14 +157,14 @@ Run run_configuration(const Options& o, const std::string& db, const std::string
                       const SceneSet& set, bool check_threads) {
   Run r;
   r.features = features;
-  const double rss0 = status_mb("VmRSS");
+  const double rss0 = current_mb();
   reset_peak();
   c2f::RecognizerParams params = wf::scene_recognizer_defaults();
   params.num_threads = std::size_t(std::max(0, o.threads));
   const auto t0 = Clock::now();
   const wf::SceneRecognizer rec(db, params, index == "auto" ? wf::IndexFactory{} : wf::index_factory(index));
   r.load_ms = ms_since(t0);
-  r.rss_mb = status_mb("VmRSS") - rss0;
+  r.rss_mb = current_mb() - rss0;
   r.index = rec.index_names().front();
   std::vector<c2f::eval::DetScene> det;
   std::vector<wf::SceneTimings> times;
@@ -190,7 +184,7 @@ Run run_configuration(const Options& o, const std::string& db, const std::string
     det.push_back(std::move(d));
     r.detections.push_back(res.detections);
   }
-  r.peak_mb = status_mb("VmHWM") - rss0;
+  r.peak_mb = peak_mb() - rss0;
   r.p50 = quantile(r.totals, 0.5);
   r.p95 = quantile(r.totals, 0.95);
   r.mean_ms = mean(r.totals);

@@ -303,13 +303,14 @@ TEST_CASE("radii out of proportion are refused with what they would cost", "[pcl
   m.metadata =
       R"({"descriptor":"SHOT352","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":0.05})";
   CHECK_NOTHROW(workflow::SceneRecognizer(m));
-  // SHOT-colour rows without their shape part (the first 352 values): scenes would never match them
+  // SHOT-colour rows without their shape part (PCL then writes the 992 colour values first and leaves the last 352
+  // zero): scenes would never match them
   m.metadata =
       R"({"descriptor":"SHOT1344","model_keypoint_radius":0.01,"scene_keypoint_radius":0.01,"shot_radius":0.05})";
   m.objects[0].surfaces[0].descriptors = DescriptorMatrix::Random(20, 1344).cwiseAbs();
-  m.objects[0].surfaces[0].descriptors.leftCols(352).setZero();
+  m.objects[0].surfaces[0].descriptors.rightCols(352).setZero();
   CHECK_THROWS_WITH(workflow::SceneRecognizer(m), Contains("no shape part") && Contains("train it again"));
-  m.objects[0].surfaces[0].descriptors.col(3).setConstant(0.1f);
+  m.objects[0].surfaces[0].descriptors.col(1343).setConstant(0.1f);
   CHECK_NOTHROW(workflow::SceneRecognizer(m));
 }
 

@@ -590,15 +590,16 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const
 }
 
 namespace internal {
-/// SHOT-colour rows are the shape histogram (352 values) and the colour histogram (992). A database whose rows
-/// have no shape part was trained by a c2f that dropped it (at `--threads 0`, before 2026-12-20); scenes are now
-/// described with both parts, so such a database would match nothing: refused.
+/// SHOT-colour rows are the shape histogram (352 values) and the colour histogram (992). Without the shape part PCL
+/// writes the colour histogram first and leaves the last 352 values zero: a database whose rows end so was trained
+/// by a c2f that dropped the shape part (at `--threads 0`, before 2026-12-20); scenes are now described with both
+/// parts, so such a database would match nothing: refused.
 inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings& settings) {
   if (!settings.color) return;
   for (const TrainedObject& o : m.objects)
     for (const TrainedSurface& s : o.surfaces) {
       if (s.descriptors.rows() == 0 || s.descriptors.cols() != 1344) continue;
-      detail::require(s.descriptors.leftCols(352).cwiseAbs().maxCoeff() > 0.0f,
+      detail::require(s.descriptors.rightCols(352).cwiseAbs().maxCoeff() > 0.0f,
                       "the database's SHOT-colour descriptors have no shape part (object '", o.name,
                       "'): it was trained by a c2f that left it out at --threads 0; train it again");
       return;  // one surface tells: every surface of a database is described alike
