@@ -316,6 +316,38 @@ TEST_CASE("the explanation records every segment's candidates and where each hyp
   for (const Detection& d : rec.recognize(sc.segments)) CHECK(d.hypothesis == invalid_index);
 }
 
+TEST_CASE("a group whose RANSAC pose is a refined hypothesis' pose is not refined again, and the detections stay",
+          "[pipeline][explain]") {
+  const examples::SyntheticSceneWorld world;
+  RecognizerParams all_groups;
+  all_groups.skip_duplicate_groups = false;
+  const auto rec = make_recognizer(world);
+  const auto every = make_recognizer(world, all_groups);
+  REQUIRE(rec.params().skip_duplicate_groups);
+  std::size_t skipped = 0, duplicates_refined = 0;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    const examples::SyntheticScene sc = world.scene({0, 1, 2}, seed);
+    RecognitionExplanation why, why_every;
+    const std::vector<Detection> a = rec.recognize(sc.segments, {}, nullptr, &why);
+    const std::vector<Detection> b = every.recognize(sc.segments, {}, nullptr, &why_every);
+    INFO("scene seed " << seed);
+    REQUIRE(a.size() == b.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      CHECK(a[i].object == b[i].object);
+      CHECK(a[i].T_scene_model == b[i].T_scene_model);
+      CHECK(a[i].score == b[i].score);
+    }
+    for (const HypothesisRecord& h : why.hypotheses)
+      skipped += h.stage == Stage::duplicate && h.reason.find("not refined") != std::string::npos;
+    for (const HypothesisRecord& h : why_every.hypotheses) {
+      CHECK(h.reason.find("not refined") == std::string::npos);
+      duplicates_refined += h.stage == Stage::duplicate;
+    }
+  }
+  CHECK(skipped > 0);                         // the check is reached on these scenes ...
+  CHECK(skipped <= duplicates_refined);       // ... and skips only groups that refining dropped as duplicates too
+}
+
 TEST_CASE("a support plane drops hypotheses that sink into it", "[pipeline][plane]") {
   const examples::SyntheticSceneWorld world;
   const auto rec = make_recognizer(world);

@@ -67,6 +67,31 @@ TEST_CASE("the verifier scores the true pose above a 2 cm shift and a 20 degree 
   }
 }
 
+TEST_CASE("the verifier's inlier ratios computed alone equal verify_pose's", "[verification]") {
+  examples::SyntheticSceneParams sp;
+  sp.clutter = 0.0;
+  const examples::SyntheticSceneWorld world(sp);
+  for (std::size_t o = 0; o < 3; ++o) {
+    const examples::SyntheticScene sc = world.scene({o}, 60 + o);
+    const IndexedCloud<> model(world.models()[o].dense);
+    const IndexedCloud<> segment(sc.segments[0].points, sc.segments[0].normals);
+    for (const float shift : {0.0f, 0.003f, 0.02f, 1.0f}) {  // 1 m: nothing explained
+      Eigen::Matrix4f T = sc.T_scene_model[0];
+      T(0, 3) += shift;
+      for (const float support : {0.0f, 0.01f}) {
+        VerificationParams vp;
+        vp.support_distance = support;
+        const VerificationResult v = verify_pose(model, segment, T, vp);
+        INFO("object " << o << " shift " << shift << " support " << support);
+        CHECK(detail::model_inlier_ratio(model, segment, T, vp) == v.model_inlier_ratio);
+        CHECK(detail::scene_inlier_ratio(model, segment, T, vp) == v.scene_inlier_ratio);
+        if (shift == 0.0f) CHECK(v.model_inlier_ratio > 0.3);  // the segment shows part of the model
+        if (shift == 1.0f) CHECK(v.model_inlier_ratio == 0.0);
+      }
+    }
+  }
+}
+
 TEST_CASE("verify_pose rejects clouds without normals and bad poses", "[verification][errors]") {
   const IndexedCloud<> with(Eigen::Matrix3Xf::Random(3, 10), Eigen::Matrix3Xf::Ones(3, 10));
   const IndexedCloud<> without(Eigen::Matrix3Xf::Random(3, 10));

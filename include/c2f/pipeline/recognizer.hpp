@@ -159,6 +159,10 @@ struct RecognizerParams {
   IcpParams icp;                       ///< fine: refinement of the segment onto the model
   VerificationParams verification;     ///< validation: normal histograms and inlier ratios
   NmsParams nms;                       ///< validation: duplicates
+  /// A group's RANSAC pose that is already a duplicate (nms) of a refined hypothesis of the segment is not refined
+  /// (ICP, verifier, turns): it would converge onto that pose and be dropped as its duplicate. The later groups
+  /// of a well-seen object mostly are such poses (docs/benchmarks.md has what it saves); false refines them all.
+  bool skip_duplicate_groups = true;
   SceneConsistencyParams consistency;  ///< validation: overlapping hypotheses
   double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
   /// RANSAC inliers must be at least this share of the segment's keypoints, in [0, 1]: a chance group of
@@ -725,6 +729,13 @@ class Recognizer {
       }
       return;
     }
+    if (params_.skip_duplicate_groups && duplicate_of_refined(cand.object, rr.T_target_source, out)) {
+      if (ctx.hrec) {
+        close_record(h, Stage::duplicate, "RANSAC's pose is that of an earlier hypothesis of the segment (not refined)");
+        ctx.hrec->push_back(std::move(h));
+      }
+      return;
+    }
     Detection d = new_detection(ctx, cand, cm);
     d.stats.extra_matches = cm.extra_matches;
     d.stats.group_size = members.size();
@@ -808,6 +819,15 @@ class Recognizer {
   // A verified hypothesis joins the segment's unless it repeats one: groups come largest first, so a smaller
   // group that lands on a pose already found is the same instance with less evidence (its score differs by
   // noise only), and the larger one stands.
+  // a pose of `object` that is a duplicate (nms) of a refined hypothesis already in `out`
+  bool duplicate_of_refined(std::size_t object, const Eigen::Matrix4f& T_scene_model,
+                            const std::vector<Detection>& out) const {
+    Detection probe;
+    probe.object = object;
+    probe.T_scene_model = T_scene_model;
+    return std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(probe, f, params_.nms); });
+  }
+
   void keep_hypothesis(Detection d, HypothesisRecord h, std::vector<Detection>& out,
                        std::vector<HypothesisRecord>* hrec) const {
     if (hrec) {
@@ -942,8 +962,9 @@ class Recognizer {
   // that the whole scene (every segment) explains count, not only those of the hypothesis' segment.
   void scene_model_inliers(Detection& d, const IndexedCloud<PointIndex>* scene) const {
     if (!scene || scene->size() == 0) return;
-    const VerificationResult g = verify_pose(models_[d.object], *scene, d.T_scene_model, params_.verification);
-    d.stats.model_inlier_ratio = std::max(d.stats.model_inlier_ratio, g.model_inlier_ratio);
+    d.stats.model_inlier_ratio = std::max(
+        d.stats.model_inlier_ratio,
+        detail::model_inlier_ratio(models_[d.object], *scene, d.T_scene_model, params_.verification));
   }
 
   static void record(Detection& d, const IcpResult& ir) {

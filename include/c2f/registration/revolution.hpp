@@ -293,6 +293,35 @@ inline Eigen::Matrix4f turned_pose(const Eigen::Matrix4f& T_scene_model, const R
   return Eigen::Matrix4f(T_scene_model * axis.turn(6.28318530717958647692f * float(k) / float(turns)));
 }
 
+/// The fit resolve_turn takes from a pose: the verifier's scene inlier ratio less free_space_weight times the
+/// free-space violation ratio with a depth image, else plus the model inlier ratio.
+inline double fit_of(double scene_inlier_ratio, double model_inlier_ratio, const Eigen::Matrix4f& T,
+                     const Eigen::Matrix3Xf& model_points, const Eigen::Matrix3Xf& model_normals,
+                     const RevolutionParams& params, const TurnEvidence& evidence) {
+  if (!evidence.depth || evidence.depth->empty()) return scene_inlier_ratio + model_inlier_ratio;
+  return scene_inlier_ratio - params.free_space_weight * free_space_check(model_points, model_normals,
+                                                                          Eigen::Isometry3f(T), *evidence.depth,
+                                                                          evidence.free_space)
+                                                             .violation_ratio();
+}
+
+/// The fit of one turn, the same number as turn_fit's without the verifier's histograms (and, with a depth image,
+/// without the model side's searches, which the fit does not use).
+template <class ModelIndex, class SegmentIndex>
+double turn_score(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
+                  const Eigen::Matrix4f& T, const VerificationParams& verification, const RevolutionParams& params,
+                  const TurnEvidence& evidence) {
+  check_verify_inputs(model.size(), model.has_normals(), segment.size(), segment.has_normals(), T, verification);
+  const VisibleModel v = visible_model(model, T, verification);
+  double scene = 0.0, model_side = 0.0;  // the verifier's ratios: both 0 when no model point faces the camera
+  if (v.points.cols() > 0) {
+    scene = scene_inlier_ratio(model, segment, T, verification);
+    if (!evidence.depth || evidence.depth->empty())
+      model_side = double(model_support(v.points, segment, verification).explained) / double(v.points.cols());
+  }
+  return fit_of(scene, model_side, T, model.points(), model.normals(), params, evidence);
+}
+
 /// The verifier on a pose and the fit resolve_turn takes from it (verify_pose requires the model's normals).
 struct TurnFit {
   VerificationResult v;
@@ -303,12 +332,7 @@ TurnFit turn_fit(const IndexedCloud<ModelIndex>& model, const IndexedCloud<Segme
                  const Eigen::Matrix4f& T, const VerificationParams& verification, const RevolutionParams& params,
                  const TurnEvidence& evidence) {
   TurnFit r{verify_pose(model, segment, T, verification)};
-  r.fit = evidence.depth && !evidence.depth->empty()
-              ? r.v.scene_inlier_ratio -
-                    params.free_space_weight * free_space_check(model.points(), model.normals(), Eigen::Isometry3f(T),
-                                                                *evidence.depth, evidence.free_space)
-                                                   .violation_ratio()
-              : r.v.scene_inlier_ratio + r.v.model_inlier_ratio;
+  r.fit = fit_of(r.v.scene_inlier_ratio, r.v.model_inlier_ratio, T, model.points(), model.normals(), params, evidence);
   return r;
 }
 
@@ -421,9 +445,8 @@ template <class ModelIndex, class SegmentIndex>
   if (!axis.found || (exact && (!colours || params.min_colour_correlation > 1.0))) return out;
   std::vector<double> fits(params.turns);
   for (std::size_t k = 0; k < params.turns; ++k)
-    fits[k] = detail::turn_fit(model, segment, detail::turned_pose(T_scene_model, axis, k, params.turns), verification,
-                               params, evidence)
-                  .fit;
+    fits[k] = detail::turn_score(model, segment, detail::turned_pose(T_scene_model, axis, k, params.turns),
+                                 verification, params, evidence);
   const double best_fit = *std::max_element(fits.begin(), fits.end());
   std::vector<std::size_t> left;  // the plausible turns, ascending (turn 0 first when it is one)
   for (std::size_t k = 0; k < params.turns; ++k)

@@ -17,7 +17,9 @@ struct KdTreeParams {
   std::size_t leaf_max_size = 10;  ///< rows per leaf
 };
 
-/// Exact k-NN through a nanoflann KD tree over a view of N x D rows (the data must outlive it).
+/// Exact k-NN through a nanoflann KD tree over a view of N x D rows (the data must outlive it). Rows of three
+/// values (points) get a tree of that dimension fixed at compile time (unrolled distances, no allocation per
+/// query); any other width a tree of run-time dimension. Both give the same rows and distances.
 class KdTreeIndex {
  public:
   using Params = KdTreeParams;
@@ -31,8 +33,11 @@ class KdTreeIndex {
       detail::require(detail::all_finite(data.row(i).data(), std::size_t(data.cols())), "KdTreeIndex: data row ", i,
                       " has a NaN or infinite value");
     if (data.rows() == 0) return;
-    impl_->tree = std::make_unique<Tree>(int(data.cols()), impl_->adaptor,
-                                         nanoflann::KDTreeSingleIndexAdaptorParams(params.leaf_max_size));
+    const nanoflann::KDTreeSingleIndexAdaptorParams tree_params(params.leaf_max_size);
+    if (data.cols() == 3)
+      impl_->tree3 = std::make_unique<Tree3>(3, impl_->adaptor3, tree_params);
+    else
+      impl_->tree = std::make_unique<Tree>(int(data.cols()), impl_->adaptor, tree_params);
   }
 
   std::size_t size() const { return impl_ ? impl_->adaptor.rows : 0; }
@@ -41,7 +46,9 @@ class KdTreeIndex {
   /// Exact k nearest rows, ascending squared L2. Thread-safe.
   std::size_t knn_search(const float* query, std::size_t k, std::size_t* out_indices, float* out_sq_dists) const {
     detail::require(k > 0, "KdTreeIndex::knn_search: k must be > 0");
-    if (!impl_ || !impl_->tree) return 0;
+    if (!impl_) return 0;
+    if (impl_->tree3) return impl_->tree3->knnSearch(query, k, out_indices, out_sq_dists);
+    if (!impl_->tree) return 0;
     return impl_->tree->knnSearch(query, k, out_indices, out_sq_dists);
   }
 
@@ -51,9 +58,12 @@ class KdTreeIndex {
   /// bound (up to float rounding right at the bound). Thread-safe.
   /// @return 1 when found (written to out_index / out_sq_dist), 0 otherwise
   std::size_t nearest_within(const float* query, float max_sq, std::size_t* out_index, float* out_sq_dist) const {
-    if (!impl_ || !impl_->tree || !(max_sq > 0.0f)) return 0;
+    if (!impl_ || !(impl_->tree || impl_->tree3) || !(max_sq > 0.0f)) return 0;
     NearestWithin result{max_sq};
-    impl_->tree->findNeighbors(result, query, SearchOptions());
+    if (impl_->tree3)
+      impl_->tree3->findNeighbors(result, query, SearchOptions());
+    else
+      impl_->tree->findNeighbors(result, query, SearchOptions());
     if (!result.found) return 0;
     *out_index = result.index;
     *out_sq_dist = result.sq_dist;
@@ -88,22 +98,31 @@ class KdTreeIndex {
   using SearchOptions = nanoflann::SearchParams;
 #endif
 
+  template <int Dim>  // Dim > 0: the row width, known at compile time; -1: `cols`
   struct Adaptor {
     const float* data;
     std::size_t rows, cols;
     std::size_t kdtree_get_point_count() const { return rows; }
-    float kdtree_get_pt(std::size_t i, std::size_t d) const { return data[i * cols + d]; }
+    float kdtree_get_pt(std::size_t i, std::size_t d) const { return data[i * (Dim > 0 ? std::size_t(Dim) : cols) + d]; }
     template <class BBox>
     bool kdtree_get_bbox(BBox&) const {
       return false;
     }
   };
-  using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Adaptor, float, std::size_t>,
-                                                   Adaptor, -1, std::size_t>;
+  template <int Dim>
+  using TreeOf =
+      nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Adaptor<Dim>, float, std::size_t>,
+                                          Adaptor<Dim>, Dim, std::size_t>;
+  using Tree = TreeOf<-1>;
+  using Tree3 = TreeOf<3>;
   struct Impl {  // heap-held so that the tree's reference to the adaptor survives moves
-    explicit Impl(DescriptorView d) : adaptor{d.data(), std::size_t(d.rows()), std::size_t(d.cols())} {}
-    Adaptor adaptor;
-    std::unique_ptr<Tree> tree;
+    explicit Impl(DescriptorView d)
+        : adaptor{d.data(), std::size_t(d.rows()), std::size_t(d.cols())},
+          adaptor3{d.data(), std::size_t(d.rows()), std::size_t(d.cols())} {}
+    Adaptor<-1> adaptor;
+    Adaptor<3> adaptor3;
+    std::unique_ptr<Tree> tree;    // rows of any other width
+    std::unique_ptr<Tree3> tree3;  // rows of three values
   };
   std::unique_ptr<Impl> impl_;
 };

@@ -122,6 +122,117 @@ struct VerificationResult {
   double score = 0.0;
 };
 
+namespace detail {
+inline void check_verify_inputs(std::size_t model_size, bool model_normals, std::size_t segment_size,
+                                bool segment_normals, const Eigen::Matrix4f& T_scene_model,
+                                const VerificationParams& params) {
+  const char* fn = "verify_pose: ";
+  require(model_size > 0 && model_normals, fn, "the model needs points with normals");
+  require(segment_size > 0 && segment_normals, fn, "the segment needs points with normals");
+  require(T_scene_model.allFinite(), fn, "T_scene_model is NaN or infinite");
+  require(params.inlier_distance > 0.0f, fn, "inlier_distance must be > 0 [m]");
+  require(params.min_view_cosine >= 0.0f && params.min_view_cosine < 1.0f, fn, "min_view_cosine must be in [0, 1)");
+}
+
+/// The posed model points facing the camera (VerificationParams::visible_only) and their normals, scene frame.
+struct VisibleModel {
+  Eigen::Matrix3Xf points, normals;
+};
+template <class ModelIndex>
+VisibleModel visible_model(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix4f& T_scene_model,
+                           const VerificationParams& params) {
+  const Eigen::Matrix3Xf P = transform_points(T_scene_model, model.points());
+  const Eigen::Matrix3Xf N = transform_normals(T_scene_model, model.normals());
+  std::vector<Eigen::Index> visible;
+  for (Eigen::Index i = 0; i < P.cols(); ++i)
+    if (!params.visible_only ||
+        N.col(i).dot(params.viewpoint - P.col(i)) > params.min_view_cosine * (params.viewpoint - P.col(i)).norm())
+      visible.push_back(i);
+  VisibleModel v{Eigen::Matrix3Xf(3, Eigen::Index(visible.size())), Eigen::Matrix3Xf(3, Eigen::Index(visible.size()))};
+  for (std::size_t k = 0; k < visible.size(); ++k) {
+    v.points.col(Eigen::Index(k)) = P.col(visible[k]);
+    v.normals.col(Eigen::Index(k)) = N.col(visible[k]);
+  }
+  return v;
+}
+
+/// Of the visible model points, those with a segment point within inlier_distance (`explained`) and those with
+/// one within support_distance (`supported`, every point when that is 0).
+struct ModelSupport {
+  std::size_t explained = 0, num_supported = 0;
+  std::vector<char> supported;
+};
+template <class SegmentIndex>
+ModelSupport model_support(const Eigen::Matrix3Xf& VP, const IndexedCloud<SegmentIndex>& segment,
+                           const VerificationParams& params) {
+  const float max_sq = params.inlier_distance * params.inlier_distance;
+  const bool by_distance = params.support_distance > 0.0f;
+  const float support_sq = params.support_distance * params.support_distance;
+  ModelSupport m;
+  m.supported.assign(std::size_t(VP.cols()), by_distance ? 0 : 1);
+  m.num_supported = by_distance ? 0 : std::size_t(VP.cols());
+  // both counts need a neighbour within the larger distance only: the bounded search skips the rest early
+  const float bound_sq = std::max(max_sq, by_distance ? support_sq : 0.0f);
+  std::size_t idx = 0;
+  float sq = 0.0f;
+  for (Eigen::Index k = 0; k < VP.cols(); ++k) {
+    if (traits::nearest_within(segment.index(), VP.col(k).data(), bound_sq, &idx, &sq) == 0) continue;
+    if (sq < max_sq) ++m.explained;
+    if (by_distance && sq < support_sq) {
+      m.supported[std::size_t(k)] = 1;
+      ++m.num_supported;
+    }
+  }
+  return m;
+}
+
+/// The share of segment points with a posed model point within inlier_distance.
+template <class ModelIndex, class SegmentIndex>
+double scene_inlier_ratio(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
+                          const Eigen::Matrix4f& T_scene_model, const VerificationParams& params) {
+  const float max_sq = params.inlier_distance * params.inlier_distance;
+  const Eigen::Matrix3Xf S = transform_points(inverse_pose(T_scene_model), segment.points());
+  std::size_t idx = 0, explained = 0;
+  float sq = 0.0f;
+  for (Eigen::Index k = 0; k < S.cols(); ++k)
+    if (traits::nearest_within(model.index(), S.col(k).data(), max_sq, &idx, &sq) > 0) ++explained;
+  return double(explained) / double(S.cols());
+}
+
+/// The verifier's model inlier ratio alone: the share of visible posed model points with a segment point within
+/// inlier_distance (0 when none is visible), without the histograms and the segment side's searches.
+template <class ModelIndex, class SegmentIndex>
+double model_inlier_ratio(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
+                          const Eigen::Matrix4f& T_scene_model, const VerificationParams& params) {
+  check_verify_inputs(model.size(), model.has_normals(), segment.size(), segment.has_normals(), T_scene_model,
+                      params);
+  const VisibleModel v = visible_model(model, T_scene_model, params);
+  if (v.points.cols() == 0) return 0.0;
+  return double(model_support(v.points, segment, params).explained) / double(v.points.cols());
+}
+
+/// S(A, B) of the verifier: the visible model points with support, each weighted by the cosine of its view angle
+/// (a depth camera samples the image, so a surface at a grazing angle gives fewer points than its area; the
+/// segment's points are such samples), against the segment's normals.
+template <class SegmentIndex>
+double supported_intersection(const VisibleModel& v, const ModelSupport& m, const IndexedCloud<SegmentIndex>& segment,
+                              const VerificationParams& params) {
+  Eigen::Matrix3Xf AP(3, Eigen::Index(m.num_supported)), AN(3, Eigen::Index(m.num_supported));
+  std::vector<float> aw(m.num_supported);
+  for (Eigen::Index k = 0, j = 0; k < v.points.cols(); ++k)
+    if (m.supported[std::size_t(k)]) {
+      AP.col(j) = v.points.col(k);
+      AN.col(j) = v.normals.col(k);
+      const Eigen::Vector3f ray = params.viewpoint - v.points.col(k);
+      aw[std::size_t(j++)] = std::abs(v.normals.col(k).normalized().dot(ray)) / std::max(1e-9f, ray.norm());
+    }
+  const NormalHistogram a = normal_histogram(AN, params.bins, &AP, params.viewpoint, &aw, params.soft_binning);
+  const NormalHistogram b = normal_histogram(segment.normals(), params.bins, &segment.points(), params.viewpoint,
+                                             nullptr, params.soft_binning);
+  return histogram_intersection(a, b);
+}
+}  // namespace detail
+
 /// Scores the pose T_scene_model of `model` (model frame, with normals) against `segment` (scene frame,
 /// with normals).
 /// @throws c2f::invalid_argument when either cloud is empty or has no normals, or the pose is not finite
@@ -130,70 +241,16 @@ template <class ModelIndex, class SegmentIndex>
                                              const IndexedCloud<SegmentIndex>& segment,
                                              const Eigen::Matrix4f& T_scene_model,
                                              const VerificationParams& params = {}) {
-  const char* fn = "verify_pose: ";
-  detail::require(model.size() > 0 && model.has_normals(), fn, "the model needs points with normals");
-  detail::require(segment.size() > 0 && segment.has_normals(), fn, "the segment needs points with normals");
-  detail::require(T_scene_model.allFinite(), fn, "T_scene_model is NaN or infinite");
-  detail::require(params.inlier_distance > 0.0f, fn, "inlier_distance must be > 0 [m]");
-  detail::require(params.min_view_cosine >= 0.0f && params.min_view_cosine < 1.0f, fn,
-                  "min_view_cosine must be in [0, 1)");
-  const float max_sq = params.inlier_distance * params.inlier_distance;
+  detail::check_verify_inputs(model.size(), model.has_normals(), segment.size(), segment.has_normals(), T_scene_model,
+                              params);
   VerificationResult r;
-
-  const Eigen::Matrix3Xf P = transform_points(T_scene_model, model.points());
-  const Eigen::Matrix3Xf N = transform_normals(T_scene_model, model.normals());
-  std::vector<Eigen::Index> visible;
-  for (Eigen::Index i = 0; i < P.cols(); ++i)
-    if (!params.visible_only ||
-        N.col(i).dot(params.viewpoint - P.col(i)) > params.min_view_cosine * (params.viewpoint - P.col(i)).norm())
-      visible.push_back(i);
-  r.visible_model_points = visible.size();
-  if (visible.empty()) return r;
-  Eigen::Matrix3Xf VP(3, Eigen::Index(visible.size())), VN(3, Eigen::Index(visible.size()));
-  for (std::size_t k = 0; k < visible.size(); ++k) {
-    VP.col(Eigen::Index(k)) = P.col(visible[k]);
-    VN.col(Eigen::Index(k)) = N.col(visible[k]);
-  }
-  std::size_t idx = 0;
-  float sq = 0.0f;
-  std::size_t explained = 0;
-  const float support_sq = params.support_distance * params.support_distance;
-  std::vector<char> supported(std::size_t(VP.cols()), params.support_distance > 0.0f ? 0 : 1);
-  std::size_t num_supported = params.support_distance > 0.0f ? 0 : std::size_t(VP.cols());
-  // both counts need a neighbour within the larger distance only: the bounded search skips the rest early
-  const float bound_sq = std::max(max_sq, params.support_distance > 0.0f ? support_sq : 0.0f);
-  for (Eigen::Index k = 0; k < VP.cols(); ++k) {
-    if (traits::nearest_within(segment.index(), VP.col(k).data(), bound_sq, &idx, &sq) == 0) continue;
-    if (sq < max_sq) ++explained;
-    if (params.support_distance > 0.0f && sq < support_sq) {
-      supported[std::size_t(k)] = 1;
-      ++num_supported;
-    }
-  }
-  r.model_inlier_ratio = double(explained) / double(VP.cols());
-
-  // A model point counts with the cosine of its view angle: a depth camera samples the image, so a
-  // surface at a grazing angle gives fewer points than its area (the segment's points are such samples).
-  Eigen::Matrix3Xf AP(3, Eigen::Index(num_supported)), AN(3, Eigen::Index(num_supported));
-  std::vector<float> aw(num_supported);
-  for (Eigen::Index k = 0, j = 0; k < VP.cols(); ++k)
-    if (supported[std::size_t(k)]) {
-      AP.col(j) = VP.col(k);
-      AN.col(j) = VN.col(k);
-      const Eigen::Vector3f ray = params.viewpoint - VP.col(k);
-      aw[std::size_t(j++)] = std::abs(VN.col(k).normalized().dot(ray)) / std::max(1e-9f, ray.norm());
-    }
-  const NormalHistogram a = normal_histogram(AN, params.bins, &AP, params.viewpoint, &aw, params.soft_binning);
-  const NormalHistogram b = normal_histogram(segment.normals(), params.bins, &segment.points(), params.viewpoint,
-                                             nullptr, params.soft_binning);
-  r.histogram_intersection = histogram_intersection(a, b);
-
-  const Eigen::Matrix4f T_model_scene = inverse_pose(T_scene_model);
-  const Eigen::Matrix3Xf S = transform_points(T_model_scene, segment.points());
-  explained = 0;
-  for (Eigen::Index k = 0; k < S.cols(); ++k)
-    if (traits::nearest_within(model.index(), S.col(k).data(), max_sq, &idx, &sq) > 0) ++explained;
-  r.scene_inlier_ratio = double(explained) / double(S.cols());
+  const detail::VisibleModel v = detail::visible_model(model, T_scene_model, params);
+  r.visible_model_points = std::size_t(v.points.cols());
+  if (v.points.cols() == 0) return r;
+  const detail::ModelSupport m = detail::model_support(v.points, segment, params);
+  r.model_inlier_ratio = double(m.explained) / double(v.points.cols());
+  r.histogram_intersection = detail::supported_intersection(v, m, segment, params);
+  r.scene_inlier_ratio = detail::scene_inlier_ratio(model, segment, T_scene_model, params);
   r.score = r.histogram_intersection * r.scene_inlier_ratio;
   return r;
 }
