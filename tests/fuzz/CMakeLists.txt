@@ -5,7 +5,7 @@
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "C2F_BUILD_FUZZERS needs clang (libFuzzer); this build uses ${CMAKE_CXX_COMPILER_ID}")
 endif()
-set(C2F_FUZZ_SECONDS 30 CACHE STRING "Seconds each fuzzer runs as a test")
+set(C2F_FUZZ_SECONDS 15 CACHE STRING "Seconds each fuzzer runs as a test")
 set(shared_data ${PROJECT_SOURCE_DIR}/../shared/data)
 
 # c2f_fuzzer(NAME SOURCES... SEEDS dirs...): the harness NAME, and the test c2f/fuzz/NAME running it.

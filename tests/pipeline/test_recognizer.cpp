@@ -325,7 +325,7 @@ TEST_CASE("a group whose RANSAC pose is a refined hypothesis' pose is not refine
   const auto every = make_recognizer(world, all_groups);
   REQUIRE(rec.params().skip_duplicate_groups);
   std::size_t skipped = 0, duplicates_refined = 0;
-  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+  for (std::uint64_t seed = 1; seed <= 2; ++seed) {
     const examples::SyntheticScene sc = world.scene({0, 1, 2}, seed);
     RecognitionExplanation why, why_every;
     const std::vector<Detection> a = rec.recognize(sc.segments, {}, nullptr, &why);

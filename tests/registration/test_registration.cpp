@@ -237,6 +237,31 @@ TEST_CASE("icp converges from 10 degrees and 2 cm off, both metrics", "[registra
   }
 }
 
+TEST_CASE("icp on an even subsample of the source pairs at most max_source_points and still converges",
+          "[registration][icp]") {
+  const IcpCase c = icp_case(1);
+  const IndexedCloud<> target(c.model);
+  const Eigen::Matrix4f off = make_pose(Eigen::Vector3f(1, 2, 0.5f), float(5 * M_PI / 180), Eigen::Vector3f(0.01f, 0, 0));
+  const Eigen::Matrix4f init = off * inverse_pose(c.T_scene_model);
+  IcpParams p;
+  p.max_correspondence_distance = 0.03f;
+  p.max_iterations = 100;
+  const IcpResult all = icp(c.view, target, init, p);
+  REQUIRE(c.view.cols() > 400);
+  p.max_source_points = 200;
+  const IcpResult sub = icp(c.view, target, init, p);
+  INFO("source points " << c.view.cols() << ", paired of the subsample " << sub.num_inliers);
+  CHECK(sub.converged);
+  CHECK(sub.num_inliers <= 200);
+  CHECK(sub.num_inliers > 150);
+  const PoseError e = pose_error(inverse_pose(sub.T_target_source), c.T_scene_model);
+  CHECK(e.translation < 0.002);
+  CHECK(deg(e.rotation) < 1.0);
+  CHECK(all.num_inliers > sub.num_inliers);
+  p.max_source_points = std::size_t(c.view.cols());  // as many as there are: every point, the same result
+  CHECK(icp(c.view, target, init, p).T_target_source == all.T_target_source);
+}
+
 TEST_CASE("icp reports converged=false without overlap or within too few iterations", "[registration][icp]") {
   const IcpCase c = icp_case(2);
   const IndexedCloud<> target(c.model);

@@ -48,6 +48,10 @@ struct IcpParams {
   /// (rotation scaled by the points' RMS radius): the target does not constrain it (a cylinder's axis,
   /// a plane's in-plane motion), so the initial pose stands there instead of sliding along noise, >= 0
   double degeneracy_ratio = 1e-3;
+  /// > 0: ICP pairs an even subsample of at most this many source points (every ceil(N / max)-th, in order), and
+  /// the result's inlier ratio counts them; 0: every point. Fewer searches per iteration for a pose that a few
+  /// hundred well-spread points fix as well as thousands.
+  std::size_t max_source_points = 0;
   std::size_t num_threads = 0;  ///< threads for the neighbour searches (0 = all cores)
 };
 
@@ -252,7 +256,7 @@ struct IcpSettling {
 }  // namespace detail
 
 /// Refines `T_init` so that T source lies on the target.
-/// @param source 3 x N points [m] in the source frame
+/// @param all_source 3 x N points [m] in the source frame (a subsample of them with IcpParams::max_source_points)
 /// @param target the target points, index and normals (point_to_plane needs them)
 /// @param T_init initial T_target_source
 /// @param anchors optional fixed pairs (see IcpAnchors)
@@ -261,10 +265,20 @@ struct IcpSettling {
 /// @throws c2f::invalid_argument on an empty source or target, NaN/inf points, point_to_plane without
 ///         normals, or parameters out of range
 template <class Index>
-[[nodiscard]] IcpResult icp(const Eigen::Matrix3Xf& source, const IndexedCloud<Index>& target,
+[[nodiscard]] IcpResult icp(const Eigen::Matrix3Xf& all_source, const IndexedCloud<Index>& target,
                             const Eigen::Matrix4f& T_init = Eigen::Matrix4f::Identity(), const IcpParams& params = {},
                             const IcpAnchors* anchors = nullptr) {
-  detail::check_icp_inputs(source, target.size(), target.has_normals(), T_init, params, anchors);
+  detail::check_icp_inputs(all_source, target.size(), target.has_normals(), T_init, params, anchors);
+  const Eigen::Index stride =
+      params.max_source_points > 0 && std::size_t(all_source.cols()) > params.max_source_points
+          ? (all_source.cols() + Eigen::Index(params.max_source_points) - 1) / Eigen::Index(params.max_source_points)
+          : 1;
+  Eigen::Matrix3Xf subsample;
+  if (stride > 1) {
+    subsample.resize(3, (all_source.cols() + stride - 1) / stride);
+    for (Eigen::Index i = 0; i < subsample.cols(); ++i) subsample.col(i) = all_source.col(i * stride);
+  }
+  const Eigen::Matrix3Xf& source = stride > 1 ? subsample : all_source;
   const std::size_t n = std::size_t(source.cols());
   const float max_sq = params.max_correspondence_distance * params.max_correspondence_distance;
   const std::size_t min_pairs = std::max<std::size_t>(3, params.min_correspondences);
