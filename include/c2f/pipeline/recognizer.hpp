@@ -276,8 +276,21 @@ class Recognizer {
                              db_.normals().middleCols(Eigen::Index(first), Eigen::Index(count)));
       }
     }
+    axes_.resize(models_.size());
+    if (params.ppf_candidates > 0) {
+      ppf_.resize(models_.size());
+      detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
+        if (!models_[o].has_normals()) return;
+        const double diameter = approximate_diameter(models_[o].points());
+        if (diameter > 0.0) ppf_[o] = PpfModel(models_[o].points(), models_[o].normals(), diameter, params.ppf);
+      });
+    }
     detail::check_revolution_params(params.revolution, fn);
-    derived_ = std::make_shared<std::vector<Derived>>(models_.size());  // built on first use: ppf_model(), revolution_axis()
+    if (params.revolution.turns > 0) {
+      detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
+        if (models_[o].has_normals()) axes_[o] = find_revolution_axis(models_[o], params.revolution);
+      });
+    }
   }
 
   /// Adds a descriptor type with its own merged database (one index over all its surfaces) over the same
@@ -312,27 +325,7 @@ class Recognizer {
   const IndexedCloud<PointIndex>& model(std::size_t object) const { return models_.at(object); }
   /// The axis of near rotational symmetry found for an object's model (`found == false`: none, or
   /// RecognizerParams::revolution is off).
-  /// Found on the first call for the object (find_revolution_axis over its model; thread-safe), then kept.
-  const RevolutionAxis& revolution_axis(std::size_t object) const {
-    Derived& d = derived_->at(object);
-    std::call_once(d.axis_once, [&] {
-      if (params_.revolution.turns > 0 && models_[object].has_normals())
-        d.axis = find_revolution_axis(models_[object], params_.revolution);
-    });
-    return d.axis;
-  }
-  /// An object's point-pair-feature model (RecognizerParams::ppf_candidates), built on the first call for it
-  /// (thread-safe), then kept; empty where ppf_candidates is 0 or the model has no normals.
-  const PpfModel& ppf_model(std::size_t object) const {
-    Derived& d = derived_->at(object);
-    std::call_once(d.ppf_once, [&] {
-      if (params_.ppf_candidates == 0 || !models_[object].has_normals()) return;
-      const double diameter = approximate_diameter(models_[object].points());
-      if (diameter > 0.0)
-        d.ppf = PpfModel(models_[object].points(), models_[object].normals(), diameter, params_.ppf);
-    });
-    return d.ppf;
-  }
+  const RevolutionAxis& revolution_axis(std::size_t object) const { return axes_.at(object); }
 
   /// Gives an object's model its colours: 3 x N RGB in [0, 1], one per point of model(object) (empty: none).
   /// With SceneSegment::colours they decide among the turns about a near-symmetry axis that the shape cannot
@@ -671,13 +664,13 @@ class Recognizer {
   void ppf_fallback(const SegmentContext& ctx, std::size_t ci, const Candidate& cand, const CandidateMatches& cm,
                     std::size_t first_of_candidate, StageTimings& tm, CandidateRecord* crec,
                     std::vector<Detection>& out) const {
-    if (ci >= params_.ppf_candidates || ppf_model(cand.object).size() == 0) return;
+    if (ci >= params_.ppf_candidates || cand.object >= ppf_.size() || ppf_[cand.object].size() == 0) return;
     for (std::size_t k = first_of_candidate; k < out.size(); ++k) {
       Detection probe = out[k];
       if (valid(probe) && free_space_ok(probe, ctx.depth) && plane_ok(probe, ctx.plane)) return;
     }
     const auto t0 = Clock::now();
-    const std::vector<PpfHypothesis> ph = ppf_model(cand.object).hypotheses(ctx.seg.points, ctx.seg.normals);
+    const std::vector<PpfHypothesis> ph = ppf_[cand.object].hypotheses(ctx.seg.points, ctx.seg.normals);
     tm.ransac_ms = detail::ms_since(t0);
     for (std::size_t pi = 0; pi < ph.size(); ++pi) {
       Detection d = new_detection(ctx, cand, cm);
@@ -947,7 +940,7 @@ class Recognizer {
     if (!model.has_normals()) ip.method = IcpMethod::point_to_point;
     const bool anchored = params_.icp_anchor_weight > 0.0 && d.anchors.source.cols() > 0;
     IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
-    if (anchored && ir.converged && ip.method == IcpMethod::point_to_plane && !revolution_axis(d.object).found) {
+    if (anchored && ir.converged && ip.method == IcpMethod::point_to_plane && !axes_[d.object].found) {
       // The anchors are keypoint pairs, true only to the keypoint spacing. They hold what the surface leaves
       // loose; a model with no axis of near symmetry (find_revolution_axis: not a mug, not a can) leaves the
       // surface nothing to hold, so the surface alone finishes (docs/real_data.md has the figures). A mug or a
@@ -993,11 +986,11 @@ class Recognizer {
   void try_turns(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
                  std::size_t threads, StageTimings& tm, const TurnEvidence& evidence,
                  const IndexedCloud<PointIndex>* scene) const {
-    if (!revolution_axis(d.object).found) return;  // also when revolution.turns == 0: no axis was looked for
+    if (!axes_[d.object].found) return;  // also when revolution.turns == 0: no axis was looked for
     const auto t0 = Clock::now();
     IcpParams ip = params_.icp;
     ip.num_threads = threads;
-    const TurnResult r = c2f::resolve_turn(models_[d.object], revolution_axis(d.object), points, cloud, d.T_scene_model,
+    const TurnResult r = c2f::resolve_turn(models_[d.object], axes_[d.object], points, cloud, d.T_scene_model,
                                            params_.revolution, params_.verification, ip, evidence);
     tm.verification_ms += detail::ms_since(t0);  // mostly the verifier, once per turn
     if (!r.changed) return;
@@ -1057,15 +1050,8 @@ class Recognizer {
   std::vector<ExtraType> extra_;
   Params params_;
   std::vector<IndexedCloud<PointIndex>> models_;
-  // By object, what is derived from its model on first use: the axis (found == false where none, or revolution is
-  // off) and the PPF model (empty where ppf_candidates is 0 or the model has no normals). Shared by copies of the
-  // recognizer, whose models are the same.
-  struct Derived {
-    std::once_flag axis_once, ppf_once;
-    RevolutionAxis axis;
-    PpfModel ppf;
-  };
-  std::shared_ptr<std::vector<Derived>> derived_;
+  std::vector<RevolutionAxis> axes_;             // by object; found == false where none (or revolution is off)
+  std::vector<PpfModel> ppf_;                    // by object where ppf_candidates > 0 (empty models: no normals)
   std::vector<Eigen::Matrix3Xf> model_colours_;  // by object (or shorter); empty where none
 };
 
