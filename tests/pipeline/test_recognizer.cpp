@@ -344,8 +344,8 @@ TEST_CASE("a group whose RANSAC pose is a refined hypothesis' pose is not refine
       duplicates_refined += h.stage == Stage::duplicate;
     }
   }
-  CHECK(skipped > 0);                         // the check is reached on these scenes ...
-  CHECK(skipped <= duplicates_refined);       // ... and skips only groups that refining dropped as duplicates too
+  CHECK(skipped > 0);                    // the check is reached on these scenes ...
+  CHECK(skipped <= duplicates_refined);  // ... and skips only groups that refining dropped as duplicates too
 }
 
 TEST_CASE("a support plane drops hypotheses that sink into it", "[pipeline][plane]") {

@@ -241,7 +241,8 @@ TEST_CASE("icp on an even subsample of the source pairs at most max_source_point
           "[registration][icp]") {
   const IcpCase c = icp_case(1);
   const IndexedCloud<> target(c.model);
-  const Eigen::Matrix4f off = make_pose(Eigen::Vector3f(1, 2, 0.5f), float(5 * M_PI / 180), Eigen::Vector3f(0.01f, 0, 0));
+  const Eigen::Matrix4f off =
+      make_pose(Eigen::Vector3f(1, 2, 0.5f), float(5 * M_PI / 180), Eigen::Vector3f(0.01f, 0, 0));
   const Eigen::Matrix4f init = off * inverse_pose(c.T_scene_model);
   IcpParams p;
   p.max_correspondence_distance = 0.03f;
@@ -472,6 +473,23 @@ TEST_CASE(
     const IndexedCloud<KdTreeIndex> segment(view.seen);
     TurnEvidence with_depth;
     with_depth.depth = &view.depth;
+    // each turn's fit without the verifier's histograms is the verifier's fit, with and without the depth image
+    const RevolutionParams rp;
+    const VerificationParams vp;
+    for (const TurnEvidence& ev : {TurnEvidence{}, with_depth}) {
+      double best = -2.0, worst = 2.0;
+      for (std::size_t k = 0; k < rp.turns; ++k) {
+        const Eigen::Matrix4f T = detail::turned_pose(T_true, axis, k, rp.turns);
+        const double fit = detail::turn_fit(model_cloud, segment, T, vp, rp, ev).fit;
+        INFO("turn " << k << (ev.depth ? " with depth" : " without depth"));
+        CHECK(detail::turn_score(model_cloud, segment, T, vp, rp, ev) == fit);
+        best = std::max(best, fit), worst = std::min(worst, fit);
+      }
+      CHECK(best - worst > 0.05);  // the handle makes the turns differ: the fits compared are not all one number
+    }
+    const Eigen::Matrix4f away = make_pose(Eigen::Vector3f::UnitX(), 0.f, Eigen::Vector3f(0.f, 0.f, -1.f)) * T_true;
+    CHECK(detail::turn_score(model_cloud, segment, away, vp, rp, TurnEvidence{}) ==
+          detail::turn_fit(model_cloud, segment, away, vp, rp, TurnEvidence{}).fit);  // nothing explained: both 0
     for (const TurnEvidence& ev : {TurnEvidence{}, with_depth}) {
       const TurnResult r = resolve_turn(model_cloud, axis, view.seen.points, segment,
                                         Eigen::Matrix4f(T_true * axis.turn(pi / 2)), {}, {}, {}, ev);
@@ -624,34 +642,4 @@ TEST_CASE(
     CHECK_THROWS_WITH(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev),
                       Catch::Contains("go together"));
   }
-}
-
-TEST_CASE("a turn's fit without the verifier's histograms is the verifier's fit, with and without a depth image",
-          "[registration][revolution]") {
-  const PointNormalCloud model = mug_cloud();
-  const IndexedCloud<KdTreeIndex> model_cloud(model);
-  const RevolutionAxis axis = find_revolution_axis(model_cloud);
-  REQUIRE(axis.found);
-  const Eigen::Matrix4f T_true = make_pose(Eigen::Vector3f::UnitX(), -2.3f, Eigen::Vector3f(0.f, 0.f, 0.6f)) *
-                                 make_pose(Eigen::Vector3f::UnitZ(), 0.3f, Eigen::Vector3f::Zero());
-  const CameraView view = look_at(model, T_true);
-  const IndexedCloud<KdTreeIndex> segment(view.seen);
-  TurnEvidence with_depth;
-  with_depth.depth = &view.depth;
-  const RevolutionParams rp;
-  const VerificationParams vp;
-  for (const TurnEvidence& ev : {TurnEvidence{}, with_depth}) {
-    double best = -2.0, worst = 2.0;
-    for (std::size_t k = 0; k < rp.turns; ++k) {
-      const Eigen::Matrix4f T = detail::turned_pose(T_true, axis, k, rp.turns);
-      const double fit = detail::turn_fit(model_cloud, segment, T, vp, rp, ev).fit;
-      INFO("turn " << k << (ev.depth ? " with depth" : " without depth"));
-      CHECK(detail::turn_score(model_cloud, segment, T, vp, rp, ev) == fit);
-      best = std::max(best, fit), worst = std::min(worst, fit);
-    }
-    CHECK(best - worst > 0.05);  // the handle makes the turns differ: the fits compared are not all one number
-  }
-  const Eigen::Matrix4f away = make_pose(Eigen::Vector3f::UnitX(), 0.f, Eigen::Vector3f(0.f, 0.f, -1.f)) * T_true;
-  CHECK(detail::turn_score(model_cloud, segment, away, vp, rp, TurnEvidence{}) ==
-        detail::turn_fit(model_cloud, segment, away, vp, rp, TurnEvidence{}).fit);  // nothing explained: both 0
 }

@@ -151,14 +151,14 @@ using RecognitionCallback = std::function<void(const RecognitionEvent&)>;
 
 /// Parameters of the whole pipeline, one struct per stage.
 struct RecognizerParams {
-  LnbnnParams lnbnn;                   ///< coarse: candidate surfaces
-  VotingParams voting;                 ///< coarse: candidate objects per segment
-  MatchParams matching;                ///< fine: descriptor threshold, ratio test, match-number check
-  GroupingParams grouping;             ///< fine: geometric consistency
-  RansacParams ransac;                 ///< fine: Umeyama inside RANSAC (its seed is the pipeline's base seed)
-  IcpParams icp;                       ///< fine: refinement of the segment onto the model
-  VerificationParams verification;     ///< validation: normal histograms and inlier ratios
-  NmsParams nms;                       ///< validation: duplicates
+  LnbnnParams lnbnn;                ///< coarse: candidate surfaces
+  VotingParams voting;              ///< coarse: candidate objects per segment
+  MatchParams matching;             ///< fine: descriptor threshold, ratio test, match-number check
+  GroupingParams grouping;          ///< fine: geometric consistency
+  RansacParams ransac;              ///< fine: Umeyama inside RANSAC (its seed is the pipeline's base seed)
+  IcpParams icp;                    ///< fine: refinement of the segment onto the model
+  VerificationParams verification;  ///< validation: normal histograms and inlier ratios
+  NmsParams nms;                    ///< validation: duplicates
   /// A group's RANSAC pose that is already a duplicate (nms) of a refined hypothesis of the segment is not refined
   /// (ICP, verifier, turns): it would converge onto that pose and be dropped as its duplicate. The later groups
   /// of a well-seen object mostly are such poses (docs/benchmarks.md has what it saves); false refines them all.
@@ -731,7 +731,8 @@ class Recognizer {
     }
     if (params_.skip_duplicate_groups && duplicate_of_refined(cand.object, rr.T_target_source, out)) {
       if (ctx.hrec) {
-        close_record(h, Stage::duplicate, "RANSAC's pose is that of an earlier hypothesis of the segment (not refined)");
+        close_record(h, Stage::duplicate,
+                     "RANSAC's pose is that of an earlier hypothesis of the segment (not refined)");
         ctx.hrec->push_back(std::move(h));
       }
       return;
@@ -816,25 +817,25 @@ class Recognizer {
     return out;
   }
 
-  // A verified hypothesis joins the segment's unless it repeats one: groups come largest first, so a smaller
-  // group that lands on a pose already found is the same instance with less evidence (its score differs by
-  // noise only), and the larger one stands.
   // a pose of `object` that is a duplicate (nms) of a refined hypothesis already in `out`
   bool duplicate_of_refined(std::size_t object, const Eigen::Matrix4f& T_scene_model,
                             const std::vector<Detection>& out) const {
-    Detection probe;
-    probe.object = object;
-    probe.T_scene_model = T_scene_model;
-    return std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(probe, f, params_.nms); });
+    Detection pose;  // is_duplicate compares like with like: object and pose are all it reads
+    pose.object = object;
+    pose.T_scene_model = T_scene_model;
+    return std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(pose, f, params_.nms); });
   }
 
+  // A verified hypothesis joins the segment's unless it repeats one: groups come largest first, so a smaller
+  // group that lands on a pose already found is the same instance with less evidence (its score differs by
+  // noise only), and the larger one stands.
   void keep_hypothesis(Detection d, HypothesisRecord h, std::vector<Detection>& out,
                        std::vector<HypothesisRecord>* hrec) const {
     if (hrec) {
       h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio;
       h.scene_inlier_ratio = d.stats.scene_inlier_ratio, h.T_scene_model = d.T_scene_model;
     }
-    if (std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(d, f, params_.nms); })) {
+    if (duplicate_of_refined(d.object, d.T_scene_model, out)) {
       if (hrec) {
         close_record(h, Stage::duplicate, "the pose of an earlier hypothesis of the segment");
         hrec->push_back(std::move(h));
@@ -962,9 +963,9 @@ class Recognizer {
   // that the whole scene (every segment) explains count, not only those of the hypothesis' segment.
   void scene_model_inliers(Detection& d, const IndexedCloud<PointIndex>* scene) const {
     if (!scene || scene->size() == 0) return;
-    d.stats.model_inlier_ratio = std::max(
-        d.stats.model_inlier_ratio,
-        detail::model_inlier_ratio(models_[d.object], *scene, d.T_scene_model, params_.verification));
+    d.stats.model_inlier_ratio =
+        std::max(d.stats.model_inlier_ratio,
+                 detail::model_inlier_ratio(models_[d.object], *scene, d.T_scene_model, params_.verification));
   }
 
   static void record(Detection& d, const IcpResult& ir) {

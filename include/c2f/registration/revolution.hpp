@@ -316,8 +316,7 @@ double turn_score(const IndexedCloud<ModelIndex>& model, const IndexedCloud<Segm
   double scene = 0.0, model_side = 0.0;  // the verifier's ratios: both 0 when no model point faces the camera
   if (v.points.cols() > 0) {
     scene = scene_inlier_ratio(model, segment, T, verification);
-    if (!evidence.depth || evidence.depth->empty())
-      model_side = double(model_support(v.points, segment, verification).explained) / double(v.points.cols());
+    if (!evidence.depth || evidence.depth->empty()) model_side = model_inlier_ratio(v, segment, verification);
   }
   return fit_of(scene, model_side, T, model.points(), model.normals(), params, evidence);
 }

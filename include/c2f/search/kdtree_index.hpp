@@ -46,10 +46,9 @@ class KdTreeIndex {
   /// Exact k nearest rows, ascending squared L2. Thread-safe.
   std::size_t knn_search(const float* query, std::size_t k, std::size_t* out_indices, float* out_sq_dists) const {
     detail::require(k > 0, "KdTreeIndex::knn_search: k must be > 0");
-    if (!impl_) return 0;
-    if (impl_->tree3) return impl_->tree3->knnSearch(query, k, out_indices, out_sq_dists);
-    if (!impl_->tree) return 0;
-    return impl_->tree->knnSearch(query, k, out_indices, out_sq_dists);
+    if (!built()) return 0;
+    return with_tree<std::size_t>(
+        [&](const auto& tree) { return tree.knnSearch(query, k, out_indices, out_sq_dists); });
   }
 
   /// The nearest row if its squared distance is below max_sq: the search starts with that bound, so
@@ -58,12 +57,9 @@ class KdTreeIndex {
   /// bound (up to float rounding right at the bound). Thread-safe.
   /// @return 1 when found (written to out_index / out_sq_dist), 0 otherwise
   std::size_t nearest_within(const float* query, float max_sq, std::size_t* out_index, float* out_sq_dist) const {
-    if (!impl_ || !(impl_->tree || impl_->tree3) || !(max_sq > 0.0f)) return 0;
+    if (!built() || !(max_sq > 0.0f)) return 0;
     NearestWithin result{max_sq};
-    if (impl_->tree3)
-      impl_->tree3->findNeighbors(result, query, SearchOptions());
-    else
-      impl_->tree->findNeighbors(result, query, SearchOptions());
+    with_tree<bool>([&](const auto& tree) { return tree.findNeighbors(result, query, SearchOptions()); });
     if (!result.found) return 0;
     *out_index = result.index;
     *out_sq_dist = result.sq_dist;
@@ -71,6 +67,13 @@ class KdTreeIndex {
   }
 
  private:
+  bool built() const { return impl_ && (impl_->tree || impl_->tree3); }
+  /// f(tree) on the tree that was built (of rows of three values, or of any other width)
+  template <class R, class F>
+  R with_tree(F&& f) const {
+    return impl_->tree3 ? f(*impl_->tree3) : f(*impl_->tree);
+  }
+
   /// The result set of nearest_within: the one closest row below a bound. It is the interface nanoflann's
   /// search asks of a result set (the same in its 1.4 and 1.5 series), so no result set of nanoflann's is
   /// assumed to expose its bound for writing.
@@ -103,7 +106,9 @@ class KdTreeIndex {
     const float* data;
     std::size_t rows, cols;
     std::size_t kdtree_get_point_count() const { return rows; }
-    float kdtree_get_pt(std::size_t i, std::size_t d) const { return data[i * (Dim > 0 ? std::size_t(Dim) : cols) + d]; }
+    float kdtree_get_pt(std::size_t i, std::size_t d) const {
+      return data[i * (Dim > 0 ? std::size_t(Dim) : cols) + d];
+    }
     template <class BBox>
     bool kdtree_get_bbox(BBox&) const {
       return false;

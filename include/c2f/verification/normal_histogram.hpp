@@ -201,14 +201,17 @@ double scene_inlier_ratio(const IndexedCloud<ModelIndex>& model, const IndexedCl
 
 /// The verifier's model inlier ratio alone: the share of visible posed model points with a segment point within
 /// inlier_distance (0 when none is visible), without the histograms and the segment side's searches.
+template <class SegmentIndex>
+double model_inlier_ratio(const VisibleModel& v, const IndexedCloud<SegmentIndex>& segment,
+                          const VerificationParams& params) {
+  if (v.points.cols() == 0) return 0.0;
+  return double(model_support(v.points, segment, params).explained) / double(v.points.cols());
+}
 template <class ModelIndex, class SegmentIndex>
 double model_inlier_ratio(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
                           const Eigen::Matrix4f& T_scene_model, const VerificationParams& params) {
-  check_verify_inputs(model.size(), model.has_normals(), segment.size(), segment.has_normals(), T_scene_model,
-                      params);
-  const VisibleModel v = visible_model(model, T_scene_model, params);
-  if (v.points.cols() == 0) return 0.0;
-  return double(model_support(v.points, segment, params).explained) / double(v.points.cols());
+  check_verify_inputs(model.size(), model.has_normals(), segment.size(), segment.has_normals(), T_scene_model, params);
+  return model_inlier_ratio(visible_model(model, T_scene_model, params), segment, params);
 }
 
 /// S(A, B) of the verifier: the visible model points with support, each weighted by the cosine of its view angle
