@@ -13,6 +13,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
+#include <memory>
 #include <random>
 
 #include "c2f/bop/dataset.hpp"
@@ -22,6 +24,7 @@
 #include "c2f/pcl/grid_search.hpp"
 #include "c2f/pcl/io.hpp"
 #include "c2f/pcl/scene_cloud.hpp"
+#include "c2f/pcl/segmentation.hpp"
 #include "c2f/pcl/workflow.hpp"
 #include "common/evaluate.hpp"
 #include "common/synth.hpp"
@@ -137,6 +140,67 @@ TEST_CASE("segmentation of the mOSD learn scenes matches most objects with IoU >
                       << 100 * share << "%), over-segmented " << total.over << ", under-segmenting " << total.under);
   CHECK(scenes == 20);
   CHECK(share >= 0.75);  // measured 80.6% (54 of 67); the cylinder scenes are the hard ones
+}
+
+TEST_CASE("small segments merge into their largest neighbour, in the order of the supervoxel labels",
+          "[pcl][segmentation]") {
+  using Map = std::map<std::uint32_t, std::uint32_t>;
+  using Adjacency = std::multimap<std::uint32_t, std::uint32_t>;
+  // segments named 70, 10, 55, 3 in the input: numbered 1..4 by their smallest supervoxel
+  Map seg{{1, 70}, {2, 70}, {3, 70}, {4, 70}, {5, 70}, {6, 10}, {7, 10}, {8, 55}, {9, 55}, {10, 55}, {11, 55}, {12, 3}};
+  const Adjacency adj{{1, 2}, {2, 3}, {3, 4}, {4, 5}, {5, 6}, {6, 7}, {7, 8}, {8, 9}, {9, 10}, {10, 11}, {40, 1}};
+  SECTION("a small segment joins its neighbour of most supervoxels; one without neighbours stays") {
+    const Map m = pcl_adapter::merge_small_segments(seg, adj, 3);
+    CHECK(m == Map{{1, 1}, {2, 1}, {3, 1}, {4, 1}, {5, 1}, {6, 1}, {7, 1}, {8, 3}, {9, 3}, {10, 3}, {11, 3}, {12, 4}});
+  }
+  SECTION("a segment of more than max_small supervoxels stays") {
+    const Map m = pcl_adapter::merge_small_segments(seg, adj, 1);
+    CHECK(m == Map{{1, 1}, {2, 1}, {3, 1}, {4, 1}, {5, 1}, {6, 2}, {7, 2}, {8, 3}, {9, 3}, {10, 3}, {11, 3}, {12, 4}});
+  }
+  SECTION("between neighbours of the same size, the higher number") {
+    seg[5] = 10;  // 1..4 | 5 6 7 | 8..11: the small one between two of 4
+    const Map m = pcl_adapter::merge_small_segments(seg, adj, 3);
+    CHECK(m.at(4) == 1);
+    CHECK(m.at(5) == 3);
+    CHECK(m.at(6) == 3);
+    CHECK(m.at(7) == 3);
+    CHECK(m.at(8) == 3);
+  }
+  SECTION("a chain of small segments ends in the large one") {
+    // 1 | 2 3 | 4 5 6 7: the single one joins the pair, the pair (now 3) joins the four
+    const Map chain{{1, 1}, {2, 2}, {3, 2}, {4, 3}, {5, 3}, {6, 3}, {7, 3}};
+    const Map m = pcl_adapter::merge_small_segments(chain, Adjacency{{1, 2}, {3, 4}, {4, 5}, {5, 6}, {6, 7}}, 3);
+    for (const auto& [sv, s] : m) CHECK(s == 3);
+  }
+}
+
+namespace {
+// Blocks of the sizes a small graph's nodes take, half of them kept and half freed in a shuffled order: the
+// allocations after it come from scattered addresses.
+std::vector<std::unique_ptr<char[]>> scattered_heap(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::vector<std::unique_ptr<char[]>> blocks, kept;
+  for (int i = 0; i < 20000; ++i) blocks.emplace_back(new char[16 + rng() % 112]);
+  std::shuffle(blocks.begin(), blocks.end(), rng);
+  for (std::size_t i = 0; i < blocks.size(); i += 2) kept.push_back(std::move(blocks[i]));
+  return kept;
+}
+}  // namespace
+
+TEST_CASE("segmentation gives the same segments on every call in one process, wherever the heap puts its nodes",
+          "[pcl][segmentation]") {
+  REQUIRE_DATA(data);
+  // scenes where PCL's own merge of small segments (the order of its graph's nodes in memory) gave other
+  // segments after scattered_heap in 4 of 4 tries
+  for (const char* name : {"learn33.pcd", "learn35.pcd"}) {
+    const workflow::Scene scene = workflow::Scene::load(data + "/mosd_learn/" + name);
+    const std::vector<std::uint32_t> first = workflow::segment(scene).labels;
+    for (unsigned seed = 1; seed <= 2; ++seed) {
+      const auto kept = scattered_heap(seed);
+      INFO(name << ", heap scattered with seed " << seed);
+      CHECK(workflow::segment(scene).labels == first);
+    }
+  }
 }
 
 TEST_CASE("segmentation scoring counts matches, over- and under-segmentation", "[pcl][segmentation]") {

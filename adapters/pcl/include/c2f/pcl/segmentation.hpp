@@ -3,8 +3,8 @@
 /// Scene segmentation (Section 3.1): a RANSAC support plane, removal of the plane and everything below
 /// it or outside its extent, then bottom-up segmentation: supervoxels (pcl::SupervoxelClustering) merged
 /// into objects by local convexity (pcl::LCCPSegmentation), small segments merged into their largest
-/// neighbour. Output: one label per input point (0 = support plane / background, 1..n = segments),
-/// so an organized cloud stays organized.
+/// neighbour (merge_small_segments(): LCCP's own merge in a fixed order). Output: one label per input point (0 =
+/// support plane / background, 1..n = segments), so an organized cloud stays organized.
 
 #include <pcl/ModelCoefficients.h>
 #include <pcl/filters/extract_indices.h>
@@ -22,6 +22,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <map>
+#include <set>
 #include <vector>
 
 #include "c2f/core/detail/timer.hpp"
@@ -45,7 +46,7 @@ struct SegmentationParams {
   float concavity_tolerance = 10.0f;          ///< LCCP: concave edges up to this angle still merge [deg]
   float smoothness_threshold = 0.1f;          ///< LCCP smoothness check (share of the voxel resolution)
   std::uint32_t k_factor = 0;                 ///< LCCP k-convexity (0 = plain convexity)
-  std::uint32_t min_segment_supervoxels = 3;  ///< LCCP: smaller segments merge into their largest neighbour
+  std::uint32_t min_segment_supervoxels = 3;  ///< segments of this many supervoxels or fewer merge into a neighbour
   std::size_t min_segment_points = 150;       ///< segments with fewer points go to the background
   /// OpenMP threads of the plane RANSAC: 1 (PCL's default) runs it serially, so the plane is the same on
   /// every run; 0 = all cores, n = n (PCL's parallel RANSAC, whose result depends on the threads' timing)
@@ -61,6 +62,79 @@ struct SceneSegmentation {
   std::size_t supervoxels = 0;                      ///< supervoxels before merging
   double plane_ms = 0, supervoxel_ms = 0, merge_ms = 0;  ///< time per step
 };
+
+/// LCCP's merge of small segments (pcl::LCCPSegmentation::mergeSmallSegments, PCL 1.13) done in a fixed order: the
+/// supervoxels in ascending label order, the segments numbered 1, 2, ... in the order of their smallest supervoxel.
+/// PCL visits its graph's nodes in the order of their addresses in memory, so in one process the same scene
+/// can give other segments from one call to the next; in a fresh process that order is mostly the labels'.
+/// A pass visits every supervoxel; one whose segment has `max_small` supervoxels or fewer and a neighbouring
+/// segment moves to the neighbour with the most supervoxels (ties: the higher number) unless that neighbour has
+/// already moved away, and the segment's supervoxels are counted with it; passes repeat while a small segment
+/// with neighbours remains (at most one pass per supervoxel).
+/// @param segment_of the segment of each supervoxel (keys: supervoxel labels; values: any segment names)
+/// @param adjacency  pairs of adjacent supervoxels (either or both directions; unknown labels are ignored)
+/// @return the merged segment of each supervoxel (numbers from 1)
+inline std::map<std::uint32_t, std::uint32_t> merge_small_segments(
+    const std::map<std::uint32_t, std::uint32_t>& segment_of,
+    const std::multimap<std::uint32_t, std::uint32_t>& adjacency, std::size_t max_small) {
+  const std::size_t n = segment_of.size();
+  std::vector<std::uint32_t> label;  // of supervoxel i, ascending
+  label.reserve(n);
+  for (const auto& kv : segment_of) label.push_back(kv.first);
+  const auto index_of = [&](std::uint32_t l) {
+    const auto it = std::lower_bound(label.begin(), label.end(), l);
+    return it != label.end() && *it == l ? std::size_t(it - label.begin()) : n;
+  };
+  std::vector<std::set<std::size_t>> near(n);
+  for (const auto& [a, b] : adjacency) {
+    const std::size_t i = index_of(a), j = index_of(b);
+    if (i == n || j == n || i == j) continue;
+    near[i].insert(j);
+    near[j].insert(i);
+  }
+  std::vector<std::uint32_t> seg(n);  // the segment of each supervoxel, numbered by first appearance
+  std::map<std::uint32_t, std::set<std::size_t>> members;
+  std::map<std::uint32_t, std::uint32_t> number;
+  for (std::size_t i = 0; i < n; ++i) {
+    seg[i] = number.emplace(segment_of.at(label[i]), std::uint32_t(number.size() + 1)).first->second;
+    members[seg[i]].insert(i);
+  }
+  std::map<std::uint32_t, std::set<std::uint32_t>> neighbours;
+  const auto find_neighbours = [&] {
+    neighbours.clear();
+    for (std::size_t i = 0; i < n; ++i)
+      for (std::size_t j : near[i])
+        if (seg[i] != seg[j]) neighbours[seg[i]].insert(seg[j]);
+  };
+  find_neighbours();
+  std::set<std::uint32_t> moved;  // segments merged into another (over all passes, as in PCL)
+  for (std::size_t pass = 0; pass < n; ++pass) {
+    bool again = false;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::uint32_t s = seg[i];
+      const auto nb = neighbours.find(s);
+      const std::size_t size = members[s].size();
+      if (nb == neighbours.end() || size > max_small) continue;
+      again = true;
+      std::uint32_t best = s;
+      std::size_t best_size = size;
+      for (std::uint32_t t : nb->second) {
+        const std::size_t ts = members[t].size();
+        if (ts >= best_size) best = t, best_size = ts;
+      }
+      if (best == s || moved.count(best)) continue;
+      seg[i] = best;
+      moved.insert(s);
+      members[best].insert(members[s].begin(), members[s].end());
+    }
+    for (std::uint32_t s : moved) members.erase(s);
+    find_neighbours();
+    if (!again) break;
+  }
+  std::map<std::uint32_t, std::uint32_t> out;
+  for (std::size_t i = 0; i < n; ++i) out.emplace_hint(out.end(), label[i], seg[i]);
+  return out;
+}
 
 namespace pcl_detail {
 
@@ -142,11 +216,18 @@ template <class PointT>
   lccp.setSanityCheck(true);
   lccp.setSmoothnessCheck(true, params.voxel_resolution, params.seed_resolution, params.smoothness_threshold);
   lccp.setKFactor(params.k_factor);
-  lccp.setMinSegmentSize(params.min_segment_supervoxels);
+  lccp.setMinSegmentSize(0);  // its merge, in the order of its nodes' addresses: merge_small_segments instead
   lccp.setInputSupervoxels(clusters, adjacency);
   lccp.segment();
+  std::map<std::uint32_t, std::uint32_t> segment_of;
+  lccp.getSupervoxelToSegmentMap(segment_of);
+  const std::map<std::uint32_t, std::uint32_t> merged =
+      merge_small_segments(segment_of, adjacency, params.min_segment_supervoxels);
   ::pcl::PointCloud<::pcl::PointXYZL>::Ptr labeled = super.getLabeledCloud();
-  lccp.relabelCloud(*labeled);
+  for (auto& p : *labeled) {
+    const auto it = merged.find(p.label);
+    p.label = p.label != 0 && it != merged.end() ? it->second : 0;
+  }
   out.merge_ms = detail::ms_since(t0);
   return labeled;
 }
