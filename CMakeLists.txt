@@ -111,6 +111,10 @@ if(C2F_INSTALL)
           DESTINATION ${C2F_CMAKE_DIR})
 endif()
 
+if(PROJECT_IS_TOP_LEVEL)
+  include(cmake/docs.cmake)
+endif()
+
 # ---- the project's own programs ----------------------------------------------------------------
 if(C2F_BUILD_TESTS OR C2F_BUILD_EXAMPLES)
   # strict warnings on our own targets only, never exported

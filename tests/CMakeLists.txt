@@ -82,6 +82,11 @@ if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES AND C2F_INSTALL)
   set_tests_properties(c2f/consumer_find_package PROPERTIES TIMEOUT 900 COST 2000)
 endif()
 
+if(TARGET docs)
+  # the API reference of the public headers builds without a Doxygen warning (cmake/docs.cmake)
+  add_test(NAME c2f/docs_without_warnings COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target docs)
+endif()
+
 # libFuzzer harnesses (clang): each also runs as a test for a fixed budget (docs/fuzzing.md says how to run
 # them longer). The sanitizer preset turns them on.
 option(C2F_BUILD_FUZZERS "Build the libFuzzer harnesses of the file readers (clang) and run each as a test" OFF)

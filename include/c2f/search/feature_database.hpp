@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "c2f/core/descriptors.hpp"
+#include "c2f/core/detail/huge_pages.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/traits.hpp"
 #include "c2f/core/types.hpp"
@@ -178,6 +179,7 @@ class FeatureDatabaseBuilder {
     db.points_.resize(3, Eigen::Index(rows));
     db.normals_.resize(3, Eigen::Index(rows));
     db.descriptors_.resize(Eigen::Index(rows), Eigen::Index(dim_));
+    detail::advise_huge_pages(db.descriptors_.data(), rows * dim_ * sizeof(float));  // before its first write
     db.entry_surface_.resize(rows);
     db.has_normals_ = has_normals_;
     std::size_t r = 0;

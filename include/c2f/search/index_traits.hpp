@@ -21,7 +21,7 @@
 /// Construction. Recognizer<DbIndex, PointIndex, MatchIndex> builds two of its indices itself, so PointIndex and
 /// MatchIndex also need a constructor from the rows they index (a view: the rows outlive the index):
 ///   explicit I(DescriptorView rows);  // N x D row-major floats
-/// PointIndex indexes 3-D points (IndexedCloud<I>, search/indexed_cloud.hpp: an N x 3 view of the model's and
+/// PointIndex indexes 3-D points (`IndexedCloud<I>`, search/indexed_cloud.hpp: an N x 3 view of the model's and
 /// each segment's points); MatchIndex a candidate's descriptor rows in the fine stage (match_surfaces(),
 /// recognition/matching.hpp). DbIndex, the merged index of every trained surface, is built by the factory given
 /// to FeatureDatabaseBuilder::build, so it needs no such constructor (examples/03_custom_index.cpp plugs one in).

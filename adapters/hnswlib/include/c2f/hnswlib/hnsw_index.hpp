@@ -15,10 +15,8 @@
 #include <memory>
 #include <utility>
 #include <vector>
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 
+#include "c2f/core/detail/huge_pages.hpp"
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
@@ -232,19 +230,11 @@ class HnswIndex {
   void build(const Params& params, RowData&& row_data) {
     graph_ = std::make_unique<hnswlib::HierarchicalNSW<float>>(space_.get(), rows_, params.M, params.ef_construction,
                                                                params.seed);
-    if (params.huge_pages) advise_huge_pages(graph_->data_level0_memory_, rows_ * graph_->size_data_per_element_);
+    if (params.huge_pages)
+      detail::advise_huge_pages(graph_->data_level0_memory_, rows_ * graph_->size_data_per_element_);
     graph_->addPoint(row_data(0), 0);  // the entry point first, so parallel inserts have one
     detail::parallel_for(rows_ - 1, params.build_threads,
                          [&](std::size_t i) { graph_->addPoint(row_data(i + 1), i + 1); });
-  }
-
-  static void advise_huge_pages([[maybe_unused]] void* p, [[maybe_unused]] std::size_t len) {
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-    const auto begin = reinterpret_cast<std::uintptr_t>(p), page = std::uintptr_t(4096);
-    const std::uintptr_t first = (begin + page - 1) & ~(page - 1), end = begin + len;
-    if (end > first)
-      madvise(reinterpret_cast<void*>(first), end - first, MADV_HUGEPAGE);  // a hint: failure is harmless
-#endif
   }
 
   std::size_t rows_ = 0, cols_ = 0;
