@@ -224,7 +224,6 @@ void require_finite_options(const CLI::App& app) {
   }
 }
 
-/// The scene result's warnings on standard error, one line each, naming the scene.
 /// The database's recogniser with the index `kind` (auto: its stored graph, else brute force), saying which.
 wf::SceneRecognizer load_recognizer(const std::string& db, const c2f::RecognizerParams& p, const std::string& kind) {
   wf::SceneRecognizer rec(db, p, wf::index_factory(kind));
@@ -238,6 +237,7 @@ wf::SceneRecognizer load_recognizer(const std::string& db, const c2f::Recognizer
   return rec;
 }
 
+/// The scene result's warnings on standard error, one line each, naming the scene.
 void print_warnings(const std::string& scene, const wf::SceneResult& r) {
   for (const std::string& w : r.warnings) std::fprintf(stderr, "c2f: warning: '%s': %s\n", scene.c_str(), w.c_str());
 }
