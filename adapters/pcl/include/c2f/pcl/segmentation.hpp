@@ -73,6 +73,7 @@ struct SceneSegmentation {
 /// with neighbours remains (at most one pass per supervoxel).
 /// @param segment_of the segment of each supervoxel (keys: supervoxel labels; values: any segment names)
 /// @param adjacency  pairs of adjacent supervoxels (either or both directions; unknown labels are ignored)
+/// @param max_small  segments of this many supervoxels or fewer merge (SegmentationParams::min_segment_supervoxels)
 /// @return the merged segment of each supervoxel (numbers from 1)
 inline std::map<std::uint32_t, std::uint32_t> merge_small_segments(
     const std::map<std::uint32_t, std::uint32_t>& segment_of,
