@@ -1,7 +1,7 @@
 # The API reference: `cmake --build BUILD --target docs` runs Doxygen over the public headers (the core and every
 # adapter; detail/, impl/ and the detail namespaces left out) and writes BUILD/docs/html/index.html, whose main
 # page is docs/overview.md. A warning fails the target (the test `docs_without_warnings` builds it).
-find_package(Doxygen 1.9 QUIET)
+find_package(Doxygen 1.9.2 QUIET)  # 1.9.2: WARN_IF_INCOMPLETE_DOC
 if(NOT DOXYGEN_FOUND)
   message(STATUS "c2f: Doxygen not found: no docs target")
   return()
@@ -25,7 +25,7 @@ set(DOXYGEN_WARN_IF_INCOMPLETE_DOC NO)  # the headers document the parameters th
 set(DOXYGEN_WARN_AS_ERROR FAIL_ON_WARNINGS)
 set(DOXYGEN_QUIET YES)
 set(DOXYGEN_GENERATE_LATEX NO)
+set(DOXYGEN_HAVE_DOT NO)  # no graphs: Graphviz's "too many nodes" warnings would fail the target
 set(DOXYGEN_MARKDOWN_SUPPORT YES)
 set(DOXYGEN_ENABLE_PREPROCESSING YES)
-set(DOXYGEN_PREDEFINED C2F_HAVE_OPENCV_ADAPTER C2F_HAVE_HNSWLIB)
 doxygen_add_docs(docs ${c2f_doc_inputs} COMMENT "c2f API reference (Doxygen) -> ${CMAKE_BINARY_DIR}/docs/html")

@@ -172,6 +172,16 @@ TEST_CASE("small segments merge into their largest neighbour, in the order of th
     const Map m = pcl_adapter::merge_small_segments(chain, Adjacency{{1, 2}, {3, 4}, {4, 5}, {5, 6}, {6, 7}}, 3);
     for (const auto& [sv, s] : m) CHECK(s == 3);
   }
+  SECTION("PCL's rules: sizes as the pass finds them, one supervoxel at a time") {
+    // 4 - 1 - 2 - 3, four segments of one supervoxel. Supervoxel 1 joins 4 (the higher number of two equals);
+    // then 2 sees 1 still at its old size (lists are erased when the pass ends) and 3 alike: it joins 3. At
+    // max_small 1 the two pairs stay; a merge that updated segments at once would end with one segment.
+    const Map single{{1, 1}, {2, 2}, {3, 3}, {4, 4}};
+    const Adjacency path{{1, 2}, {1, 4}, {2, 3}};
+    CHECK(pcl_adapter::merge_small_segments(single, path, 1) == Map{{1, 4}, {2, 3}, {3, 3}, {4, 4}});
+    // at max_small 2 the pairs are small too: {4, 1} joins {3, 2} in the next pass
+    CHECK(pcl_adapter::merge_small_segments(single, path, 2) == Map{{1, 3}, {2, 3}, {3, 3}, {4, 3}});
+  }
 }
 
 namespace {
@@ -191,7 +201,8 @@ TEST_CASE("segmentation gives the same segments on every call in one process, wh
           "[pcl][segmentation]") {
   REQUIRE_DATA(data);
   // scenes where PCL's own merge of small segments (the order of its graph's nodes in memory) gave other
-  // segments after scattered_heap in 4 of 4 tries
+  // segments after scattered_heap in 4 of 4 tries. Under ASan its allocator's quarantine does not hand the
+  // freed blocks out again, so there the test cannot tell the two merges apart; the release build can.
   for (const char* name : {"learn33.pcd", "learn35.pcd"}) {
     const workflow::Scene scene = workflow::Scene::load(data + "/mosd_learn/" + name);
     const std::vector<std::uint32_t> first = workflow::segment(scene).labels;

@@ -68,9 +68,11 @@ struct SceneSegmentation {
 /// PCL visits its graph's nodes in the order of their addresses in memory, so in one process the same scene
 /// can give other segments from one call to the next; in a fresh process that order is mostly the labels'.
 /// A pass visits every supervoxel; one whose segment has `max_small` supervoxels or fewer and a neighbouring
-/// segment moves to the neighbour with the most supervoxels (ties: the higher number) unless that neighbour has
-/// already moved away, and the segment's supervoxels are counted with it; passes repeat while a small segment
-/// with neighbours remains (at most one pass per supervoxel).
+/// segment moves, alone, to the neighbour with the most supervoxels if that one has at least as many as its own
+/// segment (ties: the higher number), unless that neighbour has already moved away; the moved-from segment's
+/// supervoxels are counted with the neighbour's from then on, so the rest of them usually follow. Neighbours are
+/// found at the start of a pass; passes repeat while a small segment with neighbours remains (at most one pass per
+/// supervoxel).
 /// @param segment_of the segment of each supervoxel (keys: supervoxel labels; values: any segment names)
 /// @param adjacency  pairs of adjacent supervoxels (either or both directions; unknown labels are ignored)
 /// @param max_small  segments of this many supervoxels or fewer merge (SegmentationParams::min_segment_supervoxels)
