@@ -25,10 +25,8 @@
 #include <string>
 #include <utility>
 #include <vector>
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 
+#include "c2f/core/detail/huge_pages.hpp"
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
@@ -483,9 +481,7 @@ class CompactGraph {
     const std::size_t align = huge_pages && bytes >= huge ? huge : 64;
     base_.reset(new std::uint8_t[bytes + align]);  // not value-initialised: advised first, then zeroed
     level0_ = base_.get() + (align - reinterpret_cast<std::uintptr_t>(base_.get()) % align) % align;
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-    if (align == huge) madvise(level0_, bytes, MADV_HUGEPAGE);  // a hint: failure is harmless
-#endif
+    if (align == huge) advise_huge_pages(level0_, bytes);
     std::memset(level0_, 0, bytes);
   }
   /// After label_ and the blocks' links are in place: the float rows in compact order, the codes of

@@ -227,9 +227,9 @@ template <class PointT>
   const std::map<std::uint32_t, std::uint32_t> merged =
       merge_small_segments(segment_of, adjacency, params.min_segment_supervoxels);
   ::pcl::PointCloud<::pcl::PointXYZL>::Ptr labeled = super.getLabeledCloud();
-  for (auto& p : *labeled) {
+  for (auto& p : *labeled) {  // supervoxel labels start at 1: 0 (no supervoxel) is not in `merged`
     const auto it = merged.find(p.label);
-    p.label = p.label != 0 && it != merged.end() ? it->second : 0;
+    p.label = it != merged.end() ? it->second : 0;
   }
   out.merge_ms = detail::ms_since(t0);
   return labeled;
