@@ -8,7 +8,7 @@ find_package(CLI11 CONFIG REQUIRED)
 function(c2f_example name)
   add_executable(${name} ${ARGN})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  if(TARGET c2f::pcl AND (name STREQUAL "c2f_tool" OR name STREQUAL "02_recognize_pcl"))
+  if(TARGET c2f::pcl AND name MATCHES "^(c2f_tool|02_recognize_pcl|04_custom_descriptor)$")
     target_link_libraries(${name} PRIVATE c2f::c2f c2f_warnings)
   else()
     target_link_libraries(${name} PRIVATE c2f::c2f c2f_project_options)
@@ -53,6 +53,9 @@ if(TARGET c2f::pcl)
   if(C2F_BUILD_PCL_EXAMPLE)  # the workflow compiled once (its header-only use: the find_package consumer test)
     c2f_example(02_recognize_pcl 02_recognize_pcl.cpp)
     target_link_libraries(02_recognize_pcl PRIVATE c2f_pcl_workflow)
+    # a descriptor of the user's own (PCL's FPFH) through training and recognition
+    c2f_example(04_custom_descriptor 04_custom_descriptor.cpp)
+    target_link_libraries(04_custom_descriptor PRIVATE c2f_pcl_workflow)
   endif()
 endif()
 # model files (no OpenCV, no PCL): written by build-model, read by train and the tests
@@ -126,6 +129,14 @@ if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
     elseif(EXISTS ${C2F_MILK}/milk_scene.pcd)  # real data beside the checkout (CI has it)
       add_test(NAME c2f/example_02_recognize_pcl COMMAND 02_recognize_pcl ${C2F_MILK}/milk_model.pcd ${C2F_MILK}/milk_scene.pcd)
       set_tests_properties(c2f/example_02_recognize_pcl PROPERTIES PASS_REGULAR_EXPRESSION "(^|\n)1 detection\\(s\\)\nmilk_model")
+      # the carton found by its FPFH correspondences within 1 cm / 5 degrees of its reference pose, nothing else,
+      # with at least 10 RANSAC inliers: random descriptors in FPFH's place give the same pose from 5 (RANSAC over
+      # their 1,300 chance pairs, then ICP), FPFH 33
+      add_test(NAME c2f/example_04_custom_descriptor
+               COMMAND 04_custom_descriptor ${C2F_MILK}/milk_model.pcd ${C2F_MILK}/milk_scene.pcd
+                       ${C2F_MILK}/milk_reference_pose.txt)
+      set_tests_properties(c2f/example_04_custom_descriptor PROPERTIES
+                           PASS_REGULAR_EXPRESSION "(^|\n)1 detection\\(s\\)\nmodel score [0-9.]+, [1-9][0-9]+ RANSAC inliers[^\n]*\n[^\n]*\n[^\n]*\n[^\n]*\n[^\n]*\n  correct: ")
       if(TARGET c2f::hnswlib)  # the graph index stored with the database at training
         add_test(NAME c2f/tool_stored_graph
                  COMMAND ${CMAKE_COMMAND} -DTOOL=$<TARGET_FILE:c2f_tool> -DMODEL=${C2F_MILK}/milk_model.pcd

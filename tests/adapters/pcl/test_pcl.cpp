@@ -1,6 +1,7 @@
 // The PCL adapter and the tool's workflow on real data: the milk carton in a cluttered Kinect scene,
 // segmentation against the mOSD ground truth, and refusal of bad input. Tests that need
 // ../shared/data skip (with a message) when it is absent.
+#include <pcl/common/io.h>
 #include <pcl/features/integral_image_normal.h>
 #include <pcl/io/pcd_io.h>
 #include <pcl/point_types.h>
@@ -474,6 +475,87 @@ TEST_CASE("with mask_support a masked keypoint's SHOT sees the masked points onl
   }
   CHECK(masked_diff < 1e-4f);
   CHECK(seen_diff > 0.05f);  // without it the sheet is in the supports near it
+}
+
+namespace {
+// A descriptor type of the test's own: each row is its keypoint's position and normal and the number of its
+// neighbours that the search hands out, so the rows tell which point and which support each was computed from;
+// keypoints 3, 10, 17, ... get a NaN and 5, 16, 27, ... zeros (no descriptor, both).
+struct ProbeDescriptor {
+  float radius = 0.03f;
+  std::size_t rows = 0;  // > 0: gives this many rows, whatever the keypoints
+  mutable std::size_t calls = 0;
+  std::size_t dim() const { return 8; }
+  float support_radius() const { return radius; }
+  template <class PointT>
+  DescriptorMatrix compute(const pcl_adapter::DescriptorInput<PointT>& in) const {
+    ++calls;
+    const std::size_t n = in.keypoints->size();
+    REQUIRE(in.keypoint_normals->size() == n);
+    REQUIRE(in.surface_normals->size() == in.surface->size());
+    DescriptorMatrix out(Eigen::Index(rows > 0 ? rows : n), 8);
+    for (std::size_t k = 0; k < std::size_t(out.rows()); ++k) {
+      pcl::Indices idx;
+      std::vector<float> sq;
+      in.search->radiusSearch(*in.keypoints, pcl::index_t(k % n), in.radius, idx, sq);
+      const Eigen::Vector3f p = (*in.keypoints)[k % n].getVector3fMap();
+      const Eigen::Vector3f nrm = (*in.keypoint_normals)[k % n].getNormalVector3fMap();
+      out.row(Eigen::Index(k)) << p.x(), p.y(), p.z(), nrm.x(), nrm.y(), nrm.z(), float(idx.size()), 1.0f;
+      if (k % 7 == 3) out(Eigen::Index(k), 7) = std::numeric_limits<float>::quiet_NaN();
+      if (k % 11 == 5) out.row(Eigen::Index(k)).setZero();
+    }
+    return out;
+  }
+};
+}  // namespace
+
+TEST_CASE("a descriptor type of the user's own gets each keypoint with its normal and support, in order",
+          "[pcl][features]") {
+  using Catch::Contains;
+  REQUIRE_DATA(data);
+  using P = pcl::PointXYZRGBA;
+  const auto model = pcl_adapter::load_cloud<P>(data + "/milk/milk_model.pcd");
+  pcl_adapter::FeatureParams p;
+  p.keypoint_radius = 0.02f;
+  const ProbeDescriptor probe;
+  const pcl_adapter::CloudFeatures f = pcl_adapter::extract_features(*model, p, probe);
+  CHECK(probe.calls == 1);
+  REQUIRE(f.descriptors.cols() == 8);
+  REQUIRE(f.keypoints.size() == std::size_t(f.descriptors.rows()));
+  const std::size_t candidates = f.keypoints.size() + f.dropped_descriptors;
+  std::size_t dropped = 0;
+  for (std::size_t k = 0; k < candidates; ++k) dropped += k % 7 == 3 || k % 11 == 5;
+  REQUIRE(candidates > 50);
+  CHECK(f.dropped_descriptors == dropped);
+  const float r2 = probe.radius * probe.radius;
+  for (std::size_t r = 0; r < f.keypoints.size(); ++r) {
+    const Eigen::Vector3f kp = f.surface.points.col(Eigen::Index(f.keypoints[r]));
+    const auto row = f.descriptors.row(Eigen::Index(r));
+    // the row of keypoint r, its oriented normal, and every surface point within the radius as its support
+    CHECK(row.head<3>().transpose() == kp);
+    CHECK(row.segment<3>(3).transpose().isApprox(f.surface.normals.col(Eigen::Index(f.keypoints[r])), 1e-5f));
+    Eigen::Index within = 0;
+    for (Eigen::Index i = 0; i < f.surface.points.cols(); ++i)
+      within += (f.surface.points.col(i) - kp).squaredNorm() < r2;
+    CHECK(row(6) == float(within));
+  }
+  // the same neighbours from PCL's KD tree
+  pcl_adapter::FeatureParams kd = p;
+  kd.grid_search = false;
+  CHECK(pcl_adapter::extract_features(*model, kd, probe).descriptors == f.descriptors);
+  // a type that gives other than one row per keypoint is refused, naming the counts
+  ProbeDescriptor short_rows;
+  short_rows.rows = 10;
+  CHECK_THROWS_WITH(
+      pcl_adapter::extract_features(*model, p, short_rows),
+      Contains("the descriptor type gave 10 x 8 values for " + std::to_string(candidates) + " keypoints"));
+  // SHOT-colour is SHOT's descriptor type for point types with RGB only
+  pcl::PointCloud<pcl::PointXYZ> xyz;
+  pcl::copyPointCloud(*model, xyz);
+  CHECK_THROWS_WITH(pcl_adapter::extract_features(xyz, p, pcl_adapter::ShotDescriptor{0.04f, true}),
+                    Contains("SHOT-colour needs a point type with RGB"));
+  static_assert(pcl_adapter::is_descriptor_type_v<pcl_adapter::ShotDescriptor>);
+  static_assert(!pcl_adapter::is_descriptor_type_v<std::vector<std::uint32_t>*>);
 }
 
 TEST_CASE("integral-image normals equal PCL's IntegralImageNormalEstimation on the milk scene", "[pcl][features]") {

@@ -9,6 +9,8 @@
 ///   SHOT:      pcl::SHOTEstimationOMP (352-D) or SHOTColorEstimationOMP (1344-D), computed on the whole
 ///              surface, each keypoint's neighbourhood searched once on a voxel grid (GridRadiusSearch);
 ///              descriptors with NaN (an invalid local reference frame) are dropped and counted
+///   your own:  any type of the descriptor concept (see extract_features with a descriptor; ShotDescriptor is one)
+///              in SHOT's place, with the same normals, keypoints and supports
 
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/features/shot_lrf_omp.h>
@@ -25,6 +27,8 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "c2f/core/detail/parallel.hpp"
@@ -256,18 +260,20 @@ struct FeatureParams {
   int edge_normal_radius_px = 3;
   float edge_normal_distance = 0.01f;  ///< [m], > 0
   float keypoint_radius = 0.01f;       ///< uniform sampling cube edge [m] (PCL's tutorial: 0.01 model, 0.03 scene)
-  float shot_radius = 0.02f;           ///< SHOT support radius [m]
-  bool color = false;                  ///< SHOT-colour (1344-D, needs RGB) instead of SHOT (352-D)
+  /// SHOT support radius [m]. This and the next two are SHOT's (ShotDescriptor::from): extract_features with a
+  /// descriptor of its own does not read them.
+  float shot_radius = 0.02f;
+  bool color = false;  ///< SHOT-colour (1344-D, needs RGB) instead of SHOT (352-D)
   /// Turn each SHOT local frame so that its z axis agrees with the oriented surface normal. PCL
   /// disambiguates the sign of z by a majority of the neighbours, which on flat or nearly symmetric
-  /// patches is a coin toss that differs from view to view: the descriptor then flips. Measured on
-  /// rendered boxes and cans: without it a scene keypoint's SHOT is farther from the model's SHOT at the
-  /// same place than from a random one (mean squared distance 1.2).
+  /// patches is a coin toss that differs from view to view: the descriptor then flips, and a scene keypoint's
+  /// SHOT on a box or a can can be farther from the model's at the same place than from a random one
+  /// (docs/concepts.md has the figures).
   bool orient_lrf_by_normal = true;
-  /// Search each keypoint's SHOT neighbourhood once on a voxel grid (GridRadiusSearch) and give the same
-  /// neighbours to the local frame (with orient_lrf_by_normal) and to the histogram; false: PCL's KD tree,
-  /// which the two estimators query three times per keypoint. The neighbours and their order are the same
-  /// either way.
+  /// Search each keypoint's support once on a voxel grid (GridRadiusSearch) and give the same neighbours to
+  /// every estimator that asks (SHOT: the local frame, with orient_lrf_by_normal, and the histogram); false:
+  /// PCL's KD tree, which SHOT's two estimators query three times per keypoint. The neighbours and their order
+  /// are the same either way.
   bool grid_search = true;
   float dense_radius = 0.003f;  ///< the dense surface kept for ICP and verification is sampled at this edge [m]
   /// With a keypoint mask: the descriptors see the masked points only (their support and local frames),
@@ -444,70 +450,130 @@ inline std::vector<std::size_t> sample_keypoints(CloudFeatures& out, float keypo
   return candidates;
 }
 
-/// What SHOT and its local frames read: the keypoints, the search surface with its oriented normals, the search.
+}  // namespace pcl_detail
+
+/// What a descriptor computes from (extract_features with a descriptor type): PCL clouds ready for one of PCL's
+/// estimators (setInputCloud, setSearchSurface, setInputNormals, setSearchMethod, setRadiusSearch, as
+/// ShotDescriptor passes them), made once per cloud.
 template <class PointT>
-struct ShotInputs {
-  typename ::pcl::PointCloud<PointT>::Ptr keys, surface;
-  ::pcl::PointCloud<::pcl::Normal>::Ptr surface_normals;
-  typename ::pcl::search::Search<PointT>::Ptr tree;
+struct DescriptorInput {
+  typename ::pcl::PointCloud<PointT>::ConstPtr keypoints;       ///< the points to describe, one descriptor each
+  ::pcl::PointCloud<::pcl::Normal>::ConstPtr keypoint_normals;  ///< their unit normals, turned towards the sensor
+  /// The surface points within `radius` of a keypoint (and some a little farther): the supports; with
+  /// FeatureParams::mask_support, the masked points among them.
+  typename ::pcl::PointCloud<PointT>::ConstPtr surface;
+  ::pcl::PointCloud<::pcl::Normal>::ConstPtr surface_normals;  ///< their unit normals, turned towards the sensor
+  /// A radius search over `surface`: with FeatureParams::grid_search a GridRadiusSearch that has searched every
+  /// keypoint's neighbourhood at `radius` already (PCL's estimators then get it without a search), else PCL's
+  /// KD tree.
+  typename ::pcl::search::Search<PointT>::Ptr search;
+  float radius = 0.0f;  ///< the descriptor's support radius [m], resolved (see is_descriptor_type)
+  int num_threads = 0;  ///< FeatureParams::num_threads (0 = all cores)
 };
 
-/// The search surface is the surface points near a keypoint (a superset of every point within the SHOT radius of
-/// one, so each descriptor sees the same neighbours as on the whole surface, and the search tree is built over a
-/// fraction of a scene); with mask_support, the masked ones among them.
+/// The descriptor concept of extract_features(): a type D (ShotDescriptor is one; examples/04_custom_descriptor.cpp
+/// plugs in PCL's FPFH) with
+///   - `std::size_t dim() const`: floats per descriptor, > 0;
+///   - `float support_radius() const`: the neighbourhood a descriptor reads [m], > 0, or -k: k times the measured
+///     cloud resolution (as FeatureParams' radii);
+///   - `DescriptorMatrix compute(const DescriptorInput<PointT>& in) const` for the point types it takes (a template,
+///     or one overload per type): one row of dim() values per point of in.keypoints, in their order. A row with a
+///     NaN or infinite value, or all zeros, says that keypoint has no descriptor: it is dropped and counted
+///     (CloudFeatures::dropped_descriptors).
+///
+/// compute() is called once per cloud, on the calling thread; it may use in.num_threads threads. Descriptors are
+/// compared by squared Euclidean distance (LNBNN, MatchParams::max_sq_dist), so a descriptor whose scale differs
+/// from SHOT's (rows of about unit length) either scales its rows or comes with its own MatchParams.
+template <class D, class = void>
+struct is_descriptor_type : std::false_type {};
+template <class D>
+struct is_descriptor_type<D, std::void_t<decltype(std::size_t(std::declval<const D&>().dim())),
+                                         decltype(float(std::declval<const D&>().support_radius()))>> : std::true_type {
+};
+template <class D>
+inline constexpr bool is_descriptor_type_v = is_descriptor_type<D>::value;
+
+/// SHOT (Tombari et al. 2010; 352-D) or SHOT-colour (1344-D) as a descriptor type: PCL's SHOTEstimationOMP or
+/// SHOTColorEstimationOMP over the supports, their local frames turned by the oriented normals where
+/// orient_lrf_by_normal. extract_features() without a descriptor type computes ShotDescriptor::from(params).
+struct ShotDescriptor {
+  float radius = 0.02f;              ///< support radius [m] (-k: k times the cloud resolution)
+  bool color = false;                ///< SHOT-colour (needs a point type with RGB) instead of SHOT
+  bool orient_lrf_by_normal = true;  ///< see FeatureParams::orient_lrf_by_normal
+  /// The SHOT of FeatureParams' shot_radius, color and orient_lrf_by_normal.
+  static ShotDescriptor from(const FeatureParams& p) { return {p.shot_radius, p.color, p.orient_lrf_by_normal}; }
+  std::size_t dim() const { return color ? 1344 : 352; }
+  float support_radius() const { return radius; }
+  /// @throws c2f::invalid_argument for SHOT-colour on a point type without RGB
+  template <class PointT>
+  DescriptorMatrix compute(const DescriptorInput<PointT>& in) const;
+};
+
+namespace pcl_detail {
+
+/// The supports of the candidates (surface indices) as PCL clouds, with the radius search over them (see
+/// DescriptorInput). The search surface is a superset of every point within `radius` of a keypoint, so each
+/// descriptor sees the same neighbours as on the whole surface, and the search is built over a fraction of a scene.
 template <class PointT>
-ShotInputs<PointT> shot_inputs(const ::pcl::PointCloud<PointT>& cloud, const CloudFeatures& out,
-                               const ::pcl::PointCloud<::pcl::Normal>& normals,
-                               const std::vector<std::size_t>& candidates, const FeatureParams& params,
-                               float shot_radius, const std::vector<std::uint32_t>* keypoint_mask) {
+DescriptorInput<PointT> descriptor_input(const ::pcl::PointCloud<PointT>& cloud, const CloudFeatures& out,
+                                         const ::pcl::PointCloud<::pcl::Normal>& normals,
+                                         const std::vector<std::size_t>& candidates, const FeatureParams& params,
+                                         float radius, const std::vector<std::uint32_t>* keypoint_mask) {
   using Cloud = ::pcl::PointCloud<PointT>;
-  std::vector<std::size_t> support = points_near(out.surface.points, candidates, shot_radius);
+  using Normals = ::pcl::PointCloud<::pcl::Normal>;
+  std::vector<std::size_t> support = points_near(out.surface.points, candidates, radius);
   if (keypoint_mask && params.mask_support)
     support.erase(std::remove_if(support.begin(), support.end(),
                                  [&](std::size_t k) { return (*keypoint_mask)[out.surface_index[k]] == 0; }),
                   support.end());
-  ShotInputs<PointT> in;
-  in.surface.reset(new Cloud);
-  in.surface_normals.reset(new ::pcl::PointCloud<::pcl::Normal>);
-  in.surface->reserve(support.size());
-  in.surface_normals->reserve(support.size());
+  typename Cloud::Ptr surface(new Cloud), keys(new Cloud);
+  Normals::Ptr surface_normals(new Normals), key_normals(new Normals);
+  surface->reserve(support.size());
+  surface_normals->reserve(support.size());
   for (std::size_t k : support) {
-    in.surface->push_back(cloud[out.surface_index[k]]);
-    in.surface_normals->push_back(normals[out.surface_index[k]]);
+    surface->push_back(cloud[out.surface_index[k]]);
+    surface_normals->push_back(normals[out.surface_index[k]]);
   }
-  in.keys.reset(new Cloud);
-  in.keys->reserve(candidates.size());
-  for (std::size_t k : candidates) in.keys->push_back(cloud[out.surface_index[k]]);
+  keys->reserve(candidates.size());
+  key_normals->reserve(candidates.size());
+  for (std::size_t k : candidates) {
+    keys->push_back(cloud[out.surface_index[k]]);
+    key_normals->push_back(normals[out.surface_index[k]]);
+  }
+  DescriptorInput<PointT> in;
   if (params.grid_search) {
-    auto grid = std::make_shared<GridRadiusSearch<PointT>>(shot_radius);
-    grid->setInputCloud(in.surface);
-    grid->cache(*in.keys, shot_radius, std::size_t(std::max(0, params.num_threads)));
-    in.tree = grid;
+    auto grid = std::make_shared<GridRadiusSearch<PointT>>(radius);
+    grid->setInputCloud(surface);
+    grid->cache(*keys, radius, std::size_t(std::max(0, params.num_threads)));
+    in.search = grid;
   } else {
-    in.tree = std::make_shared<::pcl::search::KdTree<PointT>>();
+    auto tree = std::make_shared<::pcl::search::KdTree<PointT>>();
+    tree->setInputCloud(surface);  // PCL's estimators set it again (and build the tree again) on compute()
+    in.search = tree;
   }
+  in.keypoints = keys, in.keypoint_normals = key_normals;
+  in.surface = surface, in.surface_normals = surface_normals;
+  in.radius = radius;
+  in.num_threads = params.num_threads;
   return in;
 }
 
 /// SHOT's local frames, each turned by a half turn about x where its z axis disagrees with the keypoint's oriented
 /// normal (FeatureParams::orient_lrf_by_normal).
 template <class PointT>
-::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr oriented_frames(const ShotInputs<PointT>& in, const CloudFeatures& out,
-                                                              const ::pcl::PointCloud<::pcl::Normal>& normals,
-                                                              const std::vector<std::size_t>& candidates,
-                                                              int num_threads, float shot_radius) {
+::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr oriented_frames(const DescriptorInput<PointT>& in) {
   ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames(new ::pcl::PointCloud<::pcl::ReferenceFrame>);
   ::pcl::SHOTLocalReferenceFrameEstimationOMP<PointT, ::pcl::ReferenceFrame> lrf;
-  lrf.setNumberOfThreads(unsigned(std::max(0, num_threads)));
-  lrf.setRadiusSearch(shot_radius);
-  lrf.setSearchMethod(in.tree);
-  lrf.setInputCloud(in.keys);
+  lrf.setNumberOfThreads(unsigned(std::max(0, in.num_threads)));
+  lrf.setRadiusSearch(in.radius);
+  lrf.setSearchMethod(in.search);
+  lrf.setInputCloud(in.keypoints);
   lrf.setSearchSurface(in.surface);
   lrf.compute(*frames);
-  for (std::size_t k = 0; k < frames->size() && k < candidates.size(); ++k) {
+  for (std::size_t k = 0; k < frames->size() && k < in.keypoint_normals->size(); ++k) {
     float* y = (*frames)[k].y_axis;
     float* z = (*frames)[k].z_axis;
-    const auto& n = normals[out.surface_index[candidates[k]]];
+    const auto& n = (*in.keypoint_normals)[k];
     if (z[0] * n.normal_x + z[1] * n.normal_y + z[2] * n.normal_z < 0.0f)
       for (int c = 0; c < 3; ++c) {  // the frame stays right-handed
         z[c] = -z[c];
@@ -517,86 +583,96 @@ template <class PointT>
   return frames;
 }
 
-/// The candidates' descriptors (`dim` floats each) that are finite and not all zero (no neighbours: says nothing)
-/// as out.descriptors and out.keypoints; the others counted in out.dropped_descriptors.
-inline void keep_valid_rows(const std::vector<const float*>& rows, std::size_t dim,
-                            const std::vector<std::size_t>& candidates, CloudFeatures& out) {
+/// The candidates' descriptors that are finite and not all zero (no neighbours: says nothing) as out.descriptors
+/// and out.keypoints; the others counted in out.dropped_descriptors.
+/// @throws c2f::invalid_argument when `rows` is not one row of `dim` per candidate
+inline void keep_valid_rows(DescriptorMatrix&& rows, std::size_t dim, const std::vector<std::size_t>& candidates,
+                            CloudFeatures& out) {
+  ::c2f::detail::require(std::size_t(rows.rows()) == candidates.size() && std::size_t(rows.cols()) == dim,
+                         "extract_features: the descriptor type gave ", rows.rows(), " x ", rows.cols(), " values for ",
+                         candidates.size(), " keypoints of dimension ", dim);
   std::vector<std::size_t> kept;
-  for (std::size_t k = 0; k < rows.size() && k < candidates.size(); ++k) {
+  for (std::size_t k = 0; k < candidates.size(); ++k) {
+    const float* row = rows.row(Eigen::Index(k)).data();
     bool ok = true;
     float sum = 0.0f;
     for (std::size_t j = 0; j < dim && ok; ++j) {
-      ok = std::isfinite(rows[k][j]);
-      sum += std::abs(rows[k][j]);
+      ok = std::isfinite(row[j]);
+      sum += std::abs(row[j]);
     }
     if (ok && sum > 0.0f) kept.push_back(k);
   }
   out.dropped_descriptors = candidates.size() - kept.size();
+  for (std::size_t k : kept) out.keypoints.push_back(candidates[k]);
+  if (kept.size() == candidates.size()) {
+    out.descriptors = std::move(rows);
+    return;
+  }
   out.descriptors.resize(Eigen::Index(kept.size()), Eigen::Index(dim));
-  for (std::size_t r = 0; r < kept.size(); ++r) {
-    std::copy(rows[kept[r]], rows[kept[r]] + dim, out.descriptors.row(Eigen::Index(r)).data());
-    out.keypoints.push_back(candidates[kept[r]]);
-  }
-}
-
-/// Step 3: SHOT (352) or SHOT-colour (1344) of the candidates, the valid ones kept (keep_valid_rows).
-template <class PointT>
-void shot_descriptors(const ShotInputs<PointT>& in, const ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr& frames,
-                      const std::vector<std::size_t>& candidates, const FeatureParams& params, float shot_radius,
-                      CloudFeatures& out) {
-  std::vector<const float*> rows;
-  std::size_t dim = 0;
-  ::pcl::PointCloud<::pcl::SHOT352> shot;
-  ::pcl::PointCloud<::pcl::SHOT1344> shot_color;
-  auto compute = [&](auto& est, auto& result) {  // SHOT and SHOT-colour take the same inputs
-    est.setRadiusSearch(shot_radius);
-    est.setSearchMethod(in.tree);
-    est.setInputCloud(in.keys);
-    est.setInputNormals(in.surface_normals);
-    est.setSearchSurface(in.surface);
-    if (frames) est.setInputReferenceFrames(frames);
-    est.compute(result);
-    for (const auto& d : result) rows.push_back(d.descriptor);
-  };
-  if (params.color) {
-    if constexpr (::pcl::traits::has_color_v<PointT>) {
-      // PCL's constructor takes (describe_shape, describe_color, nr_threads): both parts, and the threads
-      ::pcl::SHOTColorEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT1344> est(
-          true, true, unsigned(std::max(0, params.num_threads)));
-      compute(est, shot_color);
-      dim = 1344;
-    } else {
-      ::c2f::detail::throw_invalid("extract_features: SHOT-colour needs a point type with RGB");
-    }
-  } else {
-    ::pcl::SHOTEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT352> est(unsigned(std::max(0, params.num_threads)));
-    compute(est, shot);
-    dim = 352;
-  }
-  keep_valid_rows(rows, dim, candidates, out);
+  for (std::size_t r = 0; r < kept.size(); ++r) out.descriptors.row(Eigen::Index(r)) = rows.row(Eigen::Index(kept[r]));
 }
 
 }  // namespace pcl_detail
 
-/// Normals, keypoints and SHOT descriptors of a cloud of PointT (x, y, z, and RGB for `color`).
+template <class PointT>
+DescriptorMatrix ShotDescriptor::compute(const DescriptorInput<PointT>& in) const {
+  ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames;
+  if (orient_lrf_by_normal) frames = pcl_detail::oriented_frames(in);
+  auto run = [&](auto& est, auto& result) {  // SHOT and SHOT-colour take the same inputs
+    est.setRadiusSearch(in.radius);
+    est.setSearchMethod(in.search);
+    est.setInputCloud(in.keypoints);
+    est.setInputNormals(in.surface_normals);
+    est.setSearchSurface(in.surface);
+    if (frames) est.setInputReferenceFrames(frames);
+    est.compute(result);
+    DescriptorMatrix rows(Eigen::Index(result.size()), Eigen::Index(dim()));
+    for (std::size_t k = 0; k < result.size(); ++k)
+      std::copy(result[k].descriptor, result[k].descriptor + dim(), rows.row(Eigen::Index(k)).data());
+    return rows;
+  };
+  const unsigned threads = unsigned(std::max(0, in.num_threads));
+  if (!color) {
+    ::pcl::SHOTEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT352> est(threads);
+    ::pcl::PointCloud<::pcl::SHOT352> shot;
+    return run(est, shot);
+  }
+  if constexpr (::pcl::traits::has_color_v<PointT>) {
+    // PCL's constructor takes (describe_shape, describe_color, nr_threads): both parts, and the threads
+    ::pcl::SHOTColorEstimationOMP<PointT, ::pcl::Normal, ::pcl::SHOT1344> est(true, true, threads);
+    ::pcl::PointCloud<::pcl::SHOT1344> shot_color;
+    return run(est, shot_color);
+  } else {
+    ::c2f::detail::throw_invalid("extract_features: SHOT-colour needs a point type with RGB");
+  }
+}
+
+/// Normals, keypoints and the descriptors of `descriptor` (a type of the descriptor concept, is_descriptor_type) of
+/// a cloud of PointT: the normals and keypoints of FeatureParams, each keypoint's support the surface within the
+/// descriptor's support_radius().
 /// @param keypoint_mask optional, one per input point: keypoints (and descriptors) only where it is non-zero,
 ///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
 ///        surface, or with FeatureParams::mask_support the masked points only
-/// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor,
-///         a radius is not positive, or edge_normal_radius_px / edge_normal_distance are out of range
-template <class PointT>
-CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params = {},
+/// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor, a radius is
+///         not positive, edge_normal_radius_px / edge_normal_distance are out of range, the descriptors would take
+///         more than max_descriptor_bytes, or the descriptor type gives other than one row of dim() per keypoint
+template <class PointT, class Descriptor, std::enable_if_t<is_descriptor_type_v<Descriptor>, int> = 0>
+CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params,
+                               const Descriptor& descriptor,
                                const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
   ::c2f::detail::require(!keypoint_mask || keypoint_mask->size() == cloud.size(), "extract_features: the mask has ",
                          keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
   ::c2f::detail::require(
       params.edge_normal_radius_px >= 0 && params.edge_normal_radius_px <= 1000 && params.edge_normal_distance > 0.0f,
       "extract_features: edge_normal_radius_px must be in [0, 1000] and edge_normal_distance > 0");
+  const std::size_t dim = std::size_t(descriptor.dim());
+  ::c2f::detail::require(dim > 0, "extract_features: the descriptor type's dim() is 0");
   CloudFeatures out;
   auto t0 = ::c2f::detail::Clock::now();
   const FinitePoints finite = finite_points(cloud, "the cloud");
   // the resolution costs a KD tree over the whole cloud: measured only when a radius is given in it
-  if (params.normal_radius < 0 || params.keypoint_radius < 0 || params.shot_radius < 0 || params.dense_radius < 0)
+  const float support = float(descriptor.support_radius());
+  if (params.normal_radius < 0 || params.keypoint_radius < 0 || support < 0 || params.dense_radius < 0)
     out.resolution = cloud_resolution(finite.points);
   ::pcl::PointCloud<::pcl::Normal> normals = pcl_detail::cloud_normals(cloud, finite, params, out.resolution);
   pcl_detail::oriented_surface(cloud, finite, normals, out);
@@ -604,11 +680,11 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
 
   t0 = ::c2f::detail::Clock::now();
   const float kr = pcl_detail::resolve_radius(params.keypoint_radius, out.resolution, "keypoint_radius");
-  const float sr = pcl_detail::resolve_radius(params.shot_radius, out.resolution, "shot_radius");
+  const float sr = pcl_detail::resolve_radius(support, out.resolution, "the descriptor's support_radius");
   const float dr = pcl_detail::resolve_radius(params.dense_radius, out.resolution, "dense_radius");
   const std::vector<std::size_t> candidates = pcl_detail::sample_keypoints(out, kr, dr, keypoint_mask);
   out.keypoints_ms = ::c2f::detail::ms_since(t0);
-  const std::uint64_t cost = std::uint64_t(candidates.size()) * (params.color ? 1344u : 352u) * sizeof(float);
+  const std::uint64_t cost = std::uint64_t(candidates.size()) * dim * sizeof(float);
   ::c2f::detail::require(cost <= params.max_descriptor_bytes, "extract_features: a keypoint radius of ", kr, " gives ",
                          candidates.size(), " keypoints of ", out.surface.points.cols(),
                          " points, whose descriptors would take ", cost >> 20,
@@ -616,17 +692,22 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
                          " MB); use a larger keypoint radius");
 
   t0 = ::c2f::detail::Clock::now();
-  const pcl_detail::ShotInputs<PointT> in =
-      pcl_detail::shot_inputs(cloud, out, normals, candidates, params, sr, keypoint_mask);
-  ::pcl::PointCloud<::pcl::ReferenceFrame>::Ptr frames;
-  if (params.orient_lrf_by_normal)
-    frames = pcl_detail::oriented_frames(in, out, normals, candidates, params.num_threads, sr);
-  pcl_detail::shot_descriptors(in, frames, candidates, params, sr, out);
+  const DescriptorInput<PointT> in =
+      pcl_detail::descriptor_input(cloud, out, normals, candidates, params, sr, keypoint_mask);
+  pcl_detail::keep_valid_rows(descriptor.compute(in), dim, candidates, out);
   out.descriptors_ms = ::c2f::detail::ms_since(t0);
   ::c2f::detail::require(!out.keypoints.empty() || keypoint_mask,
                          "extract_features: no keypoint got a valid descriptor (", candidates.size(),
-                         " keypoints, SHOT radius ", sr, " m): the cloud has too few points");
+                         " keypoints, support radius ", sr, " m): the cloud has too few points");
   return out;
+}
+
+/// Normals, keypoints and SHOT descriptors (ShotDescriptor::from(params)) of a cloud of PointT (x, y, z, and RGB for
+/// `color`); see extract_features with a descriptor type.
+template <class PointT>
+CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params = {},
+                               const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
+  return extract_features(cloud, params, ShotDescriptor::from(params), keypoint_mask);
 }
 
 /// The dense model (ICP, verification) of extracted features: the dense points with their normals.

@@ -159,6 +159,9 @@ struct SceneResult {
   /// segmentation, one per scene point (of the thinned scene where it was thinned: one per `kept` point)
   std::vector<std::uint32_t> labels;
   std::vector<std::size_t> kept;  ///< a thinned scene's points (indices into the scene); empty: not thinned
+  /// The plane the objects stand on (n, d: n . p + d > 0 above it, n towards the camera; scene frame), as the
+  /// segmentation found it; zero without one
+  Eigen::Vector4f support_plane = Eigen::Vector4f::Zero();
   std::size_t num_segments = 0, num_keypoints = 0, dropped_descriptors = 0, num_sift_keypoints = 0;
   SceneTimings timings;
   /// What the user should know about this scene's result (a check that could not run, and why).

@@ -770,6 +770,7 @@ C2F_WORKFLOW_DECL SceneResult SceneRecognizer::recognize(const Scene& sc, const 
   r.timings.segmentation_supervoxels = seg.supervoxel_ms;
   r.timings.segmentation_merge = seg.merge_ms;
   r.labels = seg.labels;
+  r.support_plane = seg.plane;
   r.num_segments = seg.num_segments;
   if (log) log("segmentation: " + std::to_string(seg.num_segments) + " segments");
   // descriptors at keypoints of the segments only (none on the support plane), their supports the segments
@@ -847,6 +848,7 @@ C2F_WORKFLOW_DECL SceneResult segment(const Scene& sc, const Log& log) {
   const auto t0 = internal::Clock::now();
   const pcl_adapter::SceneSegmentation seg = pcl_adapter::segment_scene(*sc.cloud().points);
   r.labels = seg.labels;
+  r.support_plane = seg.plane;
   r.num_segments = seg.num_segments;
   r.timings.load = sc.load_ms();
   r.timings.segmentation = internal::ms_since(t0);
