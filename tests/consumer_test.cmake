@@ -20,7 +20,12 @@ run(${CMAKE_COMMAND} --install ${BUILD_DIR} --prefix ${WORK_DIR}/prefix)
 string(REPLACE ";" "," expect "${COMPONENTS}")
 run(${CMAKE_COMMAND} -S ${SOURCE_DIR} -B ${WORK_DIR}/build -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix
     -DCMAKE_BUILD_TYPE=Release -DC2F_EXPECT_COMPONENTS=${expect})
-run(${CMAKE_COMMAND} --build ${WORK_DIR}/build --parallel 2)
+# the installed package's programs (consumer_core, the same main.cpp as consumer, is built in step 3)
+set(targets consumer)
+if("pcl" IN_LIST COMPONENTS)
+  list(APPEND targets consumer_pcl)
+endif()
+run(${CMAKE_COMMAND} --build ${WORK_DIR}/build --parallel 2 --target ${targets})
 run(${WORK_DIR}/build/consumer)
 
 if("pcl" IN_LIST COMPONENTS)

@@ -137,7 +137,7 @@ TEST_CASE("rendered views of a point model lie on its surface, face the camera, 
         if (!std::isfinite(v.depth[k])) continue;
         ++n;
         const Eigen::Vector3f q = v.point(x, y);
-        const Eigen::Vector3f m = v.T_view_model.inverse() * q;  // back into the model frame
+        const Eigen::Vector3f m = Eigen::Isometry3f(v.T_view_model).inverse() * q;  // back into the model frame
         worst = std::max(worst, double(std::abs((m - Eigen::Vector3f(0.3f, 0, 0)).norm() - radius)));
         CHECK(v.normals[k].dot(q) < 0.0f);  // towards the camera
       }

@@ -126,7 +126,7 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
     patch.col(i) = Eigen::Vector3f(0.01f * float(i % 11) - 0.05f, 0.01f * float(i / 11) - 0.05f, 0.0f);
     normals.col(i) = Eigen::Vector3f(0, 0, -1);
   }
-  auto at_depth = [](float z) { return Eigen::Isometry3f(Eigen::Translation3f(0, 0, z)); };
+  auto at_depth = [](float z) { return Eigen::Isometry3f(Eigen::Translation3f(0, 0, z)).matrix(); };
   const c2f::FreeSpaceResult on = c2f::free_space_check(patch, normals, at_depth(1.0f), img);
   CHECK(on.tested == 121);
   CHECK(on.explained == 121);
@@ -156,7 +156,7 @@ TEST_CASE("free space: the intrinsics of an organized cloud, and model points th
   Eigen::Matrix3Xf edge(3, 1), edge_n(3, 1);
   edge.col(0) = Eigen::Vector3f((80.f - cx) / fx, (30.f - cy) / fy, 1.0f);
   edge_n.col(0) = Eigen::Vector3f(0, 0, -1);
-  const Eigen::Isometry3f I = Eigen::Isometry3f::Identity();
+  const Eigen::Matrix4f I = Eigen::Matrix4f::Identity();
   c2f::FreeSpaceParams pixel_only;
   pixel_only.window = 0;
   CHECK(c2f::free_space_check(edge, edge_n, I, step, pixel_only).violations == 1);

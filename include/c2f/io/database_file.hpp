@@ -9,7 +9,7 @@
 ///
 /// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 checksum of the
 /// payload | payload. The checksum is FNV-1a-64 over the bytes up to version 3; from version 4 it is FNV-1a-64
-/// over 8-byte words in four lanes (detail::payload_checksum), some 20x faster on a database of hundreds of MB.
+/// over 8-byte words in four lanes (detail::payload_checksum), which is not bound by one multiply per byte.
 /// Payload: string metadata | u32 objects | per object: string name, u32 surfaces, per surface: u32 n, u32 dim, 3n
 /// floats points, 3n floats normals, n*dim floats descriptors; then u32 n, 3n floats points, 3n floats normals of its
 /// dense model. Version 2 adds, after the metadata, u32 extra descriptor types and their names (strings), and after

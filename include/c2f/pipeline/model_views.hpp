@@ -56,8 +56,8 @@ struct ModelViewParams {
 /// One rendered view: depth and normal per pixel, row-major (NaN where nothing is seen).
 struct ModelView {
   PinholeCamera camera;
-  Eigen::Isometry3f T_view_model = Eigen::Isometry3f::Identity();  ///< model -> view camera
-  std::vector<float> depth;                                        ///< z [m], width x height
+  Eigen::Matrix4f T_view_model = Eigen::Matrix4f::Identity();  ///< model -> view camera (rigid)
+  std::vector<float> depth;                                    ///< z [m], width x height
   std::vector<Eigen::Vector3f> normals;  ///< unit, camera frame, facing the camera; NaN where no depth
   std::vector<Eigen::Vector3f> colours;  ///< RGB in [0, 1] per pixel where the model has colours, else empty
   /// The camera-frame point of pixel (u, v) (NaN where no depth).
@@ -167,8 +167,8 @@ inline PointModelGeometry measure_point_model(const Eigen::Matrix3Xf& points, co
   return g;
 }
 
-/// The camera pose looking at `centre` from direction `dir` (unit, model frame) at `distance`.
-inline Eigen::Isometry3f look_at_model(const Eigen::Vector3f& centre, const Eigen::Vector3f& dir, float distance) {
+/// The camera pose T_view_model looking at `centre` from direction `dir` (unit, model frame) at `distance`.
+inline Eigen::Matrix4f look_at_model(const Eigen::Vector3f& centre, const Eigen::Vector3f& dir, float distance) {
   const Eigen::Vector3f eye = centre + distance * dir;
   const Eigen::Vector3f z = (centre - eye).normalized();
   const Eigen::Vector3f helper = std::abs(z.z()) < 0.9f ? Eigen::Vector3f::UnitZ() : Eigen::Vector3f::UnitX();
@@ -178,7 +178,7 @@ inline Eigen::Isometry3f look_at_model(const Eigen::Vector3f& centre, const Eige
   Eigen::Isometry3f T_model_view = Eigen::Isometry3f::Identity();
   T_model_view.linear() = R_model_view;
   T_model_view.translation() = eye;
-  return T_model_view.inverse();
+  return T_model_view.inverse().matrix();
 }
 
 namespace detail {
@@ -193,14 +193,15 @@ struct SplatDisc {
 /// The discs a view sees: in front of the camera, facing it (normals turned towards it) by at least
 /// min_view_cosine, their box clipped to the image and not empty.
 inline std::vector<SplatDisc> visible_discs(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals,
-                                            const std::vector<float>& radius, const Eigen::Isometry3f& T_view_model,
+                                            const std::vector<float>& radius, const Eigen::Matrix4f& T_view_model,
                                             const PinholeCamera& cam, float min_view_cosine) {
   const int w = cam.width, h = cam.height;
+  const Eigen::Isometry3f T(T_view_model);
   std::vector<SplatDisc> discs;
   discs.reserve(std::size_t(points.cols()));
   for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const Eigen::Vector3f p = T_view_model * Eigen::Vector3f(points.col(i));
-    Eigen::Vector3f n = T_view_model.linear() * Eigen::Vector3f(normals.col(i));
+    const Eigen::Vector3f p = T * Eigen::Vector3f(points.col(i));
+    Eigen::Vector3f n = T.linear() * Eigen::Vector3f(normals.col(i));
     const float r = radius[std::size_t(i)];
     if (p.z() - r <= 1e-3f) continue;
     if (n.dot(p) > 0) n = -n;  // face the camera
@@ -232,7 +233,7 @@ inline float disc_hit(const SplatDisc& d, const PinholeCamera& cam, int u, int v
 /// the normals are.
 /// @throws c2f::invalid_argument when sizes differ or the camera is invalid
 inline ModelView splat_view(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals,
-                            const std::vector<float>& radius, const Eigen::Isometry3f& T_view_model,
+                            const std::vector<float>& radius, const Eigen::Matrix4f& T_view_model,
                             const PinholeCamera& cam, float min_view_cosine = 0.1f,
                             const Eigen::Matrix3Xf& colours = Eigen::Matrix3Xf()) {
   const char* fn = "splat_view: ";
@@ -324,7 +325,7 @@ class ModelViewRenderer {
   const PointModelGeometry& geometry() const { return geometry_; }
   float distance() const { return distance_; }  ///< of the camera from the model's centre [m]
   /// The pose of view i: model -> view camera.
-  Eigen::Isometry3f pose(std::size_t i) const { return look_at_model(geometry_.centre, directions_.at(i), distance_); }
+  Eigen::Matrix4f pose(std::size_t i) const { return look_at_model(geometry_.centre, directions_.at(i), distance_); }
   /// Renders view i (thread-safe).
   ModelView render(std::size_t i) const {
     return splat_view(points_, normals_, geometry_.radius, pose(i), params_.camera, params_.min_view_cosine, colours_);

@@ -167,8 +167,8 @@ struct RecognizerParams {
   double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
   /// RANSAC inliers must be at least this share of the segment's keypoints, in [0, 1]: a chance group of
   /// a few consistent matches on a look-alike shape is not a detection. Descriptors that repeat less
-  /// between views need less: with SHOT from 37 rendered views the winning group held 2-5% of a
-  /// segment's keypoints, and the PCL workflow uses 0.02 with the free-space check (docs/concepts.md).
+  /// between views need less: a model trained from many views matches a segment sparsely, so the PCL
+  /// workflow uses 0.02 with the free-space check (docs/concepts.md has the figures).
   double min_keypoint_support = 0.1;
   /// ICP keeps RANSAC's inlier keypoint pairs as anchors with this share of the total weight (see
   /// IcpAnchors): they pin the rotation of symmetric shapes that the surface leaves loose; 0 = off.
@@ -181,10 +181,9 @@ struct RecognizerParams {
   /// through (measured depth behind them) more often than this are dropped, in [0, 1].
   double max_free_space_violation = 0.1;
   /// With colours on both sides: a detection whose print correlates less than this with the segment's colours
-  /// is dropped, in [-1, 1] (-1: off). Unrelated placements of a print measured -0.09 to 0.06, true poses
-  /// 0.065 and more except cans left at an arbitrary turn (-0.07; the print now turns them, see
-  /// RevolutionParams): at 0 a print that is anti-correlated at all contradicts the pose (docs/concepts.md).
-  /// A print that hardly varies passes.
+  /// is dropped, in [-1, 1] (-1: off). At 0 a print that is anti-correlated at all contradicts the pose:
+  /// unrelated placements of a print correlate about 0, true poses above it (docs/concepts.md, "The colour
+  /// check", has the figures). A print that hardly varies passes.
   double colour_veto = 0.0;
   FreeSpaceParams free_space;
   /// With a support plane given to recognize() (the table the objects stand on): hypotheses with more than
@@ -204,9 +203,9 @@ struct RecognizerParams {
   /// Competing poses of one instance: a hypothesis is dropped when another of the same object overlaps it
   /// (bounding boxes, consistency.min_overlap) in a pose that is not a duplicate (nms), scores at most
   /// support_margin below it, and has at least support_ratio times its RANSAC inliers. The verifier cannot
-  /// tell a mug turned about its axis from the right one (measured: S(A, B) 0.830 for a pose 26 degrees off
-  /// with 11 inliers, 0.785 for the right one with 33); the descriptors can. 0: off (the default; the
-  /// tool turns it on, 0.1, for databases with SIFT, where it was measured to help: docs/benchmarks.md).
+  /// tell a mug turned about its axis from the right one (a wrong turn may score higher); the descriptors can.
+  /// 0: off (the default; the tool turns it on, 0.1, for databases with SIFT, where it helps; docs/concepts.md,
+  /// "Competing poses of one instance", has the figures).
   double support_margin = 0.0;
   double support_ratio = 1.5;  ///< >= 1
   /// Pose hypotheses from point pair features (PpfModel, Drost et al. 2010) for the first `ppf_candidates`
@@ -217,8 +216,8 @@ struct RecognizerParams {
   std::size_t ppf_candidates = 0;
   PpfParams ppf;
   /// A point-pair-feature pose has no descriptor correspondence behind it, only its fit: it needs at least this
-  /// verifier score (and min_score), in [0, 1]. On the rendered YCB set the false ones scored 0.30-0.32; on the
-  /// real YCB-Video frame the true ones 0.59-0.73 (docs/real_data.md).
+  /// verifier score (and min_score), in [0, 1], between the scores of false and true PPF poses
+  /// (docs/real_data.md has them).
   double ppf_min_score = 0.5;
   std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
 };
@@ -878,8 +877,8 @@ class Recognizer {
     if (!depth || depth->empty()) return true;
     const IndexedCloud<PointIndex>& model = models_[d.object];
     if (!model.has_normals()) return true;
-    const FreeSpaceResult r = free_space_check(model.points(), model.normals(), Eigen::Isometry3f(d.T_scene_model),
-                                               *depth, params_.free_space);
+    const FreeSpaceResult r =
+        free_space_check(model.points(), model.normals(), d.T_scene_model, *depth, params_.free_space);
     d.stats.free_space_violation = r.violation_ratio();
     return d.stats.free_space_violation <= params_.max_free_space_violation;
   }

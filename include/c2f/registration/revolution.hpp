@@ -299,10 +299,9 @@ inline double fit_of(double scene_inlier_ratio, double model_inlier_ratio, const
                      const Eigen::Matrix3Xf& model_points, const Eigen::Matrix3Xf& model_normals,
                      const RevolutionParams& params, const TurnEvidence& evidence) {
   if (!evidence.depth || evidence.depth->empty()) return scene_inlier_ratio + model_inlier_ratio;
-  return scene_inlier_ratio - params.free_space_weight * free_space_check(model_points, model_normals,
-                                                                          Eigen::Isometry3f(T), *evidence.depth,
-                                                                          evidence.free_space)
-                                                             .violation_ratio();
+  return scene_inlier_ratio -
+         params.free_space_weight *
+             free_space_check(model_points, model_normals, T, *evidence.depth, evidence.free_space).violation_ratio();
 }
 
 /// The fit of one turn, the same number as turn_fit's without the verifier's histograms (and, with a depth image,

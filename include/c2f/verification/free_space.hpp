@@ -129,7 +129,7 @@ struct FreeSpaceResult {
 
 /// Tests the posed model's points (model frame, with normals) against the depth image.
 inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals,
-                                        const Eigen::Isometry3f& T_scene_model, const DepthImage& image,
+                                        const Eigen::Matrix4f& T_scene_model, const DepthImage& image,
                                         const FreeSpaceParams& params = {}) {
   detail::require(normals.cols() == points.cols(), "free_space_check: ", points.cols(), " points but ", normals.cols(),
                   " normals");
@@ -138,9 +138,10 @@ inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Ei
                   "free_space_check: tolerance must be > 0 and min_view_cosine in [0, 1)");
   FreeSpaceResult r;
   if (image.empty()) return r;
-  const Eigen::Matrix3f R = T_scene_model.linear();
+  const Eigen::Isometry3f T(T_scene_model);
+  const Eigen::Matrix3f R = T.linear();
   for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    const Eigen::Vector3f q = T_scene_model * Eigen::Vector3f(points.col(i));
+    const Eigen::Vector3f q = T * Eigen::Vector3f(points.col(i));
     if (!(q.z() > 0)) continue;
     const Eigen::Vector3f n = R * Eigen::Vector3f(normals.col(i));
     const float facing = -n.dot(q), bound = params.min_view_cosine * q.norm() * n.norm();

@@ -28,8 +28,8 @@ namespace c2f {
 /// Parameters of HnswIndex.
 struct HnswParams {
   std::size_t M = 16;  ///< graph degree (links per node above layer 0; 2M on layer 0)
-  /// Candidate list size while building (quality of the graph). 200: recall@1 0.978 -> 0.995 and
-  /// LNBNN top-1 0.9 -> 1.0 at 740k SHOT-like rows, for a 1.7x longer build (docs/benchmarks.md).
+  /// Candidate list size while building (quality of the graph): a higher one raises recall and LNBNN's top-1 on
+  /// hundreds of thousands of rows for a longer build (docs/benchmarks.md has the figures for 200).
   std::size_t ef_construction = 200;
   std::size_t ef_search = 64;  ///< candidate list size per query (recall vs time), raised to k when smaller
   std::size_t seed = 100;      ///< seed of the level generator
@@ -41,8 +41,8 @@ struct HnswParams {
   bool huge_pages = true;
   /// Build and search over 8-bit codes of the rows (one scale for all values: the rows' min..max),
   /// in a compact copy of the graph, and return exact squared L2 for the best candidates
-  /// (docs/concepts.md). On 740k SHOT-like rows about 3x faster per query than hnswlib's float search
-  /// at the same recall, and faster to build (docs/benchmarks.md). false: hnswlib's float graph and search.
+  /// (docs/concepts.md): faster per query than hnswlib's float search at the same recall, and faster to build
+  /// (docs/benchmarks.md has the figures). false: hnswlib's float graph and search.
   bool quantize = true;
   /// quantize: how many candidates beyond k are re-ranked by exact distance.
   std::size_t rerank_extra = 8;
@@ -53,14 +53,14 @@ struct HnswParams {
   float stop_ratio = 0;
   /// quantize: candidate list size on layer 1 (hnswlib: 1, a greedy step); its nodes all start the
   /// base-layer search, so a query whose greedy path would end in the wrong cluster gets other starts.
-  /// 8: recall@11 0.96 -> 0.99 at 370k SHOT-like rows for ~8% more time (docs/benchmarks.md).
+  /// More starts raise recall for a little more time (docs/concepts.md has the figures).
   std::size_t ef_upper = 8;
   /// quantize: a bound on one query's work, as FLANN's `checks` (0: none). The base-layer search stops
   /// expanding once it has computed at least this many code distances (an expansion computes up to 2M)
   /// and found k rows, so a query's work stops growing with the index where the plain ef rule would need
-  /// more. 600: at 37k SHOT-like rows few queries reach it (recall@1 1.000 either way); at 740k rows
-  /// recall@1 0.995 -> 0.98 and LNBNN 1.3x faster, its top-1 unchanged (docs/benchmarks.md). It does not
-  /// follow ef_search: raise both together (or set 0) where recall matters more than time.
+  /// more. 600 is seldom reached at tens of thousands of rows and trades a little recall@1 for time at hundreds
+  /// of thousands (docs/concepts.md has the figures). It does not follow ef_search: raise both together (or set
+  /// 0) where recall matters more than time.
   std::size_t max_distances = 600;
 };
 

@@ -70,8 +70,7 @@ struct ModelBuildingParams {
     p.max_correspondence_distance = 0.02f;
     p.max_iterations = 60;
     p.rmse_epsilon = 0.0;  // run until the steps are small: a slow slide changes the RMS little
-    p.trim_ratio = 0.9;    // the 10% worst pairs are mostly surface seen in one frame only (measured:
-                           // on a rendered box the model's median error 4.5 mm at 1.0, 1.3 mm at 0.9)
+    p.trim_ratio = 0.9;    // the 10% worst pairs are mostly surface seen in one frame only (docs/concepts.md)
     return p;
   }();
   double min_icp_inlier_ratio = 0.3;  ///< ICP pairing fewer dense points than this: RANSAC's pose stands

@@ -130,7 +130,7 @@ class ModelFileViews {
   /// View i [m] and its pose T_view_model (the file itself, identity, when not rendered). Thread-safe.
   std::pair<CloudPtr, Eigen::Matrix4f> view(std::size_t i) const {
     if (!renderer_) return {cloud_, Eigen::Matrix4f::Identity()};
-    return {view_cloud<PointT>(renderer_->render(i)), renderer_->pose(i).matrix()};
+    return {view_cloud<PointT>(renderer_->render(i)), renderer_->pose(i)};
   }
 
  private:
