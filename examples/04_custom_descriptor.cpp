@@ -12,6 +12,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <string>
 
 #include "c2f/pcl/features.hpp"
 #include "c2f/pcl/pipeline.hpp"
@@ -79,7 +81,8 @@ int main(int argc, char** argv) {
     // Training: one surface (the model file is one view), its keypoints with their FPFH, the dense model.
     const pa::CloudFeatures mf = pa::extract_features(*model, fp, fpfh);
     c2f::FeatureDatabaseBuilder builder;
-    builder.add_surface(builder.add_object("model"), pa::keypoint_cloud(mf), mf.descriptors);
+    const std::string name = std::filesystem::path(argv[1]).stem().string();  // as `c2f train` names it
+    builder.add_surface(builder.add_object(name), pa::keypoint_cloud(mf), mf.descriptors);
     c2f::RecognizerParams params = wf::scene_recognizer_defaults();
     params.ppf_candidates = 0;  // poses from the descriptor's correspondences only, none from point pair features
     const c2f::Recognizer<c2f::BruteForceIndex> recognizer(builder.build<c2f::BruteForceIndex>(),

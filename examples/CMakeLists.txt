@@ -136,7 +136,7 @@ if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
                COMMAND 04_custom_descriptor ${C2F_MILK}/milk_model.pcd ${C2F_MILK}/milk_scene.pcd
                        ${C2F_MILK}/milk_reference_pose.txt)
       set_tests_properties(c2f/example_04_custom_descriptor PROPERTIES
-                           PASS_REGULAR_EXPRESSION "(^|\n)1 detection\\(s\\)\nmodel score [0-9.]+, [1-9][0-9]+ RANSAC inliers[^\n]*\n[^\n]*\n[^\n]*\n[^\n]*\n[^\n]*\n  correct: ")
+                           PASS_REGULAR_EXPRESSION "(^|\n)1 detection\\(s\\)\nmilk_model score [0-9.]+, [1-9][0-9]+ RANSAC inliers[^\n]*\n[^\n]*\n[^\n]*\n[^\n]*\n[^\n]*\n  correct: ")
       if(TARGET c2f::hnswlib)  # the graph index stored with the database at training
         add_test(NAME c2f/tool_stored_graph
                  COMMAND ${CMAKE_COMMAND} -DTOOL=$<TARGET_FILE:c2f_tool> -DMODEL=${C2F_MILK}/milk_model.pcd

@@ -484,12 +484,14 @@ namespace {
 struct ProbeDescriptor {
   float radius = 0.03f;
   std::size_t rows = 0;  // > 0: gives this many rows, whatever the keypoints
+  bool none = false;     // gives a 0 x 0 matrix
   mutable std::size_t calls = 0;
   std::size_t dim() const { return 8; }
   float support_radius() const { return radius; }
   template <class PointT>
   DescriptorMatrix compute(const pcl_adapter::DescriptorInput<PointT>& in) const {
     ++calls;
+    if (none) return {};
     const std::size_t n = in.keypoints->size();
     REQUIRE(in.keypoint_normals->size() == n);
     REQUIRE(in.surface_normals->size() == in.surface->size());
@@ -512,11 +514,19 @@ struct ProbeDescriptor {
 TEST_CASE("a descriptor type of the user's own gets each keypoint with its normal and support, in order",
           "[pcl][features]") {
   using Catch::Contains;
-  REQUIRE_DATA(data);
   using P = pcl::PointXYZRGBA;
-  const auto model = pcl_adapter::load_cloud<P>(data + "/milk/milk_model.pcd");
+  // a sphere of 5 cm radius 0.5 m in front of the sensor, 6000 points spread evenly (a Fibonacci lattice)
+  auto model = std::make_shared<pcl::PointCloud<P>>();
+  for (int i = 0; i < 6000; ++i) {
+    const float z = 1.0f - 2.0f * (float(i) + 0.5f) / 6000.0f, r = std::sqrt(1.0f - z * z);
+    const float phi = 2.39996323f * float(i);
+    P q;
+    q.x = 0.05f * r * std::cos(phi), q.y = 0.05f * r * std::sin(phi), q.z = 0.5f + 0.05f * z;
+    q.r = q.g = q.b = 128;
+    model->push_back(q);
+  }
   pcl_adapter::FeatureParams p;
-  p.keypoint_radius = 0.02f;
+  p.keypoint_radius = 0.015f;
   const ProbeDescriptor probe;
   const pcl_adapter::CloudFeatures f = pcl_adapter::extract_features(*model, p, probe);
   CHECK(probe.calls == 1);
@@ -554,8 +564,17 @@ TEST_CASE("a descriptor type of the user's own gets each keypoint with its norma
   pcl::copyPointCloud(*model, xyz);
   CHECK_THROWS_WITH(pcl_adapter::extract_features(xyz, p, pcl_adapter::ShotDescriptor{0.04f, true}),
                     Contains("SHOT-colour needs a point type with RGB"));
+  // a mask that leaves no point: no keypoint, and a type may then give an empty matrix of any shape (0 x 0 here)
+  const std::vector<std::uint32_t> none(model->size(), 0);
+  ProbeDescriptor empty;
+  empty.none = true;
+  const pcl_adapter::CloudFeatures nothing = pcl_adapter::extract_features(*model, p, empty, &none);
+  CHECK(nothing.keypoints.empty());
+  CHECK(nothing.dropped_descriptors == 0);
   static_assert(pcl_adapter::is_descriptor_type_v<pcl_adapter::ShotDescriptor>);
   static_assert(!pcl_adapter::is_descriptor_type_v<std::vector<std::uint32_t>*>);
+  static_assert(pcl_adapter::pcl_detail::computes_for_v<ProbeDescriptor, P>);
+  static_assert(!pcl_adapter::pcl_detail::computes_for_v<std::vector<float>, P>);
 }
 
 TEST_CASE("integral-image normals equal PCL's IntegralImageNormalEstimation on the milk scene", "[pcl][features]") {

@@ -189,10 +189,10 @@ std::vector<Eigen::Vector3f> integral_image_normals(const ::pcl::PointCloud<Poin
 /// change the point is on), when at least 5 do (the centre among them) and they span a plane (the middle
 /// eigenvalue of their covariance above 1e-6 of the largest: points on a line give none). Normals already
 /// finite are left as they are; the new ones are unit length, not oriented. Integral images leave a band of
-/// some three pixels around every silhouette, rim and hole without normals: on a mug at 1.1 m a quarter of
-/// its pixels, among them the print around its rim (docs/concepts.md). max_distance does not grow with the
-/// depth: where the pixels are more than max_distance / 2 apart (about 5 m for 1 cm at fx = 525) too few
-/// points qualify and the point stays without a normal.
+/// some three pixels around every silhouette, rim and hole without normals: on a small object a large share
+/// of its pixels, among them a print around its rim (docs/concepts.md has the figures). max_distance does not
+/// grow with the depth: where the pixels are more than max_distance / 2 apart (about 5 m for 1 cm at fx = 525)
+/// too few points qualify and the point stays without a normal.
 /// @return the number of normals filled
 /// @throws c2f::invalid_argument when the cloud is not organized, sizes differ, radius_px is not in
 ///         [1, 1000] or max_distance is not > 0
@@ -266,8 +266,8 @@ struct FeatureParams {
   bool color = false;  ///< SHOT-colour (1344-D, needs RGB) instead of SHOT (352-D)
   /// Turn each SHOT local frame so that its z axis agrees with the oriented surface normal. PCL
   /// disambiguates the sign of z by a majority of the neighbours, which on flat or nearly symmetric
-  /// patches is a coin toss that differs from view to view: the descriptor then flips, and a scene keypoint's
-  /// SHOT on a box or a can can be farther from the model's at the same place than from a random one
+  /// patches is a coin toss that differs from view to view: the descriptor then flips, and the SHOT of a keypoint
+  /// on a box face in one view can be as far from the SHOT at the same place in another view as from a random one
   /// (docs/concepts.md has the figures).
   bool orient_lrf_by_normal = true;
   /// Search each keypoint's support once on a voxel grid (GridRadiusSearch) and give the same neighbours to
@@ -481,9 +481,11 @@ struct DescriptorInput {
 ///     NaN or infinite value, or all zeros, says that keypoint has no descriptor: it is dropped and counted
 ///     (CloudFeatures::dropped_descriptors).
 ///
-/// compute() is called once per cloud, on the calling thread; it may use in.num_threads threads. Descriptors are
-/// compared by squared Euclidean distance (LNBNN, MatchParams::max_sq_dist), so a descriptor whose scale differs
-/// from SHOT's (rows of about unit length) either scales its rows or comes with its own MatchParams.
+/// is_descriptor_type checks the first two (it does not know the point type); extract_features checks compute()
+/// for the cloud's point type when it is compiled. compute() is called once per cloud, on the calling thread; it
+/// may use in.num_threads threads. Descriptors are compared by squared Euclidean distance (LNBNN,
+/// MatchParams::max_sq_dist), so a descriptor whose scale differs from SHOT's (rows of about unit length) either
+/// scales its rows or comes with its own MatchParams.
 template <class D, class = void>
 struct is_descriptor_type : std::false_type {};
 template <class D>
@@ -548,7 +550,7 @@ DescriptorInput<PointT> descriptor_input(const ::pcl::PointCloud<PointT>& cloud,
     in.search = grid;
   } else {
     auto tree = std::make_shared<::pcl::search::KdTree<PointT>>();
-    tree->setInputCloud(surface);  // PCL's estimators set it again (and build the tree again) on compute()
+    tree->setInputCloud(surface);  // an estimator given in.surface keeps it; one given another surface rebuilds it
     in.search = tree;
   }
   in.keypoints = keys, in.keypoint_normals = key_normals;
@@ -588,6 +590,7 @@ template <class PointT>
 /// @throws c2f::invalid_argument when `rows` is not one row of `dim` per candidate
 inline void keep_valid_rows(DescriptorMatrix&& rows, std::size_t dim, const std::vector<std::size_t>& candidates,
                             CloudFeatures& out) {
+  if (candidates.empty() && rows.rows() == 0) return;  // nothing to describe: any empty matrix will do
   ::c2f::detail::require(std::size_t(rows.rows()) == candidates.size() && std::size_t(rows.cols()) == dim,
                          "extract_features: the descriptor type gave ", rows.rows(), " x ", rows.cols(), " values for ",
                          candidates.size(), " keypoints of dimension ", dim);
@@ -647,26 +650,31 @@ DescriptorMatrix ShotDescriptor::compute(const DescriptorInput<PointT>& in) cons
   }
 }
 
-/// Normals, keypoints and the descriptors of `descriptor` (a type of the descriptor concept, is_descriptor_type) of
-/// a cloud of PointT: the normals and keypoints of FeatureParams, each keypoint's support the surface within the
-/// descriptor's support_radius().
-/// @param keypoint_mask optional, one per input point: keypoints (and descriptors) only where it is non-zero,
-///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
-///        surface, or with FeatureParams::mask_support the masked points only
-/// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor, a radius is
-///         not positive, edge_normal_radius_px / edge_normal_distance are out of range, the descriptors would take
-///         more than max_descriptor_bytes, or the descriptor type gives other than one row of dim() per keypoint
-template <class PointT, class Descriptor, std::enable_if_t<is_descriptor_type_v<Descriptor>, int> = 0>
-CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params,
-                               const Descriptor& descriptor,
-                               const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
+namespace pcl_detail {
+/// True when D has `compute(const DescriptorInput<PointT>&) const` giving a DescriptorMatrix.
+template <class D, class PointT, class = void>
+struct computes_for : std::false_type {};
+template <class D, class PointT>
+struct computes_for<
+    D, PointT, std::void_t<decltype(std::declval<const D&>().compute(std::declval<const DescriptorInput<PointT>&>()))>>
+    : std::is_convertible<decltype(std::declval<const D&>().compute(std::declval<const DescriptorInput<PointT>&>())),
+                          DescriptorMatrix> {};
+template <class D, class PointT>
+inline constexpr bool computes_for_v = computes_for<D, PointT>::value;
+
+/// extract_features with a descriptor type; `radius_name` names its support radius in the messages.
+template <class PointT, class Descriptor>
+CloudFeatures extract_described(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params,
+                                const Descriptor& descriptor, const std::vector<std::uint32_t>* keypoint_mask,
+                                const char* radius_name) {
   ::c2f::detail::require(!keypoint_mask || keypoint_mask->size() == cloud.size(), "extract_features: the mask has ",
                          keypoint_mask ? keypoint_mask->size() : 0, " entries for ", cloud.size(), " points");
   ::c2f::detail::require(
       params.edge_normal_radius_px >= 0 && params.edge_normal_radius_px <= 1000 && params.edge_normal_distance > 0.0f,
       "extract_features: edge_normal_radius_px must be in [0, 1000] and edge_normal_distance > 0");
-  const std::size_t dim = std::size_t(descriptor.dim());
-  ::c2f::detail::require(dim > 0, "extract_features: the descriptor type's dim() is 0");
+  const auto dim_given = descriptor.dim();  // checked before it is a size: a signed -1 is refused, not wrapped
+  ::c2f::detail::require(dim_given > 0, "extract_features: the descriptor type's dim() is ", dim_given);
+  const std::size_t dim = std::size_t(dim_given);
   CloudFeatures out;
   auto t0 = ::c2f::detail::Clock::now();
   const FinitePoints finite = finite_points(cloud, "the cloud");
@@ -674,15 +682,15 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
   const float support = float(descriptor.support_radius());
   if (params.normal_radius < 0 || params.keypoint_radius < 0 || support < 0 || params.dense_radius < 0)
     out.resolution = cloud_resolution(finite.points);
-  ::pcl::PointCloud<::pcl::Normal> normals = pcl_detail::cloud_normals(cloud, finite, params, out.resolution);
-  pcl_detail::oriented_surface(cloud, finite, normals, out);
+  ::pcl::PointCloud<::pcl::Normal> normals = cloud_normals(cloud, finite, params, out.resolution);
+  oriented_surface(cloud, finite, normals, out);
   out.normals_ms = ::c2f::detail::ms_since(t0);
 
   t0 = ::c2f::detail::Clock::now();
-  const float kr = pcl_detail::resolve_radius(params.keypoint_radius, out.resolution, "keypoint_radius");
-  const float sr = pcl_detail::resolve_radius(support, out.resolution, "the descriptor's support_radius");
-  const float dr = pcl_detail::resolve_radius(params.dense_radius, out.resolution, "dense_radius");
-  const std::vector<std::size_t> candidates = pcl_detail::sample_keypoints(out, kr, dr, keypoint_mask);
+  const float kr = resolve_radius(params.keypoint_radius, out.resolution, "keypoint_radius");
+  const float sr = resolve_radius(support, out.resolution, radius_name);
+  const float dr = resolve_radius(params.dense_radius, out.resolution, "dense_radius");
+  const std::vector<std::size_t> candidates = sample_keypoints(out, kr, dr, keypoint_mask);
   out.keypoints_ms = ::c2f::detail::ms_since(t0);
   const std::uint64_t cost = std::uint64_t(candidates.size()) * dim * sizeof(float);
   ::c2f::detail::require(cost <= params.max_descriptor_bytes, "extract_features: a keypoint radius of ", kr, " gives ",
@@ -692,14 +700,34 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
                          " MB); use a larger keypoint radius");
 
   t0 = ::c2f::detail::Clock::now();
-  const DescriptorInput<PointT> in =
-      pcl_detail::descriptor_input(cloud, out, normals, candidates, params, sr, keypoint_mask);
-  pcl_detail::keep_valid_rows(descriptor.compute(in), dim, candidates, out);
+  const DescriptorInput<PointT> in = descriptor_input(cloud, out, normals, candidates, params, sr, keypoint_mask);
+  keep_valid_rows(descriptor.compute(in), dim, candidates, out);
   out.descriptors_ms = ::c2f::detail::ms_since(t0);
   ::c2f::detail::require(!out.keypoints.empty() || keypoint_mask,
-                         "extract_features: no keypoint got a valid descriptor (", candidates.size(),
-                         " keypoints, support radius ", sr, " m): the cloud has too few points");
+                         "extract_features: no keypoint got a valid descriptor (", candidates.size(), " keypoints, ",
+                         radius_name, " ", sr, " m): the cloud has too few points");
   return out;
+}
+}  // namespace pcl_detail
+
+/// Normals, keypoints and the descriptors of `descriptor` (a type of the descriptor concept, is_descriptor_type) of
+/// a cloud of PointT: the normals and keypoints of FeatureParams, each keypoint's support the surface within the
+/// descriptor's support_radius().
+/// @param keypoint_mask optional, one per input point: keypoints (and descriptors) only where it is non-zero,
+///        e.g. the segment labels, so that no descriptor is computed on the table; descriptors see the whole
+///        surface, or with FeatureParams::mask_support the masked points only
+/// @throws c2f::invalid_argument when the cloud has no finite point, too few points for a descriptor, a radius is
+///         not positive, edge_normal_radius_px / edge_normal_distance are out of range, dim() is not positive, the
+///         descriptors would take more than max_descriptor_bytes, or the descriptor type gives other than one row of
+///         dim() per keypoint
+template <class PointT, class Descriptor, std::enable_if_t<is_descriptor_type_v<Descriptor>, int> = 0>
+CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params,
+                               const Descriptor& descriptor,
+                               const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
+  static_assert(pcl_detail::computes_for_v<Descriptor, PointT>,
+                "c2f: the descriptor type needs DescriptorMatrix compute(const DescriptorInput<PointT>&) const for "
+                "this point type (see is_descriptor_type)");
+  return pcl_detail::extract_described(cloud, params, descriptor, keypoint_mask, "the descriptor's support_radius");
 }
 
 /// Normals, keypoints and SHOT descriptors (ShotDescriptor::from(params)) of a cloud of PointT (x, y, z, and RGB for
@@ -707,7 +735,7 @@ CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const Fea
 template <class PointT>
 CloudFeatures extract_features(const ::pcl::PointCloud<PointT>& cloud, const FeatureParams& params = {},
                                const std::vector<std::uint32_t>* keypoint_mask = nullptr) {
-  return extract_features(cloud, params, ShotDescriptor::from(params), keypoint_mask);
+  return pcl_detail::extract_described(cloud, params, ShotDescriptor::from(params), keypoint_mask, "shot_radius");
 }
 
 /// The dense model (ICP, verification) of extracted features: the dense points with their normals.

@@ -6,8 +6,8 @@
 ///
 /// Why: pcl::SHOTLocalReferenceFrameEstimationOMP searches each keypoint's neighbourhood twice (once in
 /// computeFeature, once more in getLocalRF) and pcl::SHOTEstimationOMP a third time, each with a KD tree
-/// (pcl::search::KdTree over FLANN). On a VGA Kinect scene those searches were the largest part of the
-/// SHOT stage. The results are PCL's: every point with squared distance below the float square of the
+/// (pcl::search::KdTree over FLANN), and on a VGA scene those searches take much of the SHOT stage
+/// (docs/concepts.md). The results are PCL's: every point with squared distance below the float square of the
 /// radius, sorted by (squared distance, index) as FLANN sorts them.
 
 #include <pcl/common/point_tests.h>

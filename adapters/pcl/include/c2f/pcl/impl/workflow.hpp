@@ -591,9 +591,9 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const
 
 namespace internal {
 /// SHOT-colour rows are the shape histogram (352 values) and the colour histogram (992). Without the shape part PCL
-/// writes the colour histogram first and leaves the last 352 values zero: a database whose rows end so was trained
-/// by a c2f that dropped the shape part (at `--threads 0`, before 2026-12-20); scenes are now described with both
-/// parts, so such a database would match nothing: refused.
+/// writes the colour histogram first and leaves the last 352 values zero: a database whose rows end so has no shape
+/// part (an early c2f wrote such databases at `--threads 0`; docs/history/ has it), while scenes are described
+/// with both parts, so such a database would match nothing: refused.
 inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings& settings) {
   if (!settings.color) return;
   for (const TrainedObject& o : m.objects)
