@@ -48,9 +48,9 @@ struct Fpfh {
     est.compute(out);
     c2f::DescriptorMatrix rows(Eigen::Index(out.size()), 33);
     for (std::size_t k = 0; k < out.size(); ++k) {
-      const Eigen::Map<const Eigen::RowVectorXf> h(out[k].histogram, 33);
-      const float norm = h.norm();  // 0 (a keypoint without neighbours) stays 0: c2f drops that row
-      rows.row(Eigen::Index(k)) = norm > 0.0f ? Eigen::RowVectorXf(h / norm) : Eigen::RowVectorXf(h);
+      auto row = rows.row(Eigen::Index(k));
+      row = Eigen::Map<const Eigen::RowVectorXf>(out[k].histogram, 33);
+      if (const float norm = row.norm(); norm > 0.0f) row /= norm;  // 0 (no neighbours) stays 0: c2f drops it
     }
     return rows;
   }

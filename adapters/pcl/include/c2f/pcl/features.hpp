@@ -606,13 +606,12 @@ inline void keep_valid_rows(DescriptorMatrix&& rows, std::size_t dim, const std:
     if (ok && sum > 0.0f) kept.push_back(k);
   }
   out.dropped_descriptors = candidates.size() - kept.size();
-  for (std::size_t k : kept) out.keypoints.push_back(candidates[k]);
-  if (kept.size() == candidates.size()) {
-    out.descriptors = std::move(rows);
-    return;
+  for (std::size_t r = 0; r < kept.size(); ++r) {  // the kept rows moved up in place (kept[r] >= r)
+    out.keypoints.push_back(candidates[kept[r]]);
+    if (kept[r] != r) rows.row(Eigen::Index(r)) = rows.row(Eigen::Index(kept[r]));
   }
-  out.descriptors.resize(Eigen::Index(kept.size()), Eigen::Index(dim));
-  for (std::size_t r = 0; r < kept.size(); ++r) out.descriptors.row(Eigen::Index(r)) = rows.row(Eigen::Index(kept[r]));
+  rows.conservativeResize(Eigen::Index(kept.size()), Eigen::Index(dim));  // row-major: the first rows stay
+  out.descriptors = std::move(rows);
 }
 
 }  // namespace pcl_detail
@@ -651,14 +650,15 @@ DescriptorMatrix ShotDescriptor::compute(const DescriptorInput<PointT>& in) cons
 }
 
 namespace pcl_detail {
+/// What D's `compute(const DescriptorInput<PointT>&) const` gives.
+template <class D, class PointT>
+using compute_result_t = decltype(std::declval<const D&>().compute(std::declval<const DescriptorInput<PointT>&>()));
 /// True when D has `compute(const DescriptorInput<PointT>&) const` giving a DescriptorMatrix.
 template <class D, class PointT, class = void>
 struct computes_for : std::false_type {};
 template <class D, class PointT>
-struct computes_for<
-    D, PointT, std::void_t<decltype(std::declval<const D&>().compute(std::declval<const DescriptorInput<PointT>&>()))>>
-    : std::is_convertible<decltype(std::declval<const D&>().compute(std::declval<const DescriptorInput<PointT>&>())),
-                          DescriptorMatrix> {};
+struct computes_for<D, PointT, std::void_t<compute_result_t<D, PointT>>>
+    : std::is_convertible<compute_result_t<D, PointT>, DescriptorMatrix> {};
 template <class D, class PointT>
 inline constexpr bool computes_for_v = computes_for<D, PointT>::value;
 
