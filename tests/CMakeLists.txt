@@ -1,8 +1,10 @@
 find_package(Catch2 2.13 REQUIRED)
 include(Catch)
 
-# Catch2's main, compiled once for the three test binaries (it is one of the slower translation units).
+# Catch2's main, compiled once for the three test binaries (it is one of the slower translation units), at -O1:
+# the runner's speed does not show in the tests' times, its compile time does in CI's.
 add_library(c2f_catch_main OBJECT main.cpp)
+target_compile_options(c2f_catch_main PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O1>)
 target_link_libraries(c2f_catch_main PUBLIC Catch2::Catch2)
 
 # One test binary for the core (few binaries: link and discovery time), adapters appended when found.

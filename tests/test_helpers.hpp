@@ -1,10 +1,15 @@
 #pragma once
 // Helpers shared by the tests: random data and a naive reference k-NN written independently of
 // the library's indices.
+#include <unistd.h>
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstdint>
+#include <filesystem>
 #include <random>
+#include <string>
+#include <system_error>
 #include <utility>
 #include <vector>
 
@@ -21,6 +26,21 @@ constexpr bool kSanitized = __has_feature(address_sanitizer);
 #else
 constexpr bool kSanitized = false;
 #endif
+
+/// A file name in this test process's own scratch folder (the system's temporary folder, c2f_tests_PID), which is
+/// removed with what is in it when the process ends.
+inline std::filesystem::path scratch(const std::string& name) {
+  struct Folder {
+    std::filesystem::path path;
+    ~Folder() {
+      std::error_code ec;
+      std::filesystem::remove_all(path, ec);
+    }
+  };
+  static const Folder folder{std::filesystem::temp_directory_path() / ("c2f_tests_" + std::to_string(::getpid()))};
+  std::filesystem::create_directories(folder.path);
+  return folder.path / name;
+}
 
 /// A cloud of points and their normals, given as vectors.
 inline PointNormalCloud cloud_of(const std::vector<Eigen::Vector3f>& p, const std::vector<Eigen::Vector3f>& n) {

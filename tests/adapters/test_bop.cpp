@@ -12,6 +12,7 @@
 #ifdef C2F_TEST_BOP_OPENCV
 #include "c2f/opencv/bop.hpp"
 #endif
+#include "test_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace c2f;
@@ -22,11 +23,7 @@ std::string ycbv_dir() {
     if (fs::exists(fs::path(C2F_SOURCE_DIR) / d)) return (fs::path(C2F_SOURCE_DIR) / d).lexically_normal().string();
   return "";
 }
-fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("c2f_bop_tests_" + std::to_string(::getpid())) / name;
-  fs::create_directories(p.parent_path());
-  return p;
-}
+using test::scratch;
 void write(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
 }  // namespace
 

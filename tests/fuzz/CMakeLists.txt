@@ -27,10 +27,14 @@ endfunction()
 
 c2f_fuzzer(fuzz_database SOURCES fuzz_database.cpp SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/seeds/database REGRESSIONS database)
 if(TARGET c2f::bop AND TARGET c2f_synth)
-  c2f_fuzzer(fuzz_json REGRESSIONS json SOURCES fuzz_json.cpp ${PROJECT_SOURCE_DIR}/examples/common/evaluate.cpp
+  # the readers of c2f evaluate come from c2f_synth, compiled once for the tests and this harness: evaluate.cpp
+  # with libFuzzer's coverage instrumentation, so that the fuzzer sees their branches (synth.cpp without it)
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/examples/common/evaluate.cpp TARGET_DIRECTORY c2f_synth
+                              PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
+  c2f_fuzzer(fuzz_json REGRESSIONS json SOURCES fuzz_json.cpp
              SEEDS ${CMAKE_CURRENT_SOURCE_DIR}/seeds/json ${shared_data}/ycbv_bop/models/models_info.json
                    ${shared_data}/ycbv_bop/test/000001/scene_camera.json ${shared_data}/ycbv_bop/test/000001/scene_gt.json
-             LIBS c2f::bop)
+             LIBS c2f_synth c2f::bop)
 endif()
 if(TARGET c2f::pcl)
   c2f_fuzzer(fuzz_cloud REGRESSIONS cloud SOURCES fuzz_cloud.cpp

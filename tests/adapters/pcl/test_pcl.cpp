@@ -57,11 +57,7 @@ std::string data_dir() {
     WARN("skipped: ../shared/data (beside the checkout) is absent; this test needs real data"); \
     return;                                                                                     \
   }
-fs::path scratch(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("c2f_pcl_tests_" + std::to_string(::getpid())) / name;
-  fs::create_directories(p.parent_path());
-  return p;
-}
+using test::scratch;
 // a box, a can and a bottle, each in every one of `scenes` scenes seen from 2 viewpoints; 18 training views
 synth::SynthParams small_rendered_set(const fs::path& dir, std::size_t scenes) {
   synth::SynthParams p;
