@@ -1,17 +1,41 @@
 find_package(Catch2 2.13 REQUIRED)
 include(Catch)
 
-# Catch2's main, compiled once for the three test binaries (it is one of the slower translation units), at -O1:
-# the runner's speed does not show in the tests' times, its compile time does in CI's.
+# Catch2's main, compiled once for the three test binaries (it is one of the slower translation units), at -O1
+# and without the sanitizers' checks: the runner's speed does not show in the tests' times, its compile time does
+# in CI's, and it is not the code under test.
 add_library(c2f_catch_main OBJECT main.cpp)
-target_compile_options(c2f_catch_main PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O1>)
+target_compile_options(c2f_catch_main PRIVATE "$<$<CXX_COMPILER_ID:GNU,Clang>:-O1;-fno-sanitize=all>")
 target_link_libraries(c2f_catch_main PUBLIC Catch2::Catch2)
 
+# The order of the translation units here is the order Ninja starts them in once their inputs are there: the
+# slowest first (the PCL tests, then the core's in falling compile time), so that no long one is left to
+# compile alone at the end of a 2-core build (docs/history/ci_time.md).
+
+# PCL tests: a second binary (PCL headers compile slowly), built without -march=native like PCL itself.
+if(TARGET c2f_pcl_workflow)
+  add_executable(c2f_pcl_tests adapters/pcl/test_pcl.cpp)
+  target_include_directories(c2f_pcl_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(c2f_pcl_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f_synth c2f_model_files c2f::pcl c2f::bop c2f_catch_main c2f_warnings)
+  if(TARGET c2f::opencv)  # a model built from rendered frames, trained and recognised
+    target_link_libraries(c2f_pcl_tests PRIVATE c2f::opencv)
+    target_compile_definitions(c2f_pcl_tests PRIVATE C2F_TEST_OPENCV)
+  endif()
+  # Debian's PCL is built as C++14, where PCL_MAKE_ALIGNED_OPERATOR_NEW gives point clouds Eigen's
+  # operator new (malloc); in C++17 code the same class has none, so a cloud PCL allocates and our
+  # shared_ptr deletes goes malloc -> operator delete: benign with glibc, but ASan aborts on it.
+  # COST: ctest -j starts the costliest tests first; without it (a fresh clone has no cost data) the
+  # end-to-end PCL tests, 7-8 minutes each under ASan, start last and run alone at the end.
+  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 900 COST 1000
+                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
+endif()
+
 # One test binary for the core (few binaries: link and discovery time), adapters appended when found.
-add_executable(c2f_tests core/test_traits.cpp search/test_indices.cpp search/test_lnbnn.cpp
-                         recognition/test_voting.cpp recognition/test_fine.cpp registration/test_registration.cpp
-                         verification/test_verification.cpp pipeline/test_recognizer.cpp io/test_database_file.cpp
-                         registration/test_ppf.cpp io/test_cloud_file.cpp)
+add_executable(c2f_tests pipeline/test_recognizer.cpp registration/test_registration.cpp search/test_lnbnn.cpp
+                         recognition/test_fine.cpp verification/test_verification.cpp io/test_database_file.cpp
+                         registration/test_ppf.cpp search/test_indices.cpp io/test_cloud_file.cpp
+                         recognition/test_voting.cpp core/test_traits.cpp)
 target_include_directories(c2f_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
 target_link_libraries(c2f_tests PRIVATE c2f::c2f c2f_catch_main c2f_project_options)
 if(TARGET c2f::hnswlib)
@@ -45,25 +69,6 @@ if(TARGET c2f_synth)
   target_compile_definitions(c2f_tool_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(c2f_tool_tests PRIVATE c2f_synth nlohmann_json::nlohmann_json c2f_catch_main c2f_warnings)
   catch_discover_tests(c2f_tool_tests TEST_PREFIX "c2f/tool/" PROPERTIES TIMEOUT 600)
-endif()
-
-# PCL tests: a second binary (PCL headers compile slowly), built without -march=native like PCL itself.
-if(TARGET c2f_pcl_workflow)
-  add_executable(c2f_pcl_tests adapters/pcl/test_pcl.cpp)
-  target_include_directories(c2f_pcl_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
-  target_compile_definitions(c2f_pcl_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  target_link_libraries(c2f_pcl_tests PRIVATE c2f_pcl_workflow c2f_synth c2f_model_files c2f::pcl c2f::bop c2f_catch_main c2f_warnings)
-  if(TARGET c2f::opencv)  # a model built from rendered frames, trained and recognised
-    target_link_libraries(c2f_pcl_tests PRIVATE c2f::opencv)
-    target_compile_definitions(c2f_pcl_tests PRIVATE C2F_TEST_OPENCV)
-  endif()
-  # Debian's PCL is built as C++14, where PCL_MAKE_ALIGNED_OPERATOR_NEW gives point clouds Eigen's
-  # operator new (malloc); in C++17 code the same class has none, so a cloud PCL allocates and our
-  # shared_ptr deletes goes malloc -> operator delete: benign with glibc, but ASan aborts on it.
-  # COST: ctest -j starts the costliest tests first; without it (a fresh clone has no cost data) the
-  # end-to-end PCL tests, 7-8 minutes each under ASan, start last and run alone at the end.
-  catch_discover_tests(c2f_pcl_tests TEST_PREFIX "c2f/pcl/" PROPERTIES TIMEOUT 900 COST 1000
-                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
 endif()
 
 if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES AND C2F_INSTALL)

@@ -16,6 +16,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -219,7 +220,38 @@ class GridRadiusSearch : public ::pcl::search::Search<PointT> {
           if (d < r2) found.push_back(key(d, cloud_idx_[j]));
         }
       }
-    std::sort(found.begin(), found.end());
+    sort_keys(found);
+  }
+
+  // Sorts neighbour keys ascending: a least-significant-byte radix sort (a byte every key shares is skipped),
+  // std::sort for short lists. The keys are distinct (the index is part of each), so the order is the one any
+  // sort gives; a neighbourhood of SHOT's support has thousands of points, where the radix sort is the faster.
+  static void sort_keys(std::vector<std::uint64_t>& keys) {
+    const std::size_t n = keys.size();
+    if (n < 256) {
+      std::sort(keys.begin(), keys.end());
+      return;
+    }
+    std::array<std::array<std::uint32_t, 256>, 8> count{};
+    for (const std::uint64_t k : keys)
+      for (std::size_t b = 0; b < 8; ++b) ++count[b][(k >> (8 * b)) & 0xffu];
+    thread_local std::vector<std::uint64_t> spare;
+    spare.resize(n);
+    std::uint64_t* from = keys.data();
+    std::uint64_t* to = spare.data();
+    for (std::size_t b = 0; b < 8; ++b) {
+      std::array<std::uint32_t, 256>& c = count[b];
+      if (c[(from[0] >> (8 * b)) & 0xffu] == n) continue;  // every key has this byte
+      std::uint32_t sum = 0;
+      for (std::uint32_t& x : c) {
+        const std::uint32_t here = x;
+        x = sum;
+        sum += here;
+      }
+      for (std::size_t i = 0; i < n; ++i) to[c[(from[i] >> (8 * b)) & 0xffu]++] = from[i];
+      std::swap(from, to);
+    }
+    if (from != keys.data()) std::copy(from, from + n, keys.data());
   }
 
   float cell_;
