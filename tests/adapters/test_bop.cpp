@@ -1,7 +1,5 @@
 // BOP data sets: the layout's files (c2f/bop/dataset.hpp) on ../shared/data/ycbv_bop, the results CSV, and
 // the pose-error functions of the benchmark (c2f/bop/metrics.hpp) against values worked out by hand.
-#include <unistd.h>
-
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>

@@ -8,7 +8,6 @@
 #include <pcl/search/kdtree.h>
 #include <catch2/catch.hpp>
 
-#include <unistd.h>
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -780,8 +779,7 @@ TEST_CASE("c2f segment writes a labelled cloud organized like the input", "[pcl]
 }
 
 TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evaluate finds the objects", "[pcl][synth]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_test_synth_pipeline_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = scratch("synth_pipeline");  // removed with the scratch folder
   const synth::SynthParams p = small_rendered_set(dir, 1);
   workflow::FeatureSettings fs_;
   fs_.color = true;
@@ -848,14 +846,12 @@ TEST_CASE("rendered scenes: c2f synth -> train from views -> recognize -> evalua
     }
     CHECK(rsift.fp <= r.fp);
   }
-  fs::remove_all(dir);
 }
 
 #ifdef C2F_TEST_OPENCV
 TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as well as one trained on the true views",
           "[pcl][opencv][synth]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_test_built_model_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = scratch("built_model");  // removed with the scratch folder
   const synth::SynthParams p = small_rendered_set(dir, 2);
   const std::vector<synth::Mesh> meshes = synth::dataset_objects(p);  // meshes[0]: the box
   const std::string name = meshes[0].name;                            // the box: rebuilt from frames
@@ -916,7 +912,6 @@ TEST_CASE("a model built from RGB-D frames (c2f build-model) is recognised as we
   CHECK(mine.fp <= base.fp);
   CHECK(mine.mean(&eval::PoseErrors::translation) < 0.01);
   CHECK(mine.mean(&eval::PoseErrors::rotation_deg) < 3.0);
-  fs::remove_all(dir);
 }
 #endif
 
