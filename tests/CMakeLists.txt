@@ -31,7 +31,12 @@ if(TARGET c2f_pcl_workflow)
                        ENVIRONMENT "ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0")
 endif()
 
-# One test binary for the core (few binaries: link and discovery time), adapters appended when found.
+# One test binary for the core (few binaries: link and discovery time), adapters appended when found. Its
+# sources compile as two unity translation units (CMake's UNITY_BUILD, in the order listed: the core's eight
+# slowest, then the rest): nearly every one includes the recogniser's headers, which are then parsed and their
+# templates instantiated once per batch instead of once per file. Turn C2F_UNITY_TESTS off to compile them one by
+# one (quicker to rebuild after an edit to one test file, slower from scratch).
+option(C2F_UNITY_TESTS "Compile the core test binary's sources as two unity translation units" ON)
 add_executable(c2f_tests pipeline/test_recognizer.cpp registration/test_registration.cpp search/test_lnbnn.cpp
                          recognition/test_fine.cpp verification/test_verification.cpp io/test_database_file.cpp
                          registration/test_ppf.cpp search/test_indices.cpp io/test_cloud_file.cpp
@@ -58,6 +63,7 @@ if(TARGET c2f::bop)
   endif()
 endif()
 target_compile_definitions(c2f_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set_target_properties(c2f_tests PROPERTIES UNITY_BUILD ${C2F_UNITY_TESTS} UNITY_BUILD_BATCH_SIZE 8)
 catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
 
 # The tool's own parts without PCL (synth, evaluate, plots): built without -march=native like the

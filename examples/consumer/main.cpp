@@ -1,6 +1,12 @@
-// Built by the tests against an installed copy of c2f (find_package(c2f CONFIG)).
-#include <c2f/c2f.hpp>
+// Built by the tests against an installed copy of c2f (find_package(c2f CONFIG)), and against the build
+// folder's export. It includes the headers it uses rather than the umbrella c2f/c2f.hpp, whose recognition
+// pipeline takes far longer to compile (examples/01_minimal.cpp and the tests include the umbrella).
+#include <c2f/recognition/voting.hpp>
+#include <c2f/search/brute_force_index.hpp>
+#include <c2f/search/feature_database.hpp>
+#include <c2f/search/lnbnn.hpp>
 #include <cstdio>
+#include <string>
 
 #ifdef CONSUMER_WITH_HNSWLIB
 bool hnswlib_part_works();

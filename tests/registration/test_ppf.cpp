@@ -61,6 +61,24 @@ PointNormalCloud visible_part(const PointNormalCloud& model, const Eigen::Matrix
 
 }  // namespace
 
+TEST_CASE("a point pair frame turns its normal onto +x, also a normal opposite to +x", "[registration][ppf]") {
+  std::mt19937 rng{7};
+  std::normal_distribution<float> g(0.f, 1.f);
+  std::vector<Eigen::Vector3f> normals = {
+      -Eigen::Vector3f::UnitX(),         Eigen::Vector3f::UnitX(),           Eigen::Vector3f(-1.f, 1e-4f, -2e-4f),
+      Eigen::Vector3f(-1.f, 0.f, 6e-3f), Eigen::Vector3f(-1.f, 1e-20f, 0.f), Eigen::Vector3f(-1.f, -1e-3f, 0.f)};
+  for (int i = 0; i < 200; ++i) normals.emplace_back(g(rng), g(rng), g(rng));
+  for (const Eigen::Vector3f& n : normals) {
+    const Eigen::Vector3f p(0.1f, -0.2f, 0.3f);
+    const Eigen::Isometry3f T = detail::ppf_frame(p, n);
+    const Eigen::Matrix3f R = T.linear();
+    CHECK((R * n.normalized() - Eigen::Vector3f::UnitX()).norm() < 1e-5f);
+    CHECK((R.transpose() * R - Eigen::Matrix3f::Identity()).norm() < 1e-5f);
+    CHECK(R.determinant() == Approx(1.f).margin(1e-5));
+    CHECK((T * p).norm() < 1e-6f);
+  }
+}
+
 TEST_CASE("approximate_diameter is exact for a box, within 15% for an L", "[registration][ppf]") {
   Eigen::Matrix3Xf box = 0.5f * (Eigen::Matrix3Xf::Random(3, 500).array() + 1.0f).matrix();  // in [0, 1]^3
   box.row(0) *= 0.12f, box.row(1) *= 0.04f, box.row(2) *= 0.05f;

@@ -68,9 +68,22 @@ struct PpfHypothesis {
 
 namespace detail {
 
+/// The rotation that turns n onto +x by the smallest angle: the quaternion (1 + c, n x x) normalised, c = n . x,
+/// with 1 + c from the other two components where it would cancel (c < 0), so that normals close to -x turn
+/// accurately too; n exactly -x turns half a turn about z. Eigen's Quaternion::FromTwoVectors would instantiate a
+/// 2 x 3 JacobiSVD for the opposite case, which every translation unit that includes this header compiles.
+inline Eigen::Quaternionf rotation_onto_x(const Eigen::Vector3f& n) {
+  const Eigen::Vector3f v = n.normalized();
+  const float c = v.x();
+  const float yz2 = v.y() * v.y() + v.z() * v.z();
+  const Eigen::Quaternionf q(c >= 0.0f ? 1.0f + c : yz2 / (1.0f - c), 0.0f, v.z(), -v.y());  // (w, x, y, z)
+  if (q.squaredNorm() < 1e-30f) return Eigen::Quaternionf(0.0f, 0.0f, 0.0f, 1.0f);
+  return q.normalized();
+}
+
 /// The rigid transform that moves p to the origin and turns n onto +x.
 inline Eigen::Isometry3f ppf_frame(const Eigen::Vector3f& p, const Eigen::Vector3f& n) {
-  const Eigen::Quaternionf q = Eigen::Quaternionf::FromTwoVectors(n, Eigen::Vector3f::UnitX());
+  const Eigen::Quaternionf q = rotation_onto_x(n);
   Eigen::Isometry3f T = Eigen::Isometry3f::Identity();
   T.linear() = q.toRotationMatrix();
   T.translation() = -(T.linear() * p);
