@@ -131,12 +131,31 @@ if(C2F_BUILD_TESTS OR C2F_BUILD_EXAMPLES)
     target_compile_options(c2f_project_options INTERFACE -march=native)
   endif()
 endif()
+if(C2F_BUILD_EXAMPLES AND TARGET c2f::pcl)
+  # c2f/pcl/workflow.hpp compiled once (C2F_SEPARATE_COMPILATION) for the tool, the PCL tests and the
+  # benchmarks: PCL's heavy headers are parsed by this library and by the translation units that use PCL.
+  add_library(c2f_pcl_workflow STATIC adapters/pcl/src/workflow.cpp)
+  target_compile_definitions(c2f_pcl_workflow PUBLIC C2F_SEPARATE_COMPILATION)
+  target_link_libraries(c2f_pcl_workflow PUBLIC c2f::pcl PRIVATE c2f_warnings)
+  if(TARGET c2f::opencv)  # SIFT beside SHOT in train / recognize, BOP images
+    target_link_libraries(c2f_pcl_workflow PUBLIC c2f::opencv)
+  endif()
+endif()
+# The workflow above, then tests/, then examples/: Ninja 1.11 starts the compiles that are ready in the order the
+# build file lists them, which is this order, and the workflow and the test binaries' translation units are the
+# longest (started last, they compiled alone at the end of a 2-core build; docs/history/ci_time.md). tests/ uses
+# the example libraries (c2f_synth, ...) by name; CMake resolves the names when it generates the build.
 if(C2F_BUILD_TESTS)
-  enable_testing()  # before examples/: it registers the example and tool tests
+  enable_testing()
+  add_subdirectory(tests)
 endif()
 if(C2F_BUILD_EXAMPLES)
   add_subdirectory(examples)
 endif()
-if(C2F_BUILD_TESTS)
-  add_subdirectory(tests)
+# libFuzzer harnesses (clang): each also runs as a test for a fixed budget (docs/fuzzing.md says how to run
+# them longer). The sanitizer preset turns them on. After examples/: they set a compile option on c2f_synth's
+# evaluate.cpp.
+option(C2F_BUILD_FUZZERS "Build the libFuzzer harnesses of the file readers (clang) and run each as a test" OFF)
+if(C2F_BUILD_TESTS AND C2F_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()

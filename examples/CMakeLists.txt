@@ -41,12 +41,7 @@ add_library(c2f_synth STATIC common/synth.cpp common/evaluate.cpp)
 target_include_directories(c2f_synth PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(c2f_synth PUBLIC c2f::c2f PRIVATE c2f::bop nlohmann_json::nlohmann_json c2f_warnings)
 target_link_libraries(c2f_tool PRIVATE c2f_synth)
-if(TARGET c2f::pcl)
-  # c2f/pcl/workflow.hpp compiled once (C2F_SEPARATE_COMPILATION) for the tool, the PCL tests and the
-  # benchmarks: PCL's heavy headers are parsed by this library and by the translation units that use PCL.
-  add_library(c2f_pcl_workflow STATIC ${PROJECT_SOURCE_DIR}/adapters/pcl/src/workflow.cpp)
-  target_compile_definitions(c2f_pcl_workflow PUBLIC C2F_SEPARATE_COMPILATION)
-  target_link_libraries(c2f_pcl_workflow PUBLIC c2f::pcl PRIVATE c2f_warnings)
+if(TARGET c2f_pcl_workflow)  # defined in the top-level CMakeLists.txt
   target_link_libraries(c2f_tool PRIVATE c2f_pcl_workflow)
   target_compile_definitions(c2f_tool PRIVATE C2F_HAVE_PCL)
   option(C2F_BUILD_PCL_EXAMPLE "Build examples/02_recognize_pcl (the sanitizer build skips it: PCL compiles slowly)" ON)
@@ -70,9 +65,6 @@ if(TARGET c2f::opencv)
   target_link_libraries(c2f_opencv_workflow PUBLIC c2f::c2f c2f_model_files PRIVATE c2f::opencv c2f_warnings)
   target_link_libraries(c2f_tool PRIVATE c2f_opencv_workflow)
   target_compile_definitions(c2f_tool PRIVATE C2F_HAVE_OPENCV)
-  if(TARGET c2f_pcl_workflow)  # SIFT beside SHOT in train / recognize, BOP images
-    target_link_libraries(c2f_pcl_workflow PUBLIC c2f::opencv)
-  endif()
 endif()
 set_target_properties(c2f_tool PROPERTIES OUTPUT_NAME c2f RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 if(C2F_BUILD_PROGRAMS AND C2F_INSTALL)

@@ -9,8 +9,9 @@ target_compile_options(c2f_catch_main PRIVATE "$<$<CXX_COMPILER_ID:GNU,Clang>:-O
 target_link_libraries(c2f_catch_main PUBLIC Catch2::Catch2)
 
 # The order of the translation units here is the order Ninja starts them in once their inputs are there: the
-# slowest first (the PCL tests, then the core's in falling compile time), so that no long one is left to
-# compile alone at the end of a 2-core build (docs/history/ci_time.md).
+# slowest first, so that no long one is left to compile alone at the end of a 2-core build
+# (docs/history/ci_time.md). This folder is added before examples/, whose libraries (c2f_synth, c2f_model_files)
+# the binaries link by name; C2F_BUILD_EXAMPLES says whether they will be there.
 
 # PCL tests: a second binary (PCL headers compile slowly), built without -march=native like PCL itself.
 if(TARGET c2f_pcl_workflow)
@@ -68,7 +69,7 @@ catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
 
 # The tool's own parts without PCL (synth, evaluate, plots): built without -march=native like the
 # library c2f_synth they test (Eigen's fixed-size types must have one layout across translation units).
-if(TARGET c2f_synth)
+if(C2F_BUILD_EXAMPLES)  # c2f_synth
   find_package(nlohmann_json 3 REQUIRED)
   add_executable(c2f_tool_tests tools/test_synth.cpp tools/test_evaluate.cpp tools/test_plot.cpp)
   target_include_directories(c2f_tool_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
@@ -82,7 +83,7 @@ if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES AND C2F_INSTALL)
   # every component that was built; with PCL, its header-only workflow must give c2f recognize's detections
   # on the milk scene (real data beside the checkout).
   set(consumer_args)
-  if(TARGET c2f_tool AND TARGET c2f::pcl)
+  if(TARGET c2f::pcl)  # the tool and the workflow are built
     set(consumer_args -DTOOL=$<TARGET_FILE:c2f_tool> -DMODELS=${PROJECT_SOURCE_DIR}/../shared/data/milk/milk_model.pcd
                       -DSCENE=${PROJECT_SOURCE_DIR}/../shared/data/milk/milk_scene.pcd)
   endif()
@@ -98,11 +99,4 @@ endif()
 if(TARGET docs)
   # the API reference of the public headers builds without a Doxygen warning (cmake/docs.cmake)
   add_test(NAME c2f/docs_without_warnings COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target docs)
-endif()
-
-# libFuzzer harnesses (clang): each also runs as a test for a fixed budget (docs/fuzzing.md says how to run
-# them longer). The sanitizer preset turns them on.
-option(C2F_BUILD_FUZZERS "Build the libFuzzer harnesses of the file readers (clang) and run each as a test" OFF)
-if(C2F_BUILD_FUZZERS)
-  add_subdirectory(fuzz)
 endif()

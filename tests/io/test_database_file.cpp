@@ -2,11 +2,11 @@
 #include <catch2/catch.hpp>
 #include <cstring>
 
-#include <unistd.h>
 #include <filesystem>
 #include <fstream>
 
 #include "../examples/common/synthetic_scene.hpp"
+#include "test_helpers.hpp"
 #include "c2f/c2f.hpp"
 #include "c2f/io/database_file.hpp"
 
@@ -43,7 +43,7 @@ void write(const std::string& f, const std::vector<char>& b) {
 }  // namespace
 
 TEST_CASE("database files round-trip and refuse truncation, corruption and foreign files", "[io]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_db_test_" + std::to_string(::getpid()));
+  const fs::path dir = test::scratch("db_file");
   fs::create_directories(dir);
   const std::string file = (dir / "db.c2f").string();
   const TrainedModels m = sample_models();
@@ -145,7 +145,6 @@ TEST_CASE("database files round-trip and refuse truncation, corruption and forei
   write(file, bad);
   CHECK_THROWS_WITH(load_trained_models(file), Catch::Contains("format version 9"));
   CHECK_THROWS_WITH(load_trained_models((dir / "missing.c2f").string()), Catch::Contains("no such file"));
-  fs::remove_all(dir);
 }
 
 namespace {
@@ -196,18 +195,17 @@ TEST_CASE("a small database claiming huge records is refused before anything is 
 }
 
 TEST_CASE("a database write that fails leaves no .tmp behind", "[io][untrusted]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_db_tmp_" + std::to_string(::getpid()));
+  const fs::path dir = test::scratch("db_tmp");
   fs::create_directories(dir / "taken");
   fs::create_directories(dir / "taken" / "full");  // a non-empty folder where the file should go: the rename fails
   const std::string target = (dir / "taken").string();
   CHECK_THROWS_WITH(save_trained_models(target, sample_models()), Catch::Contains("cannot rename"));
   CHECK_FALSE(fs::exists(target + ".tmp"));
   CHECK(fs::is_directory(target));
-  fs::remove_all(dir);
 }
 
 TEST_CASE("stored graphs round-trip with the database; one per known descriptor type", "[io][graph_index]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_db_graph_" + std::to_string(::getpid()));
+  const fs::path dir = test::scratch("db_graph");
   fs::create_directories(dir);
   const std::string file = (dir / "db.c2f").string();
   TrainedModels m = sample_models();
@@ -241,5 +239,4 @@ TEST_CASE("stored graphs round-trip with the database; one per known descriptor 
   std::memcpy(payload.data() + payload.size() - 4 - 8 - 4, &unknown, 4);
   CHECK_THROWS_WITH(parse_trained_models(database_bytes(payload).data(), payload.size() + 28, "x.c2f"),
                     Catch::Contains("stored graph of descriptor type 1"));
-  fs::remove_all(dir);
 }

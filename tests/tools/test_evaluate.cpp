@@ -1,6 +1,5 @@
 // Tests of `c2f evaluate` (examples/common/evaluate.hpp): Table 1 counts, errors up to symmetry, per-axis
 // errors, ADD-S, and refusal of malformed files.
-#include <unistd.h>
 #include <Eigen/Geometry>
 #include <catch2/catch.hpp>
 #include <filesystem>
@@ -9,6 +8,7 @@
 #include "c2f/core/error.hpp"
 #include "examples/common/evaluate.hpp"
 #include "examples/common/mesh.hpp"
+#include "test_helpers.hpp"
 
 using namespace c2f::eval;
 namespace fs = std::filesystem;
@@ -125,8 +125,7 @@ TEST_CASE("evaluate: per-axis rotation errors, n-fold symmetry, scenes without d
 }
 
 TEST_CASE("evaluate: ADD and ADD-S from the mesh, files read and refused", "[evaluate]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_test_evaluate_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = c2f::test::scratch("evaluate");
   fs::create_directories(dir / "meshes");
   c2f::synth::save_ply(c2f::synth::make_can("can", 0.03f, 0.1f, 1), (dir / "meshes" / "can.ply").string());
   {
@@ -165,7 +164,6 @@ TEST_CASE("evaluate: ADD and ADD-S from the mesh, files read and refused", "[eva
   CHECK_THROWS_WITH(load_ground_truth((dir / "broken.json").string()), Catch::Contains("not valid JSON"));
   CHECK_THROWS_WITH(load_detections((dir / "scene_0.json").string()), Catch::Contains("no \"detections\""));
   CHECK_THROWS_WITH(json_files((dir / "missing").string(), "--gt"), Catch::Contains("no such file"));
-  fs::remove_all(dir);
 }
 
 TEST_CASE("evaluate: malformed symmetry, counts and meshes in the ground truth are refused by name",
@@ -179,7 +177,7 @@ TEST_CASE("evaluate: malformed symmetry, counts and meshes in the ground truth a
                     Contains("symmetry centre of 'a' must be 3 numbers"));
   CHECK_THROWS_WITH(load_ground_truth(bad + "gt_order_huge.json"), Contains("got 2000000000"));
   // a string where a number belongs: the JSON library's type error, naming the file
-  const fs::path dir = fs::temp_directory_path() / ("c2f_eval_bad_" + std::to_string(::getpid()));
+  const fs::path dir = c2f::test::scratch("evaluate_bad");
   fs::create_directories(dir);
   std::ofstream(dir / "typed.json") << R"({"objects":[{"object":"a","T_scene_model":[1,0,0,0,0,1,0,0,0,0,1,0,0,0,0,1],)"
                                     << R"("visible_fraction":"most"}]})";

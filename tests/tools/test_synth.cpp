@@ -1,6 +1,5 @@
 // Tests of `c2f synth` (examples/common/synth.hpp, render.hpp, mesh.hpp): same seed, same bytes; the
 // ground truth puts the meshes onto the rendered depth; the sensor model's noise; mesh readers.
-#include <unistd.h>
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
@@ -18,15 +17,16 @@
 #include "c2f/search/indexed_cloud.hpp"
 #include "examples/common/synth.hpp"
 #include "mesh_distance.hpp"
+#include "test_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace c2f::synth;
 
 namespace {
 
+// an empty folder in the test process's scratch folder (removed when the process ends)
 fs::path scratch(const std::string& name) {
-  // the process id keeps concurrent runs of the suite (ctest -j, two checkouts) apart
-  const fs::path p = fs::temp_directory_path() / ("c2f_test_synth_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p = c2f::test::scratch("synth_" + name);
   fs::remove_all(p);
   return p;
 }

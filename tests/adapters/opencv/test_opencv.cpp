@@ -1,7 +1,6 @@
 // Tests of the OpenCV adapter: RGB-D frames, SIFT back-projected to 3D, model building (frame-to-frame
 // RANSAC + ICP, pose graph, support plane) against ground truth: the trajectory of
 // ../shared/data/rgbd_sequence and views rendered from a mesh at known poses.
-#include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <cmath>
@@ -20,6 +19,7 @@
 #include "examples/common/render.hpp"
 #include "mesh_distance.hpp"
 #include "rendered_frames.hpp"
+#include "test_helpers.hpp"
 
 namespace fs = std::filesystem;
 using namespace c2f;
@@ -68,8 +68,7 @@ TEST_CASE("opencv: frame_points back-projects depth through the intrinsics and d
 }
 
 TEST_CASE("opencv: camera JSON and frame folders are read, bad ones refused", "[opencv]") {
-  const fs::path dir = fs::temp_directory_path() / ("c2f_test_opencv_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = c2f::test::scratch("opencv_files");
   fs::create_directories(dir);
   std::ofstream(dir / "bad.json") << "{\"width\": 640}";
   CHECK_THROWS_WITH(read_camera_json((dir / "bad.json").string()), Catch::Contains("height"));
