@@ -83,7 +83,7 @@ if(C2F_CONSUMER_TEST AND C2F_BUILD_EXAMPLES AND C2F_INSTALL)
   # every component that was built; with PCL, its header-only workflow must give c2f recognize's detections
   # on the milk scene (real data beside the checkout).
   set(consumer_args)
-  if(TARGET c2f::pcl)  # the tool and the workflow are built
+  if(TARGET c2f::pcl)  # the tool has its PCL commands (run by the test; C2F_BUILD_PROGRAMS=OFF leaves it unbuilt)
     set(consumer_args -DTOOL=$<TARGET_FILE:c2f_tool> -DMODELS=${PROJECT_SOURCE_DIR}/../shared/data/milk/milk_model.pcd
                       -DSCENE=${PROJECT_SOURCE_DIR}/../shared/data/milk/milk_scene.pcd)
   endif()
