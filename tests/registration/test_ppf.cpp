@@ -76,6 +76,9 @@ TEST_CASE("a point pair frame turns its normal onto +x, also a normal opposite t
     CHECK((R.transpose() * R - Eigen::Matrix3f::Identity()).norm() < 1e-5f);
     CHECK(R.determinant() == Approx(1.f).margin(1e-5));
     CHECK((T * p).norm() < 1e-6f);
+    const Eigen::Vector3f axis = n.normalized().cross(Eigen::Vector3f::UnitX());
+    if (axis.norm() > 1e-3f)  // the smallest turn: about n x x, which it leaves where it is
+      CHECK((R * axis.normalized() - axis.normalized()).norm() < 1e-5f);
   }
 }
 
