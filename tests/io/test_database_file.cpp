@@ -6,9 +6,9 @@
 #include <fstream>
 
 #include "../examples/common/synthetic_scene.hpp"
-#include "test_helpers.hpp"
 #include "c2f/c2f.hpp"
 #include "c2f/io/database_file.hpp"
+#include "test_helpers.hpp"
 
 using namespace c2f;
 namespace fs = std::filesystem;

@@ -68,8 +68,8 @@ TEST_CASE("a point pair frame turns its normal onto +x, also a normal opposite t
       -Eigen::Vector3f::UnitX(),         Eigen::Vector3f::UnitX(),           Eigen::Vector3f(-1.f, 1e-4f, -2e-4f),
       Eigen::Vector3f(-1.f, 0.f, 6e-3f), Eigen::Vector3f(-1.f, 1e-20f, 0.f), Eigen::Vector3f(-1.f, -1e-3f, 0.f)};
   for (int i = 0; i < 200; ++i) normals.emplace_back(g(rng), g(rng), g(rng));
+  const Eigen::Vector3f p(0.1f, -0.2f, 0.3f);
   for (const Eigen::Vector3f& n : normals) {
-    const Eigen::Vector3f p(0.1f, -0.2f, 0.3f);
     const Eigen::Isometry3f T = detail::ppf_frame(p, n);
     const Eigen::Matrix3f R = T.linear();
     CHECK((R * n.normalized() - Eigen::Vector3f::UnitX()).norm() < 1e-5f);

@@ -22,14 +22,9 @@
 namespace fs = std::filesystem;
 using namespace c2f::synth;
 
-namespace {
+using c2f::test::scratch;  // folders in the test process's own scratch folder, removed when it ends
 
-// an empty folder in the test process's scratch folder (removed when the process ends)
-fs::path scratch(const std::string& name) {
-  const fs::path p = c2f::test::scratch("synth_" + name);
-  fs::remove_all(p);
-  return p;
-}
+namespace {
 
 std::string slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
