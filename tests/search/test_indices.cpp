@@ -2,8 +2,11 @@
 // batch == single, the same result whatever the thread count, clear errors on bad input.
 #include <catch2/catch.hpp>
 
+#include <random>
+
 #include "c2f/search/any_index.hpp"
 #include "c2f/search/brute_force_index.hpp"
+#include "c2f/search/detail/compact_graph.hpp"
 #include "c2f/search/index_traits.hpp"
 #include "c2f/search/kdtree_index.hpp"
 #include "test_helpers.hpp"
@@ -214,4 +217,30 @@ TEST_CASE("AnyIndex forwards to the index it holds: single, batch, and the held 
   CHECK(none.empty());
   CHECK(none.size() == 0);
   CHECK_THROWS_AS(none.knn_search(queries.row(0).data(), 1, idx, sq), c2f::invalid_argument);
+}
+
+TEST_CASE("8-bit code distances: every instruction-set variant gives the portable loop's sums", "[search]") {
+  std::mt19937 rng(11);
+  std::vector<std::uint8_t> a(1408), b(1408);  // room for the longest code from an offset start
+  std::size_t checked = 0;
+  for (const std::size_t dim : {0, 1, 7, 15, 16, 17, 31, 32, 33, 63, 64, 65, 127, 128, 129, 352, 1344, 1400}) {
+    for (int rep = 0; rep < 20; ++rep) {
+      for (std::size_t j = 0; j < a.size(); ++j) {  // extremes too: 0 against 255 in every value
+        a[j] = rep == 0 ? 0 : std::uint8_t(rng() & 255u);
+        b[j] = rep == 0 ? 255 : std::uint8_t(rng() & 255u);
+      }
+      const std::int32_t want = c2f::detail::code_sq_dist_portable(a.data(), b.data(), dim);
+      if (rep == 0) REQUIRE(want == std::int32_t(dim) * 255 * 255);
+      CHECK(c2f::detail::code_sq_dist(a.data(), b.data(), dim) == want);
+#ifdef C2F_CODE_SQ_DIST_VARIANTS
+      if (__builtin_cpu_supports("avx2")) CHECK(c2f::detail::code_sq_dist_avx2(a.data(), b.data(), dim) == want);
+      if (__builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl"))
+        CHECK(c2f::detail::code_sq_dist_avx512(a.data(), b.data(), dim) == want);
+      CHECK(c2f::detail::widest_code_sq_dist()(a.data() + 1, b.data() + 3, dim) ==  // unaligned starts
+            c2f::detail::code_sq_dist_portable(a.data() + 1, b.data() + 3, dim));
+#endif
+      ++checked;
+    }
+  }
+  CHECK(checked == 18 * 20);
 }

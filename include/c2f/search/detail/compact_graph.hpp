@@ -33,14 +33,48 @@
 
 namespace c2f::detail {
 
-/// Squared L2 between two 8-bit codes (exact in int32 for up to 33025 dimensions).
-inline std::int32_t code_sq_dist(const std::uint8_t* a, const std::uint8_t* b, std::size_t dim) {
+/// The loop of code_sq_dist, compiled for the instruction set the including file is compiled for.
+inline std::int32_t code_sq_dist_portable(const std::uint8_t* a, const std::uint8_t* b, std::size_t dim) {
   std::int32_t acc = 0;
   for (std::size_t j = 0; j < dim; ++j) {
     const std::int32_t t = std::int32_t(a[j]) - std::int32_t(b[j]);
     acc += t * t;
   }
   return acc;
+}
+
+// The same loop compiled for AVX2 and for AVX-512 (GCC and Clang on x86-64). Programs built for generic x86-64 (the
+// default, and every program that links Debian's PCL) call the widest the processor runs; the sums are of integers,
+// so every variant gives the same distances. A file compiled with AVX2 enabled (-march=native) has the loop inline.
+#if defined(__GNUC__) && defined(__x86_64__)
+#define C2F_CODE_SQ_DIST_VARIANTS 1
+__attribute__((target("avx2"))) inline std::int32_t code_sq_dist_avx2(const std::uint8_t* a, const std::uint8_t* b,
+                                                                      std::size_t dim) {
+  return code_sq_dist_portable(a, b, dim);  // inlined: compiled for AVX2 here
+}
+__attribute__((target("avx512f,avx512bw,avx512vl"))) inline std::int32_t code_sq_dist_avx512(const std::uint8_t* a,
+                                                                                             const std::uint8_t* b,
+                                                                                             std::size_t dim) {
+  return code_sq_dist_portable(a, b, dim);
+}
+using CodeSqDist = std::int32_t (*)(const std::uint8_t*, const std::uint8_t*, std::size_t);
+/// The widest variant this processor runs.
+inline CodeSqDist widest_code_sq_dist() {
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl")) return &code_sq_dist_avx512;
+  if (__builtin_cpu_supports("avx2")) return &code_sq_dist_avx2;
+  return &code_sq_dist_portable;
+}
+#endif
+
+/// Squared L2 between two 8-bit codes (exact in int32 for up to 33025 dimensions).
+inline std::int32_t code_sq_dist(const std::uint8_t* a, const std::uint8_t* b, std::size_t dim) {
+#if defined(C2F_CODE_SQ_DIST_VARIANTS) && !defined(__AVX2__)
+  static const CodeSqDist fn = widest_code_sq_dist();
+  return fn(a, b, dim);
+#else
+  return code_sq_dist_portable(a, b, dim);
+#endif
 }
 
 /// One affine map of every value to 0..255 (the same for all dimensions, so code distances stay
