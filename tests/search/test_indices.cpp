@@ -229,8 +229,11 @@ TEST_CASE("8-bit code distances: every instruction-set variant gives the portabl
         a[j] = rep == 0 ? 0 : std::uint8_t(rng() & 255u);
         b[j] = rep == 0 ? 255 : std::uint8_t(rng() & 255u);
       }
-      const std::int32_t want = c2f::detail::code_sq_dist_portable(a.data(), b.data(), dim);
-      if (rep == 0) REQUIRE(want == std::int32_t(dim) * 255 * 255);
+      std::int64_t sum = 0;  // the reference, in 64 bits
+      for (std::size_t j = 0; j < dim; ++j) sum += (int(a[j]) - int(b[j])) * (int(a[j]) - int(b[j]));
+      if (rep == 0) REQUIRE(sum == std::int64_t(dim) * 255 * 255);
+      const std::int32_t want = std::int32_t(sum);
+      CHECK(c2f::detail::code_sq_dist_portable(a.data(), b.data(), dim) == want);
       CHECK(c2f::detail::code_sq_dist(a.data(), b.data(), dim) == want);
 #ifdef C2F_CODE_SQ_DIST_VARIANTS
       if (__builtin_cpu_supports("avx2")) CHECK(c2f::detail::code_sq_dist_avx2(a.data(), b.data(), dim) == want);
