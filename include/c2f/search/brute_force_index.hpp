@@ -1,8 +1,9 @@
 #pragma once
 /// @file
 /// Exact brute-force k-nearest-neighbour index, fast in high dimensions: batches of queries are
-/// compared with blocks of rows through one matrix product (||q||^2 + ||x||^2 - 2 q.x), the best
-/// candidates are then re-ranked with exact squared distances. It is the test oracle of c2f and
+/// compared with blocks of rows through one matrix product (||q||^2 + ||x||^2 - 2 q.x; in a program
+/// built for generic x86-64, detail/row_dots.hpp's AVX-512 or AVX2 kernel instead of Eigen's SSE2 one),
+/// the best candidates are then re-ranked with exact squared distances. It is the test oracle of c2f and
 /// the right exact index for 128-352-D descriptors, where KD trees degrade to worse than a scan.
 
 #include <Eigen/Core>
@@ -13,6 +14,7 @@
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/search/detail/row_dots.hpp"
 #include "c2f/search/detail/topk.hpp"
 #include "c2f/search/index_traits.hpp"
 
@@ -75,6 +77,7 @@ class BruteForceIndex {
     const std::size_t qb = params_.query_block, db = params_.data_block;
     const std::size_t keep = k + params_.rerank_extra;
     const std::size_t threads = num_threads != 0 ? num_threads : params_.num_threads;
+    const detail::RowDots dots = detail::row_dots_for_this_build();
     detail::parallel_for((nq + qb - 1) / qb, threads, [&](std::size_t task) {
       const std::size_t q0 = task * qb, nqb = std::min(qb, nq - q0);
       const Eigen::Map<const DescriptorMatrix> Q(queries.data() + q0 * cols_, Eigen::Index(nqb), Eigen::Index(cols_));
@@ -85,7 +88,10 @@ class BruteForceIndex {
         const std::size_t nxb = std::min(db, rows_ - x0);
         const Eigen::Map<const DescriptorMatrix> X(row(x0), Eigen::Index(nxb), Eigen::Index(cols_));
         G.resize(Eigen::Index(nqb), Eigen::Index(nxb));
-        G.noalias() = Q * X.transpose();
+        if (dots)  // the wider kernel where Eigen's product is SSE2 code (detail/row_dots.hpp)
+          dots(Q.data(), nqb, X.data(), nxb, cols_, G.data());
+        else
+          G.noalias() = Q * X.transpose();
         for (std::size_t j = 0; j < nxb; ++j) {
           const float xn = sq_norms_[Eigen::Index(x0 + j)];
           const float* g = G.col(Eigen::Index(j)).data();
