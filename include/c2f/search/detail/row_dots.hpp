@@ -138,10 +138,21 @@ inline RowDots widest_row_dots() {
 }
 #endif
 
+#if defined(__SANITIZE_ADDRESS__)
+#define C2F_ROW_DOTS_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define C2F_ROW_DOTS_UNDER_ASAN 1
+#endif
+#endif
+
 /// The kernel a file built for generic x86-64 uses instead of Eigen's product, or nullptr: where the file is
-/// compiled with AVX2 enabled, Eigen's product is already as wide, and it is kept.
+/// compiled with AVX2 enabled, Eigen's product is already as wide, and it is kept. Under AddressSanitizer Eigen's
+/// product is kept too: its kernels are on the sanitizer build's ignorelist (cmake/sanitizer_ignorelist.txt), which
+/// keeps the end-to-end tests' time in bounds, while these kernels would be checked at every load; their own test
+/// calls them directly, checked.
 inline RowDots row_dots_for_this_build() {
-#if defined(C2F_ROW_DOTS_VARIANTS) && !defined(__AVX2__)
+#if defined(C2F_ROW_DOTS_VARIANTS) && !defined(__AVX2__) && !defined(C2F_ROW_DOTS_UNDER_ASAN)
   static const RowDots fn = widest_row_dots();
   return fn;
 #else
