@@ -68,10 +68,12 @@ set_target_properties(c2f_tests PROPERTIES UNITY_BUILD ${C2F_UNITY_TESTS} UNITY_
 catch_discover_tests(c2f_tests TEST_PREFIX "c2f/" PROPERTIES TIMEOUT 600)
 
 # The tool's own parts without PCL (synth, evaluate, plots): built without -march=native like the
-# library c2f_synth they test (Eigen's fixed-size types must have one layout across translation units).
+# library c2f_synth they test (Eigen's fixed-size types must have one layout across translation units);
+# and, so, the SIMD kernels that programs built for generic x86-64 pick at run time (search/test_generic_build.cpp).
 if(C2F_BUILD_EXAMPLES)  # c2f_synth
   find_package(nlohmann_json 3 REQUIRED)
-  add_executable(c2f_tool_tests tools/test_synth.cpp tools/test_evaluate.cpp tools/test_plot.cpp)
+  add_executable(c2f_tool_tests tools/test_synth.cpp tools/test_evaluate.cpp tools/test_plot.cpp
+                                search/test_generic_build.cpp)
   target_include_directories(c2f_tool_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
   target_compile_definitions(c2f_tool_tests PRIVATE C2F_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(c2f_tool_tests PRIVATE c2f_synth nlohmann_json::nlohmann_json c2f_catch_main c2f_warnings)

@@ -2,12 +2,8 @@
 // batch == single, the same result whatever the thread count, clear errors on bad input.
 #include <catch2/catch.hpp>
 
-#include <random>
-
 #include "c2f/search/any_index.hpp"
 #include "c2f/search/brute_force_index.hpp"
-#include "c2f/search/detail/compact_graph.hpp"
-#include "c2f/search/detail/row_dots.hpp"
 #include "c2f/search/index_traits.hpp"
 #include "c2f/search/kdtree_index.hpp"
 #include "test_helpers.hpp"
@@ -219,71 +215,3 @@ TEST_CASE("AnyIndex forwards to the index it holds: single, batch, and the held 
   CHECK(none.size() == 0);
   CHECK_THROWS_AS(none.knn_search(queries.row(0).data(), 1, idx, sq), c2f::invalid_argument);
 }
-
-TEST_CASE("8-bit code distances: every instruction-set variant gives the portable loop's sums", "[search]") {
-  std::mt19937 rng(11);
-  std::vector<std::uint8_t> a(1408), b(1408);  // room for the longest code from an offset start
-  std::size_t checked = 0;
-  for (const std::size_t dim : {0, 1, 7, 15, 16, 17, 31, 32, 33, 63, 64, 65, 127, 128, 129, 352, 1344, 1400}) {
-    for (int rep = 0; rep < 20; ++rep) {
-      for (std::size_t j = 0; j < a.size(); ++j) {  // extremes too: 0 against 255 in every value
-        a[j] = rep == 0 ? 0 : std::uint8_t(rng() & 255u);
-        b[j] = rep == 0 ? 255 : std::uint8_t(rng() & 255u);
-      }
-      std::int64_t sum = 0;  // the reference, in 64 bits
-      for (std::size_t j = 0; j < dim; ++j) sum += (int(a[j]) - int(b[j])) * (int(a[j]) - int(b[j]));
-      if (rep == 0) REQUIRE(sum == std::int64_t(dim) * 255 * 255);
-      const std::int32_t want = std::int32_t(sum);
-      CHECK(c2f::detail::code_sq_dist_portable(a.data(), b.data(), dim) == want);
-      CHECK(c2f::detail::code_sq_dist(a.data(), b.data(), dim) == want);
-#ifdef C2F_CODE_SQ_DIST_VARIANTS
-      if (__builtin_cpu_supports("avx2")) CHECK(c2f::detail::code_sq_dist_avx2(a.data(), b.data(), dim) == want);
-      if (__builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl"))
-        CHECK(c2f::detail::code_sq_dist_avx512(a.data(), b.data(), dim) == want);
-      CHECK(c2f::detail::widest_code_sq_dist()(a.data() + 1, b.data() + 3, dim) ==  // unaligned starts
-            c2f::detail::code_sq_dist_portable(a.data() + 1, b.data() + 3, dim));
-#endif
-      ++checked;
-    }
-  }
-  CHECK(checked == 18 * 20);
-}
-
-#ifdef C2F_ROW_DOTS_VARIANTS
-TEST_CASE("row-block dot products: every kernel the processor runs, against a double reference, any block shape",
-          "[search]") {
-  std::vector<std::pair<const char*, c2f::detail::RowDots>> kernels;
-  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("fma"))
-    kernels.emplace_back("avx512", &c2f::detail::row_dots_avx512);
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-    kernels.emplace_back("avx2", &c2f::detail::row_dots_avx2);
-  if (kernels.empty()) {
-    WARN("skipped: the processor has neither AVX-512 nor AVX2 + FMA");
-    return;
-  }
-  std::size_t compared = 0;
-  for (const std::size_t d : {1, 7, 8, 15, 16, 17, 128, 352, 1344})
-    for (const std::size_t nq : {1, 2, 3, 4, 5, 9, 33})
-      for (const std::size_t nx : {1, 3, 4, 5, 31, 32, 33, 70}) {
-        const auto q = c2f::test::random_rows(nq, d, unsigned(d * 131 + nq));
-        const auto x = c2f::test::random_rows(nx, d, unsigned(d * 137 + nx + 1000));
-        for (const auto& [name, dots] : kernels) {
-          INFO(name << " d " << d << " nq " << nq << " nx " << nx);
-          std::vector<float> g(nq * nx, -1.0f);
-          dots(q.data(), nq, x.data(), nx, d, g.data());
-          for (std::size_t i = 0; i < nq; ++i)
-            for (std::size_t j = 0; j < nx; ++j) {
-              const Eigen::VectorXd qi = q.row(Eigen::Index(i)).cast<double>().transpose();
-              const Eigen::VectorXd xj = x.row(Eigen::Index(j)).cast<double>().transpose();
-              const double scale = qi.cwiseAbs().dot(xj.cwiseAbs());
-              REQUIRE(double(g[j * nq + i]) == Approx(qi.dot(xj)).margin(1e-6 * scale + 1e-12));
-              float alone = 0.0f;  // the same pair as a block of its own: the same sum, to the bit
-              dots(q.row(Eigen::Index(i)).data(), 1, x.row(Eigen::Index(j)).data(), 1, d, &alone);
-              REQUIRE(alone == g[j * nq + i]);
-              ++compared;
-            }
-        }
-      }
-  CHECK(compared == kernels.size() * 9 * (1 + 2 + 3 + 4 + 5 + 9 + 33) * (1 + 3 + 4 + 5 + 31 + 32 + 33 + 70));
-}
-#endif

@@ -20,6 +20,9 @@
 #include <cstdint>
 #include <cstring>
 #include <functional>
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
 #include <limits>
 #include <memory>
 #include <string>
@@ -43,25 +46,51 @@ inline std::int32_t code_sq_dist_portable(const std::uint8_t* a, const std::uint
   return acc;
 }
 
-// The same loop compiled for AVX2 and for AVX-512 (GCC and Clang on x86-64). Programs built for generic x86-64 (the
-// default, and every program that links Debian's PCL) call the widest the processor runs; the sums are of integers,
-// so every variant gives the same distances. A file compiled with AVX2 enabled (-march=native) has the loop inline.
+// The same sums with AVX2 and with AVX-512BW intrinsics (GCC and Clang on x86-64): programs built for generic
+// x86-64 (the default, and every program that links Debian's PCL) call the widest the processor runs. The sums are
+// of integers, so every variant gives the same distances. A file compiled with AVX2 enabled (-march=native) keeps
+// the loop above, which the compiler vectorises for it. (Inline functions are compiled per file: a program should
+// not mix files built with and without AVX2, for these as for Eigen's.)
 #if defined(__GNUC__) && defined(__x86_64__)
 #define C2F_CODE_SQ_DIST_VARIANTS 1
 __attribute__((target("avx2"))) inline std::int32_t code_sq_dist_avx2(const std::uint8_t* a, const std::uint8_t* b,
                                                                       std::size_t dim) {
-  return code_sq_dist_portable(a, b, dim);  // inlined: compiled for AVX2 here
+  __m256i acc = _mm256_setzero_si256();
+  std::size_t j = 0;
+  for (; j + 16 <= dim; j += 16) {  // 16 codes widened to 16 bits; madd sums the squares in pairs into 32 bits
+    const __m256i x = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + j)));
+    const __m256i y = _mm256_cvtepu8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + j)));
+    const __m256i d = _mm256_sub_epi16(x, y);
+    acc = _mm256_add_epi32(acc, _mm256_madd_epi16(d, d));
+  }
+  alignas(32) std::int32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), acc);
+  std::int32_t sum = 0;
+  for (const std::int32_t l : lanes) sum += l;
+  return sum + code_sq_dist_portable(a + j, b + j, dim - j);
 }
-__attribute__((target("avx512f,avx512bw,avx512vl"))) inline std::int32_t code_sq_dist_avx512(const std::uint8_t* a,
-                                                                                             const std::uint8_t* b,
-                                                                                             std::size_t dim) {
-  return code_sq_dist_portable(a, b, dim);
+__attribute__((target("avx512f,avx512bw"))) inline std::int32_t code_sq_dist_avx512(const std::uint8_t* a,
+                                                                                    const std::uint8_t* b,
+                                                                                    std::size_t dim) {
+  __m512i acc = _mm512_setzero_si512();
+  std::size_t j = 0;
+  for (; j + 32 <= dim; j += 32) {
+    const __m512i x = _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(a + j)));
+    const __m512i y = _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(b + j)));
+    const __m512i d = _mm512_sub_epi16(x, y);
+    acc = _mm512_add_epi32(acc, _mm512_madd_epi16(d, d));
+  }
+  alignas(64) std::int32_t lanes[16];
+  _mm512_store_si512(lanes, acc);
+  std::int32_t sum = 0;
+  for (const std::int32_t l : lanes) sum += l;
+  return sum + code_sq_dist_portable(a + j, b + j, dim - j);
 }
 using CodeSqDist = std::int32_t (*)(const std::uint8_t*, const std::uint8_t*, std::size_t);
 /// The widest variant this processor runs.
 inline CodeSqDist widest_code_sq_dist() {
   __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl")) return &code_sq_dist_avx512;
+  if (__builtin_cpu_supports("avx512bw")) return &code_sq_dist_avx512;
   if (__builtin_cpu_supports("avx2")) return &code_sq_dist_avx2;
   return &code_sq_dist_portable;
 }

@@ -6,7 +6,9 @@
 /// a program built for generic x86-64 (every program that links Debian's PCL: docs/concepts.md) its matrix product
 /// is SSE2 code; these kernels let such a program use the processor's wider vectors. Each product is summed in the
 /// same order wherever it lies in the blocks (per lane over the row, the lanes added in a fixed order, then the
-/// values past the last full vector), so it does not depend on the block sizes or the thread count.
+/// values past the last full vector), so on a given processor it does not depend on the block sizes or the thread
+/// count; another processor's kernel rounds otherwise, and -ffast-math would let the compiler reorder the sums.
+/// (Inline functions are compiled per file: a program should not mix files built with and without AVX2.)
 
 #include <cmath>
 #include <cstddef>
