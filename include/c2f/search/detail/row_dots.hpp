@@ -60,28 +60,6 @@ __attribute__((target("avx512f,fma"))) inline void row_dots_block_avx512(const f
     }
 }
 
-/// Rows of x are taken `row_dots_chunk` at a time, and each chunk meets every query before the next is read: the
-/// chunk stays in cache (32 rows of 1,344 floats are 172 KB) instead of being read from memory once per query group.
-inline constexpr std::size_t row_dots_chunk = 32;
-
-__attribute__((target("avx512f,fma"))) inline void row_dots_avx512(const float* q, std::size_t nq, const float* x,
-                                                                   std::size_t nx, std::size_t d, float* g) {
-  for (std::size_t j0 = 0; j0 < nx; j0 += row_dots_chunk) {
-    const std::size_t j1 = nx - j0 < row_dots_chunk ? nx : j0 + row_dots_chunk;
-    std::size_t i = 0;
-    for (; i + 4 <= nq; i += 4) {
-      std::size_t j = j0;
-      for (; j + 4 <= j1; j += 4) row_dots_block_avx512<4, 4>(q + i * d, x + j * d, d, g + j * nq + i, nq);
-      for (; j < j1; ++j) row_dots_block_avx512<4, 1>(q + i * d, x + j * d, d, g + j * nq + i, nq);
-    }
-    for (; i < nq; ++i) {
-      std::size_t j = j0;
-      for (; j + 4 <= j1; j += 4) row_dots_block_avx512<1, 4>(q + i * d, x + j * d, d, g + j * nq + i, nq);
-      for (; j < j1; ++j) row_dots_block_avx512<1, 1>(q + i * d, x + j * d, d, g + j * nq + i, nq);
-    }
-  }
-}
-
 /// The sum of a vector's 8 lanes, in a fixed order.
 __attribute__((target("avx2,fma"))) inline float lanes_sum_avx2(__m256 v) {
   const __m128 h = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
@@ -113,22 +91,47 @@ __attribute__((target("avx2,fma"))) inline void row_dots_block_avx2(const float*
     }
 }
 
-__attribute__((target("avx2,fma"))) inline void row_dots_avx2(const float* q, std::size_t nq, const float* x,
-                                                              std::size_t nx, std::size_t d, float* g) {
+/// Rows of x are taken `row_dots_chunk` at a time, and each chunk meets every query before the next is read: the
+/// chunk stays in cache (32 rows of 1,344 floats are 172 KB) instead of being read from memory once per query group.
+inline constexpr std::size_t row_dots_chunk = 32;
+
+/// Every product through `Blocks::run<a, b>` (a x b rows per block, a in {A, 1}, b in {4, 1}); each block is one
+/// call into its instruction set's kernel.
+template <int A, class Blocks>
+inline void row_dots_chunked(const float* q, std::size_t nq, const float* x, std::size_t nx, std::size_t d, float* g) {
   for (std::size_t j0 = 0; j0 < nx; j0 += row_dots_chunk) {
     const std::size_t j1 = nx - j0 < row_dots_chunk ? nx : j0 + row_dots_chunk;
     std::size_t i = 0;
-    for (; i + 2 <= nq; i += 2) {
+    for (; i + A <= nq; i += A) {
       std::size_t j = j0;
-      for (; j + 4 <= j1; j += 4) row_dots_block_avx2<2, 4>(q + i * d, x + j * d, d, g + j * nq + i, nq);
-      for (; j < j1; ++j) row_dots_block_avx2<2, 1>(q + i * d, x + j * d, d, g + j * nq + i, nq);
+      for (; j + 4 <= j1; j += 4) Blocks::template run<A, 4>(q + i * d, x + j * d, d, g + j * nq + i, nq);
+      for (; j < j1; ++j) Blocks::template run<A, 1>(q + i * d, x + j * d, d, g + j * nq + i, nq);
     }
     for (; i < nq; ++i) {
       std::size_t j = j0;
-      for (; j + 4 <= j1; j += 4) row_dots_block_avx2<1, 4>(q + i * d, x + j * d, d, g + j * nq + i, nq);
-      for (; j < j1; ++j) row_dots_block_avx2<1, 1>(q + i * d, x + j * d, d, g + j * nq + i, nq);
+      for (; j + 4 <= j1; j += 4) Blocks::template run<1, 4>(q + i * d, x + j * d, d, g + j * nq + i, nq);
+      for (; j < j1; ++j) Blocks::template run<1, 1>(q + i * d, x + j * d, d, g + j * nq + i, nq);
     }
   }
+}
+
+struct RowDotsAvx512Blocks {
+  template <int A, int B>
+  static void run(const float* q, const float* x, std::size_t d, float* g, std::size_t ld) {
+    row_dots_block_avx512<A, B>(q, x, d, g, ld);
+  }
+};
+struct RowDotsAvx2Blocks {
+  template <int A, int B>
+  static void run(const float* q, const float* x, std::size_t d, float* g, std::size_t ld) {
+    row_dots_block_avx2<A, B>(q, x, d, g, ld);
+  }
+};
+inline void row_dots_avx512(const float* q, std::size_t nq, const float* x, std::size_t nx, std::size_t d, float* g) {
+  row_dots_chunked<4, RowDotsAvx512Blocks>(q, nq, x, nx, d, g);
+}
+inline void row_dots_avx2(const float* q, std::size_t nq, const float* x, std::size_t nx, std::size_t d, float* g) {
+  row_dots_chunked<2, RowDotsAvx2Blocks>(q, nq, x, nx, d, g);
 }
 
 /// The widest kernel this processor runs, or nullptr (then the caller's own product).
