@@ -78,6 +78,14 @@ TEST_CASE("PCD headers: every malformed, truncated or oversized claim is refused
   CHECK_THAT(pcd_error(pcd("x x z", "4 4 4", "F F F", "1 1 1", "1", "ascii")), Contains("'x' appears twice"));
   CHECK_THAT(pcd_error(pcd("x y z", "4 4 4", "F F F", "1 1 1", "0", "ascii", "7")), Contains("POINTS 7"));
   CHECK_THAT(pcd_error(pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "json")), Contains("DATA must be"));
+  // a key twice: PCL's reader acts on the first POINTS line (2^31 points of 16 bytes: 32 GiB), this check on the
+  // last; FIELDS and COLUMNS are one key
+  const std::string twice = pcd("x y z w", "4 4 4 4", "F F F F", "1 1 1 1", "1", "ascii", "2147483644\nPOINTS 1");
+  CHECK_THAT(pcd_error(twice + "1 2 3 4\n"), Contains("f.pcd") && Contains("a second POINTS line"));
+  CHECK_THAT(pcd_error("COLUMNS x\n" + pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "ascii") + "1 2 3\n"),
+             Contains("a second FIELDS (or COLUMNS) line"));
+  CHECK_THAT(pcd_error(pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "ascii").insert(0, "WIDTH 9\n") + "1 2 3\n"),
+             Contains("a second WIDTH line"));
   // binary: a header claiming ten million points in a small file
   const std::string big = pcd("x y z", "4 4 4", "F F F", "1 1 1", "10000000", "binary");
   CHECK_THAT(pcd_error(big + std::string(64, '\0')), Contains("is truncated") && Contains("10000000 points"));

@@ -213,6 +213,16 @@ inline void check_after_data_line(std::string_view bytes, std::uint64_t offset, 
                        " bytes");
 }
 
+/// Refuses a PCD header key that came before (COLUMNS counts as FIELDS): PCL's reader acts on each line as
+/// it comes, allocating POINTS x the point size of the lines read so far, where this check reads the
+/// header as a whole; a first "POINTS 2147483644" made it allocate 32 GiB (a fuzzer's find).
+inline void require_first(std::vector<std::string_view>& seen, std::string_view key, std::string_view file) {
+  if (key == "COLUMNS") key = "FIELDS";
+  c2f::detail::require(std::find(seen.begin(), seen.end(), key) == seen.end(), "'", file, "': the header has a ",
+                       "second ", key, key == "FIELDS" ? " (or COLUMNS)" : "", " line");
+  seen.push_back(key);
+}
+
 /// Refuses a header line with control characters (other than tab): readers split lines at different ones.
 inline void require_plain_line(std::string_view line, std::string_view file) {
   for (char c : line)
@@ -278,6 +288,7 @@ inline PcdHeader parse_pcd_header(std::string_view bytes, std::uint64_t file_siz
                                           [](std::string_view l) { return l.substr(0, 5) == "DATA "; });
   std::vector<std::string_view> names, sizes, types, counts;
   bool width = false, points = false;
+  std::vector<std::string_view> seen;  // the keys read so far
   for (std::string_view line : lines) {
     if (line.empty()) continue;  // as PCL's reader: empty lines are skipped ...
     if (line.back() == '\r') line.remove_suffix(1);
@@ -289,6 +300,7 @@ inline PcdHeader parse_pcd_header(std::string_view bytes, std::uint64_t file_siz
     detail::require_plain_line(line, file);
     const std::string_view key = w[0];
     const std::vector<std::string_view> rest(w.begin() + 1, w.end());
+    detail::require_first(seen, key, file);
     if (key == "VERSION") {
     } else if (key == "FIELDS" || key == "COLUMNS") {
       names = rest;
