@@ -1,7 +1,8 @@
 // libFuzzer harness: the database reader (c2f/io/database_file.hpp), on any bytes. Each input is read as
 // given, then with its header's payload size and checksum made right, so that mutations reach the
 // records behind the checksum; a database that reads has its stored graphs loaded (GraphIndex::load, over
-// the rows they are of) and searched.
+// the rows they are of) and searched, and its rows are merged from the bytes in place as well (the loader's
+// path in SceneRecognizer), which must give the same rows.
 #include <cstring>
 #include <vector>
 
@@ -24,6 +25,33 @@ void read_and_search(const char* bytes, std::size_t size) {
       });
     });
 }
+
+/// The rows merged from the bytes in place (as SceneRecognizer loads a file) are the rows the copying reader
+/// merges, wherever both read.
+void merge_in_place(const char* bytes, std::size_t size) {
+  c2f::detail::RowsInPlace rows;
+  const c2f::TrainedModels m = c2f::detail::parse_trained_models(bytes, size, "fuzz.c2f", &rows);
+  const c2f::TrainedModels copied = c2f::parse_trained_models(bytes, size, "fuzz.c2f");
+  for (std::size_t type = 0; type < rows.size(); ++type) {
+    std::vector<float> merged;
+    c2f::fuzz::expect_clear_error_or_result([&] {
+      c2f::FeatureDatabaseBuilder b;
+      c2f::detail::add_rows_in_place(m, type, rows, b);
+      if (b.num_surfaces() == 0) return;
+      b.build([&](c2f::DescriptorView v) {
+        merged.assign(v.data(), v.data() + v.size());
+        return c2f::AnyIndex();
+      });
+    });
+    if (merged.empty()) continue;
+    c2f::fuzz::expect_clear_error_or_result([&] {
+      copied.with_merged_rows(type, [&](c2f::DescriptorView v) {
+        if (std::size_t(v.size()) != merged.size() || std::memcmp(v.data(), merged.data(), merged.size() * 4) != 0)
+          __builtin_trap();  // the two readers disagree
+      });
+    });
+  }
+}
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -40,5 +68,6 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   std::memcpy(fixed.data() + 12, &payload, 8);
   std::memcpy(fixed.data() + 20, &sum, 8);
   c2f::fuzz::expect_clear_error_or_result([&] { read_and_search(fixed.data(), size); });
+  c2f::fuzz::expect_clear_error_or_result([&] { merge_in_place(fixed.data(), size); });
   return 0;
 }

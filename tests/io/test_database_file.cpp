@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 
 #include "../examples/common/synthetic_scene.hpp"
 #include "c2f/c2f.hpp"
@@ -239,4 +240,60 @@ TEST_CASE("stored graphs round-trip with the database; one per known descriptor 
   std::memcpy(payload.data() + payload.size() - 4 - 8 - 4, &unknown, 4);
   CHECK_THROWS_WITH(parse_trained_models(database_bytes(payload).data(), payload.size() + 28, "x.c2f"),
                     Catch::Contains("stored graph of descriptor type 1"));
+}
+
+TEST_CASE("a database file's rows merged from the mapped file give the database TrainedModels::add_to gives",
+          "[io][database]") {
+  const fs::path dir = test::scratch("db_in_place");
+  fs::create_directories(dir);
+  const std::string file = (dir / "db.c2f").string();
+  TrainedModels m = sample_models();
+  m.extra_types = {"extra"};
+  m.objects[1].extra.resize(1);  // an extra type on the second object only
+  m.objects[1].extra[0].push_back(m.objects[1].surfaces[0]);
+  m.objects[1].extra[0][0].descriptors = DescriptorMatrix::Random(20, 5);
+  m.objects[1].extra[0][0].view = 7;
+  save_trained_models(file, m);
+  const detail::MappedFile f(file);
+  detail::RowsInPlace rows;
+  const TrainedModels r = detail::parse_trained_models(f.data(), f.size(), file, &rows);
+  REQUIRE(rows.size() == 2);
+  REQUIRE(rows[0].size() == 2);
+  CHECK(r.objects[1].surfaces[1].descriptors.rows() == 0);  // left in the file ...
+  CHECK(r.objects[1].surfaces[1].descriptors.cols() == 8);
+  CHECK(std::memcmp(rows[0][1][1], m.objects[1].surfaces[1].descriptors.data(), 21 * 8 * sizeof(float)) == 0);
+  CHECK(rows[1][0].empty());  // ... where each surface's rows begin
+  REQUIRE(rows[1][1].size() == 1);
+  CHECK(std::memcmp(rows[1][1][0], m.objects[1].extra[0][0].descriptors.data(), 20 * 5 * sizeof(float)) == 0);
+  auto in_place = [&](std::size_t type) {
+    FeatureDatabaseBuilder b;
+    detail::add_rows_in_place(r, type, rows, b);
+    return b.build<BruteForceIndex>();
+  };
+  for (std::size_t type : {0, 1}) {
+    FeatureDatabaseBuilder copied;
+    type == 0 ? m.add_to(copied) : m.add_extra_to(copied, 0);
+    const auto a = copied.build<BruteForceIndex>();
+    const auto b = in_place(type);
+    CHECK(a.descriptors() == b.descriptors());
+    CHECK(a.points() == b.points());
+    CHECK(a.normals() == b.normals());
+    REQUIRE(a.num_surfaces() == b.num_surfaces());
+    for (std::size_t s = 0; s < a.num_surfaces(); ++s) {
+      CHECK(a.surface(s).object == b.surface(s).object);
+      CHECK(a.surface(s).view == b.surface(s).view);
+      CHECK(a.surface(s).first == b.surface(s).first);
+    }
+  }
+  // rows read at build(): a NaN among them is refused there, naming the object
+  DescriptorMatrix bad = DescriptorMatrix::Random(20, 8);
+  bad(3, 2) = std::numeric_limits<float>::quiet_NaN();
+  FeatureDatabaseBuilder b;
+  b.add_surface_rows(b.add_object("cup"), m.objects[0].surfaces[0].keypoints, bad.data(), 20, 8);
+  CHECK_THROWS_WITH(b.build<BruteForceIndex>(),
+                    Catch::Contains("descriptor 3") && Catch::Contains("'cup'") && Catch::Contains("NaN"));
+  FeatureDatabaseBuilder c;  // counts and dimensions are checked when the surface is added
+  CHECK_THROWS_WITH(c.add_surface_rows(c.add_object("cup"), m.objects[0].surfaces[0].keypoints, bad.data(), 19, 8),
+                    Catch::Contains("20 points but descriptors has 19 rows"));
+  CHECK(c.num_surfaces() == 0);
 }

@@ -277,6 +277,40 @@ inline void check_pcd_fields(PcdHeader& h, const std::vector<std::string_view>& 
 
 }  // namespace detail
 
+namespace detail {
+/// Checks the point data a PCD header claims against the file's size (and binary_compressed's sizes after it).
+inline void check_pcd_body(const PcdHeader& h, std::string_view bytes, std::uint64_t file_size,
+                           const FileLimits& limits, std::string_view file) {
+  using c2f::detail::require;
+  const std::uint64_t body = file_size > h.data_offset ? file_size - h.data_offset : 0;
+  const std::uint64_t decoded = h.points * h.point_step;  // < 2^31 * 2^24
+  require(decoded <= limits.max_bytes, "'", file, "': ", h.points, " points of ", h.point_step, " bytes are ", decoded,
+          " bytes, over the limit of ", limits.max_bytes, " (FileLimits::max_bytes)");
+  if (h.data == "binary") {
+    require(body >= decoded, "'", file, "' is truncated: its header claims ", h.points, " points of ", h.point_step,
+            " bytes (", decoded, " bytes), the file has ", body, " after the header");
+  } else if (h.data == "binary_compressed") {
+    require(body >= 8 && bytes.size() >= h.data_offset + 8, "'", file,
+            "' is truncated: no compressed sizes after the header");
+    std::uint32_t sizes_lzf[2];
+    std::memcpy(sizes_lzf, bytes.data() + h.data_offset, 8);
+    require(sizes_lzf[0] <= body - 8, "'", file, "' is truncated: ", sizes_lzf[0], " compressed bytes claimed, ",
+            body - 8, " in the file");
+    require(sizes_lzf[1] == decoded, "'", file, "': ", sizes_lzf[1], " uncompressed bytes claimed, the header's ",
+            h.points, " points of ", h.point_step, " bytes are ", decoded);
+    // LZF encodes at most 264 bytes in a 3-byte back reference, so no stream expands more than 88-fold.
+    require(decoded <= 88 * std::uint64_t(sizes_lzf[0]) + 264, "'", file, "': ", sizes_lzf[0],
+            " compressed bytes cannot hold ", decoded, " bytes");
+  } else {
+    // ascii: every value takes at least one character and a separator
+    std::uint64_t values = 0;
+    for (const auto& f : h.fields) values += f.count;
+    require(h.points <= (body + 1) / (2 * values), "'", file, "' is truncated: its header claims ", h.points,
+            " points of ", values, " values, the file has ", body, " bytes after the header");
+  }
+}
+}  // namespace detail
+
 /// Parses and checks a PCD header. `bytes` holds the file's first bytes (at least the header, and for
 /// binary_compressed the 8 bytes after it), `file_size` the size of the whole file; `file` names it in errors.
 /// @throws c2f::invalid_argument naming the file and what is wrong
@@ -333,32 +367,7 @@ inline PcdHeader parse_pcd_header(std::string_view bytes, std::uint64_t file_siz
   if (!points) h.points = h.width * h.height;
   require(h.points == h.width * h.height, "'", file, "': POINTS ", h.points, " is not WIDTH x HEIGHT (", h.width, " x ",
           h.height, ")");
-  const std::uint64_t body = file_size > h.data_offset ? file_size - h.data_offset : 0;
-  const std::uint64_t decoded = h.points * h.point_step;  // < 2^31 * 2^24
-  require(decoded <= limits.max_bytes, "'", file, "': ", h.points, " points of ", h.point_step, " bytes are ", decoded,
-          " bytes, over the limit of ", limits.max_bytes, " (FileLimits::max_bytes)");
-  if (h.data == "binary") {
-    require(body >= decoded, "'", file, "' is truncated: its header claims ", h.points, " points of ", h.point_step,
-            " bytes (", decoded, " bytes), the file has ", body, " after the header");
-  } else if (h.data == "binary_compressed") {
-    require(body >= 8 && bytes.size() >= h.data_offset + 8, "'", file,
-            "' is truncated: no compressed sizes after the header");
-    std::uint32_t sizes_lzf[2];
-    std::memcpy(sizes_lzf, bytes.data() + h.data_offset, 8);
-    require(sizes_lzf[0] <= body - 8, "'", file, "' is truncated: ", sizes_lzf[0], " compressed bytes claimed, ",
-            body - 8, " in the file");
-    require(sizes_lzf[1] == decoded, "'", file, "': ", sizes_lzf[1], " uncompressed bytes claimed, the header's ",
-            h.points, " points of ", h.point_step, " bytes are ", decoded);
-    // LZF encodes at most 264 bytes in a 3-byte back reference, so no stream expands more than 88-fold.
-    require(decoded <= 88 * std::uint64_t(sizes_lzf[0]) + 264, "'", file, "': ", sizes_lzf[0],
-            " compressed bytes cannot hold ", decoded, " bytes");
-  } else {
-    // ascii: every value takes at least one character and a separator
-    std::uint64_t values = 0;
-    for (const auto& f : h.fields) values += f.count;
-    require(h.points <= (body + 1) / (2 * values), "'", file, "' is truncated: its header claims ", h.points,
-            " points of ", values, " values, the file has ", body, " bytes after the header");
-  }
+  detail::check_pcd_body(h, bytes, file_size, limits, file);
   detail::check_after_data_line(bytes, h.data_offset, file_size, limits.max_header_bytes, file);
   return h;
 }

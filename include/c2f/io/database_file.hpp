@@ -243,6 +243,13 @@ class Reader {
     std::memcpy(out, p_, n);
     p_ += n;
   }
+  /// Steps over n bytes; returns where they begin.
+  const char* skip(std::size_t n) {
+    need(n);
+    const char* at = p_;
+    p_ += n;
+    return at;
+  }
   bool done() const { return p_ == end_; }
   void need(std::size_t n) const {
     require(std::size_t(end_ - p_) >= n, "corrupt database '", path_, "': a record runs past the end of the file");
@@ -350,41 +357,91 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
   if (ec) fail("cannot rename '" + tmp + "' to '" + path + "': " + ec.message());
 }
 
+namespace detail {
+/// A file's bytes, read-only: mapped where the system can (no copy through a buffer; c2f replaces a database by
+/// renaming a new file onto it, so a mapped file is never truncated under the reader by c2f itself), else read.
+class MappedFile {
+ public:
+  explicit MappedFile(const std::string& path) {
+    require(std::filesystem::is_regular_file(path), "cannot read database '", path, "': no such file");
+#if defined(__unix__) || defined(__APPLE__)
+    const int fd = ::open(path.c_str(), O_RDONLY);
+    require(fd >= 0, "cannot read database '", path, "'");
+    struct stat st {};
+    const bool sized = ::fstat(fd, &st) == 0 && st.st_size > 0;
+    void* map = sized ? ::mmap(nullptr, std::size_t(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0) : MAP_FAILED;
+    ::close(fd);
+    if (map != MAP_FAILED) {
+      map_ = map;
+      size_ = std::size_t(st.st_size);
+#ifdef MADV_SEQUENTIAL
+      ::madvise(map_, size_, MADV_SEQUENTIAL);  // a hint: read ahead
+#endif
+      return;
+    }
+#endif
+    std::ifstream f(path, std::ios::binary);
+    require(bool(f), "cannot read database '", path, "'");
+    copy_.resize(std::size_t(std::filesystem::file_size(path)));
+    f.read(copy_.data(), std::streamsize(copy_.size()));
+    require(bool(f) || copy_.empty(), "cannot read database '", path, "'");
+    size_ = copy_.size();
+  }
+  ~MappedFile() {
+#if defined(__unix__) || defined(__APPLE__)
+    if (map_) ::munmap(map_, size_);
+#endif
+  }
+  MappedFile(const MappedFile&) = delete;
+  MappedFile& operator=(const MappedFile&) = delete;
+
+  const char* data() const { return map_ ? static_cast<const char*>(map_) : copy_.data(); }
+  std::size_t size() const { return size_; }
+
+ private:
+  void* map_ = nullptr;
+  std::size_t size_ = 0;
+  std::vector<char> copy_;
+};
+
+/// Where each surface's descriptor rows begin in a database file's bytes, by descriptor type (0: primary,
+/// t + 1: extra type t), object and surface (parse_trained_models with rows left in place).
+/// The rows are floats at any alignment (the file's records are packed), so they are read with memcpy.
+using RowsInPlace = std::vector<std::vector<std::vector<const char*>>>;
+
+inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,
+                                          RowsInPlace* in_place);
+
+/// Adds every object, and its surfaces of descriptor type `type` with their rows in place, to a builder in the
+/// order of TrainedModels::add_to / add_extra_to; the rows must stay valid until the builder's build().
+inline void add_rows_in_place(const TrainedModels& m, std::size_t type, const RowsInPlace& in_place,
+                              FeatureDatabaseBuilder& b) {
+  for (std::size_t o = 0; o < m.objects.size(); ++o) {
+    const std::size_t id = b.add_object(m.objects[o].name);
+    const TrainedObject& obj = m.objects[o];
+    if (type > 0 && type - 1 >= obj.extra.size()) continue;
+    const std::vector<TrainedSurface>& list = type == 0 ? obj.surfaces : obj.extra[type - 1];
+    for (std::size_t i = 0; i < list.size(); ++i) {
+      const TrainedSurface& s = list[i];
+      b.add_surface_rows(id, s.keypoints, in_place.at(type).at(o).at(i), std::size_t(s.keypoints.points.cols()),
+                         std::size_t(s.descriptors.cols()), s.view < 0 ? invalid_index : std::size_t(s.view));
+    }
+  }
+}
+}  // namespace detail
+
+/// Reads a database from the bytes of a database file; `path` names it in errors.
+/// @throws c2f::invalid_argument as load_trained_models()
+inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path) {
+  return detail::parse_trained_models(data, bytes, path, nullptr);
+}
+
 /// Reads a database file.
 /// @throws c2f::invalid_argument when the file is missing, not a c2f database, of another version,
 ///         truncated, or corrupted (checksum), naming which
-inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path);
-
 inline TrainedModels load_trained_models(const std::string& path) {
-  detail::require(std::filesystem::is_regular_file(path), "cannot read database '", path, "': no such file");
-#if defined(__unix__) || defined(__APPLE__)
-  // Mapped, not read: no copy of hundreds of MB through a buffer (c2f replaces a database by renaming a new
-  // file onto it, so a mapped file is never truncated under the reader by c2f itself).
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  detail::require(fd >= 0, "cannot read database '", path, "'");
-  struct stat st {};
-  const bool sized = ::fstat(fd, &st) == 0 && st.st_size > 0;
-  void* map = sized ? ::mmap(nullptr, std::size_t(st.st_size), PROT_READ, MAP_PRIVATE, fd, 0) : MAP_FAILED;
-  ::close(fd);
-  if (map != MAP_FAILED) {
-    struct Unmap {
-      void* p;
-      std::size_t n;
-      ~Unmap() { ::munmap(p, n); }
-    } unmap{map, std::size_t(st.st_size)};
-#ifdef MADV_SEQUENTIAL
-    ::madvise(map, unmap.n, MADV_SEQUENTIAL);  // a hint: read ahead
-#endif
-    return parse_trained_models(static_cast<const char*>(map), unmap.n, path);
-  }
-#endif
-  std::ifstream f(path, std::ios::binary);
-  detail::require(bool(f), "cannot read database '", path, "'");
-  const std::uintmax_t n = std::filesystem::file_size(path);
-  std::vector<char> all(static_cast<std::size_t>(n));
-  f.read(all.data(), std::streamsize(n));
-  detail::require(bool(f) || n == 0, "cannot read database '", path, "'");
-  return parse_trained_models(all.data(), all.size(), path);
+  const detail::MappedFile f(path);
+  return parse_trained_models(f.data(), f.size(), path);
 }
 
 namespace detail {
@@ -409,7 +466,10 @@ inline std::uint32_t check_database_header(std::string_view all, const std::stri
 }
 
 /// One object's surfaces of one descriptor type.
-inline std::vector<TrainedSurface> read_surfaces(Reader& r, std::uint32_t version, const std::string& path) {
+/// With `in_place`, the descriptors are left in the bytes (each surface's matrix 0 x dim) and where their rows
+/// begin is appended to it.
+inline std::vector<TrainedSurface> read_surfaces(Reader& r, std::uint32_t version, const std::string& path,
+                                                 std::vector<const char*>* in_place = nullptr) {
   std::vector<TrainedSurface> out;
   const std::uint32_t surfaces = r.pod<std::uint32_t>();
   for (std::uint32_t s = 0; s < surfaces; ++s) {
@@ -421,18 +481,28 @@ inline std::vector<TrainedSurface> read_surfaces(Reader& r, std::uint32_t versio
     TrainedSurface ts;
     ts.view = view;
     ts.keypoints = read_cloud(r, n);
-    ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
-    r.floats(ts.descriptors.data(), std::size_t(n) * dim);
+    if (in_place) {
+      ts.descriptors.resize(0, Eigen::Index(dim));
+      in_place->push_back(r.skip(std::size_t(n) * dim * sizeof(float)));
+    } else {
+      ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
+      r.floats(ts.descriptors.data(), std::size_t(n) * dim);
+    }
     out.push_back(std::move(ts));
   }
   return out;
 }
 
 /// One object: its name, primary surfaces, dense model (and its colours from version 3), extra types' surfaces.
-inline TrainedObject read_object(Reader& r, std::uint32_t version, std::size_t extra_types, const std::string& path) {
+inline TrainedObject read_object(Reader& r, std::uint32_t version, std::size_t extra_types, const std::string& path,
+                                 RowsInPlace* in_place) {
   TrainedObject obj;
   obj.name = r.str();
-  obj.surfaces = read_surfaces(r, version, path);
+  auto rows_of = [&](std::size_t type) {
+    if (!in_place) return static_cast<std::vector<const char*>*>(nullptr);
+    return &(*in_place)[type].emplace_back();
+  };
+  obj.surfaces = read_surfaces(r, version, path, rows_of(0));
   const std::uint32_t n = r.pod<std::uint32_t>();
   r.need_records(n, 6 * sizeof(float));
   obj.dense = read_cloud(r, n);
@@ -444,7 +514,7 @@ inline TrainedObject read_object(Reader& r, std::uint32_t version, std::size_t e
     obj.dense_colours.resize(3, Eigen::Index(c));
     r.floats(obj.dense_colours.data(), 3 * std::size_t(c));
   }
-  for (std::size_t t = 0; t < extra_types; ++t) obj.extra.push_back(read_surfaces(r, version, path));
+  for (std::size_t t = 0; t < extra_types; ++t) obj.extra.push_back(read_surfaces(r, version, path, rows_of(t + 1)));
   return obj;
 }
 
@@ -465,11 +535,10 @@ inline void read_graphs(Reader& r, TrainedModels& m, const std::string& path) {
     m.graphs.push_back(std::move(g));
   }
 }
-}  // namespace detail
 
-/// Reads a database from the bytes of a database file; `path` names it in errors.
-/// @throws c2f::invalid_argument as load_trained_models()
-inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path) {
+/// parse_trained_models(); with `in_place`, every surface's descriptors are left in `data` (RowsInPlace).
+inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,
+                                          RowsInPlace* in_place) {
   const std::string_view all(data, bytes);
   const std::uint32_t version = detail::check_database_header(all, path);
   const std::size_t header = sizeof(detail::db_magic) + 4 + 8 + 8;
@@ -481,12 +550,14 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
     r.need_records(types, 4);
     for (std::uint32_t t = 0; t < types; ++t) m.extra_types.push_back(r.str());
   }
+  if (in_place) in_place->assign(1 + m.extra_types.size(), {});
   const std::uint32_t objects = r.pod<std::uint32_t>();
   for (std::uint32_t o = 0; o < objects; ++o)
-    m.objects.push_back(detail::read_object(r, version, m.extra_types.size(), path));
-  if (version >= 4) detail::read_graphs(r, m, path);
-  detail::require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
+    m.objects.push_back(read_object(r, version, m.extra_types.size(), path, in_place));
+  if (version >= 4) read_graphs(r, m, path);
+  require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
   return m;
 }
+}  // namespace detail
 
 }  // namespace c2f

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -118,48 +119,31 @@ class FeatureDatabaseBuilder {
   template <class Cloud, class Features>
   std::size_t add_surface(std::size_t object, const Cloud& keypoints, Features&& descriptors,
                           std::size_t view = invalid_index) {
-    static_assert(traits::is_cloud_v<Cloud>, "c2f: keypoints need c2f::traits::cloud_traits");
     static_assert(traits::is_features_v<std::decay_t<Features>>, "c2f: descriptors need c2f::traits::feature_traits");
-    const char* fn = "FeatureDatabaseBuilder::add_surface: ";
-    detail::require(object < objects_.size(), fn, "unknown object id ", object);
-    const std::size_t n = traits::size(keypoints);
-    const std::size_t nd = traits::num_features(descriptors);
-    const std::size_t d = traits::feature_dim(descriptors);
-    detail::require(n > 0, fn, "surface of '", objects_[object].name, "' has no keypoints");
-    detail::require(n == nd, fn, "keypoints has ", n, " points but descriptors has ", nd, " rows");
-    detail::require(d > 0, fn, "descriptors have dimension 0");
-    detail::require(dim_ == 0 || d == dim_, fn, "descriptors have dimension ", d, " but earlier surfaces have ", dim_);
-    constexpr bool with_normals = traits::has_normals_v<Cloud>;
-    detail::require(num_surfaces_ == 0 || with_normals == has_normals_, fn,
-                    "every surface must come with normals, or none");
-    Surface s;
-    s.view = view == invalid_index ? objects_[object].surfaces.size() : view;
-    s.points.resize(3, Eigen::Index(n));
-    s.normals.setZero(3, Eigen::Index(n));
+    Surface s =
+        checked_surface(object, keypoints, traits::num_features(descriptors), traits::feature_dim(descriptors), view);
     if constexpr (std::is_same_v<Features, DescriptorMatrix>) {  // an rvalue (an lvalue deduces a reference)
-      for (std::size_t i = 0; i < n; ++i)
-        detail::require(detail::all_finite(descriptors.row(Eigen::Index(i)).data(), d), fn, "descriptor ", i,
-                        " has a NaN or infinite value");
+      for (std::size_t i = 0; i < s.rows; ++i)
+        detail::require(detail::all_finite(descriptors.row(Eigen::Index(i)).data(), s.dim),
+                        "FeatureDatabaseBuilder::", "add_surface: descriptor ", i, " has a NaN or infinite value");
       s.descriptors = std::move(descriptors);
     } else {
       s.descriptors = copy_descriptors(descriptors, "FeatureDatabaseBuilder::add_surface");
     }
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f p = traits::point(keypoints, i);
-      detail::require(p.allFinite(), fn, "keypoint ", i, " is NaN or infinite");
-      s.points.col(Eigen::Index(i)) = p;
-      if constexpr (with_normals) {
-        const Eigen::Vector3f nrm = traits::normal(keypoints, i);
-        const float len = nrm.norm();
-        detail::require(std::isfinite(len) && len > 1e-6f, fn, "normal ", i, " is zero, NaN or infinite");
-        s.normals.col(Eigen::Index(i)) = nrm / len;
-      }
-    }
-    dim_ = d;
-    has_normals_ = with_normals;
-    ++num_surfaces_;
-    objects_[object].surfaces.push_back(std::move(s));
-    return objects_[object].surfaces.size() - 1;
+    return push(object, std::move(s));
+  }
+
+  /// As add_surface(), but the n x dim row-major floats at `rows` (any alignment, as in a file's bytes) are not
+  /// copied here: build() reads them, once, into the database's merged rows (and only then refuses NaN/inf
+  /// values). For rows that already lie in memory, such as a mapped database file: they must stay valid and
+  /// unchanged until build() returns.
+  template <class Cloud>
+  std::size_t add_surface_rows(std::size_t object, const Cloud& keypoints, const void* rows, std::size_t n,
+                               std::size_t dim, std::size_t view = invalid_index) {
+    detail::require(rows != nullptr || n == 0, "FeatureDatabaseBuilder::add_surface_rows: no rows");
+    Surface s = checked_surface(object, keypoints, n, dim, view);
+    s.borrowed = rows;
+    return push(object, std::move(s));
   }
 
   std::size_t num_objects() const { return objects_.size(); }
@@ -167,36 +151,13 @@ class FeatureDatabaseBuilder {
 
   /// Builds the database; `make_index(DescriptorView all_rows)` returns the index (it may keep the
   /// view: the database keeps the rows alive and in place). The builder is left empty.
-  /// @throws c2f::invalid_argument when there is no surface
+  /// @throws c2f::invalid_argument when there is no surface, or (add_surface_rows) a NaN/inf value
   template <class MakeIndex>
   auto build(MakeIndex&& make_index) {
     using Index = std::decay_t<decltype(make_index(std::declval<DescriptorView>()))>;
     detail::require(num_surfaces_ > 0, "FeatureDatabaseBuilder::build: no surface was added");
     FeatureDatabase<Index> db;
-    std::size_t rows = 0;
-    for (const auto& o : objects_)
-      for (const auto& s : o.surfaces) rows += std::size_t(s.points.cols());
-    db.points_.resize(3, Eigen::Index(rows));
-    db.normals_.resize(3, Eigen::Index(rows));
-    db.descriptors_.resize(Eigen::Index(rows), Eigen::Index(dim_));
-    detail::advise_huge_pages(db.descriptors_.data(), rows * dim_ * sizeof(float));  // before its first write
-    db.entry_surface_.resize(rows);
-    db.has_normals_ = has_normals_;
-    std::size_t r = 0;
-    for (std::size_t o = 0; o < objects_.size(); ++o) {
-      db.object_names_.push_back(objects_[o].name);
-      db.object_surfaces_.emplace_back(db.surfaces_.size(), objects_[o].surfaces.size());
-      for (std::size_t v = 0; v < objects_[o].surfaces.size(); ++v) {
-        const Surface& s = objects_[o].surfaces[v];
-        const auto n = s.points.cols();
-        db.points_.middleCols(Eigen::Index(r), n) = s.points;
-        db.normals_.middleCols(Eigen::Index(r), n) = s.normals;
-        db.descriptors_.middleRows(Eigen::Index(r), n) = s.descriptors;
-        std::fill_n(db.entry_surface_.begin() + std::ptrdiff_t(r), n, std::uint32_t(db.surfaces_.size()));
-        db.surfaces_.push_back({o, s.view, r, std::size_t(n)});
-        r += std::size_t(n);
-      }
-    }
+    merge_into(db);
     *this = FeatureDatabaseBuilder{};
     db.index_ = make_index(make_view(db.descriptors_));
     return db;
@@ -218,12 +179,96 @@ class FeatureDatabaseBuilder {
   struct Surface {
     Eigen::Matrix3Xf points, normals;
     DescriptorMatrix descriptors;
-    std::size_t view = 0;
+    const void* borrowed = nullptr;  // add_surface_rows: the caller's rows, read by build()
+    std::size_t rows = 0, dim = 0, view = 0;
+    bool with_normals = false;
   };
   struct Object {
     std::string name;
     std::vector<Surface> surfaces;
   };
+
+  /// The surface's keypoints and normals checked and copied; its descriptors' count and dimension checked
+  /// (the builder's dimension and normals are set by push(), once the surface is accepted).
+  template <class Cloud>
+  Surface checked_surface(std::size_t object, const Cloud& keypoints, std::size_t nd, std::size_t d, std::size_t view) {
+    static_assert(traits::is_cloud_v<Cloud>, "c2f: keypoints need c2f::traits::cloud_traits");
+    const char* fn = "FeatureDatabaseBuilder::add_surface: ";
+    detail::require(object < objects_.size(), fn, "unknown object id ", object);
+    const std::size_t n = traits::size(keypoints);
+    detail::require(n > 0, fn, "surface of '", objects_[object].name, "' has no keypoints");
+    detail::require(n == nd, fn, "keypoints has ", n, " points but descriptors has ", nd, " rows");
+    detail::require(d > 0, fn, "descriptors have dimension 0");
+    detail::require(dim_ == 0 || d == dim_, fn, "descriptors have dimension ", d, " but earlier surfaces have ", dim_);
+    constexpr bool with_normals = traits::has_normals_v<Cloud>;
+    detail::require(num_surfaces_ == 0 || with_normals == has_normals_, fn,
+                    "every surface must come with normals, or none");
+    Surface s;
+    s.rows = n;
+    s.dim = d;
+    s.with_normals = with_normals;
+    s.view = view == invalid_index ? objects_[object].surfaces.size() : view;
+    s.points.resize(3, Eigen::Index(n));
+    s.normals.setZero(3, Eigen::Index(n));
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f p = traits::point(keypoints, i);
+      detail::require(p.allFinite(), fn, "keypoint ", i, " is NaN or infinite");
+      s.points.col(Eigen::Index(i)) = p;
+      if constexpr (with_normals) {
+        const Eigen::Vector3f nrm = traits::normal(keypoints, i);
+        const float len = nrm.norm();
+        detail::require(std::isfinite(len) && len > 1e-6f, fn, "normal ", i, " is zero, NaN or infinite");
+        s.normals.col(Eigen::Index(i)) = nrm / len;
+      }
+    }
+    return s;
+  }
+
+  std::size_t push(std::size_t object, Surface s) {
+    dim_ = s.dim;
+    has_normals_ = s.with_normals;
+    ++num_surfaces_;
+    objects_[object].surfaces.push_back(std::move(s));
+    return objects_[object].surfaces.size() - 1;
+  }
+
+  /// Every surface's rows into the database's merged arrays, in object then surface order.
+  template <class Index>
+  void merge_into(FeatureDatabase<Index>& db) {
+    std::size_t rows = 0;
+    for (const auto& o : objects_)
+      for (const auto& s : o.surfaces) rows += s.rows;
+    db.points_.resize(3, Eigen::Index(rows));
+    db.normals_.resize(3, Eigen::Index(rows));
+    db.descriptors_.resize(Eigen::Index(rows), Eigen::Index(dim_));
+    detail::advise_huge_pages(db.descriptors_.data(), rows * dim_ * sizeof(float));  // before its first write
+    db.entry_surface_.resize(rows);
+    db.has_normals_ = has_normals_;
+    std::size_t r = 0;
+    for (std::size_t o = 0; o < objects_.size(); ++o) {
+      db.object_names_.push_back(objects_[o].name);
+      db.object_surfaces_.emplace_back(db.surfaces_.size(), objects_[o].surfaces.size());
+      for (Surface& s : objects_[o].surfaces) {
+        const auto n = Eigen::Index(s.rows);
+        db.points_.middleCols(Eigen::Index(r), n) = s.points;
+        db.normals_.middleCols(Eigen::Index(r), n) = s.normals;
+        float* out = db.descriptors_.row(Eigen::Index(r)).data();
+        if (s.borrowed) {
+          std::memcpy(out, s.borrowed, s.rows * dim_ * sizeof(float));
+          for (std::size_t i = 0; i < s.rows; ++i)
+            detail::require(detail::all_finite(out + i * dim_, dim_), "FeatureDatabaseBuilder::build: descriptor ", i,
+                            " of a surface of '", objects_[o].name, "' has a NaN or infinite value");
+        } else {
+          db.descriptors_.middleRows(Eigen::Index(r), n) = s.descriptors;
+          s.descriptors = DescriptorMatrix();  // freed as it is copied
+        }
+        std::fill_n(db.entry_surface_.begin() + std::ptrdiff_t(r), n, std::uint32_t(db.surfaces_.size()));
+        db.surfaces_.push_back({o, s.view, r, s.rows});
+        r += s.rows;
+      }
+    }
+  }
+
   std::vector<Object> objects_;
   std::size_t dim_ = 0, num_surfaces_ = 0;
   bool has_normals_ = false;

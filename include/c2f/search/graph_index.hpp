@@ -31,12 +31,13 @@ class GraphIndex {
   /// view of them, not a copy: they must outlive it and stay in place, as a FeatureDatabase keeps its rows for
   /// the index it builds (FeatureDatabaseBuilder::build). `what` names the source in errors (e.g. the database).
   /// @param huge_pages ask Linux for transparent huge pages for the graph's node blocks (HnswParams::huge_pages)
+  /// @param num_threads threads that make the rows' 8-bit codes (0 = all cores); the same index on any number
   /// @throws c2f::invalid_argument on bytes that are not such a graph, are truncated or corrupt, or are of other
   ///         rows (another count or dimension: "train again")
   static GraphIndex load(const std::vector<std::uint8_t>& bytes, DescriptorView rows, const std::string& what,
-                         bool huge_pages = true) {
+                         bool huge_pages = true, std::size_t num_threads = 0) {
     GraphIndex g;
-    g.graph_ = detail::CompactGraph::load(bytes.data(), bytes.size(), rows, g.search_, huge_pages, what);
+    g.graph_ = detail::CompactGraph::load(bytes.data(), bytes.size(), rows, g.search_, huge_pages, what, num_threads);
     return g;
   }
 

@@ -381,8 +381,14 @@ TEST_CASE("radii out of proportion are refused with what they would cost", "[pcl
   m.objects[0].surfaces[0].descriptors = DescriptorMatrix::Random(20, 1344).cwiseAbs();
   m.objects[0].surfaces[0].descriptors.rightCols(352).setZero();
   CHECK_THROWS_WITH(workflow::SceneRecognizer(m), Contains("no shape part") && Contains("train it again"));
+  const std::string db_file = (test::scratch("shape_part") / "db.c2f").string();
+  fs::create_directories(fs::path(db_file).parent_path());
+  save_trained_models(db_file, m);  // the same check on rows read from the mapped file
+  CHECK_THROWS_WITH(workflow::SceneRecognizer(db_file), Contains("no shape part") && Contains("train it again"));
   m.objects[0].surfaces[0].descriptors.col(1343).setConstant(0.1f);
   CHECK_NOTHROW(workflow::SceneRecognizer(m));
+  save_trained_models(db_file, m);
+  CHECK_NOTHROW(workflow::SceneRecognizer(db_file));
 }
 
 TEST_CASE("SHOT and SHOT-colour descriptors of the milk model, NaN descriptors dropped", "[pcl][features]") {

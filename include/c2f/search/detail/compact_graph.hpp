@@ -268,9 +268,10 @@ class CompactGraph {
   /// copied, so they must outlive the graph and stay in place), with
   /// the search parameters it was saved with in `p`. Every id, count and layer is checked, so that bytes
   /// from an untrusted file can at worst be refused, never searched out of bounds.
+  /// The rows' codes are made on `threads` threads (0: every core; the same codes on any number).
   /// @throws c2f::invalid_argument naming `what` and the fault (rows that are not the graph's: "train again")
   static CompactGraph load(const std::uint8_t* data, std::size_t size, DescriptorView rows, SearchParams& p,
-                           bool huge_pages, const std::string& what);
+                           bool huge_pages, const std::string& what, std::size_t threads = 1);
 
   CompactGraph(CompactGraph&& o) noexcept { *this = std::move(o); }
   CompactGraph& operator=(CompactGraph&& o) noexcept {
@@ -549,9 +550,13 @@ class CompactGraph {
   }
   /// After label_ and the blocks' links are in place: the float rows in compact order, the codes of
   /// the blocks and of the upper layers from them.
-  void fill_rows_and_codes(DescriptorView rows) {
-    rows_ = rows.data();  // not copied: the caller keeps them (GraphIndex)
-    for (std::uint32_t c = 0; c < n_; ++c) book_.encode(row_of(label_[c]), dim_, mutable_code(c));
+  void fill_rows_and_codes(DescriptorView rows, std::size_t threads) {
+    rows_ = rows.data();                 // not copied: the caller keeps them (GraphIndex)
+    constexpr std::size_t chunk = 4096;  // nodes per task
+    parallel_for((n_ + chunk - 1) / chunk, threads, [&](std::size_t t) {
+      for (std::size_t c = t * chunk; c < std::min(n_, (t + 1) * chunk); ++c)
+        book_.encode(row_of(label_[c]), dim_, mutable_code(std::uint32_t(c)));
+    });
     upper_codes_.clear();
     for (std::uint32_t c = 0; c < n_; ++c)
       if (slot_[c] != kNone) upper_codes_.insert(upper_codes_.end(), code(c), code(c) + dim_);
@@ -603,7 +608,7 @@ inline std::vector<std::uint8_t> CompactGraph::save(const SearchParams& p) const
 }
 
 inline CompactGraph CompactGraph::load(const std::uint8_t* data, std::size_t size, DescriptorView rows, SearchParams& p,
-                                       bool huge_pages, const std::string& what) {
+                                       bool huge_pages, const std::string& what, std::size_t threads) {
   graph_bytes::In in(data, size, what);
   in.check(std::memcmp(in.take(8), graph_bytes::magic, 8) == 0, "wrong magic bytes");
   const auto version = in.pod<std::uint32_t>();
@@ -638,7 +643,7 @@ inline CompactGraph CompactGraph::load(const std::uint8_t* data, std::size_t siz
   g.load_base_layer(in, huge_pages);
   g.load_upper_layers(in);
   in.check(in.done(), "trailing bytes");
-  g.fill_rows_and_codes(rows);
+  g.fill_rows_and_codes(rows, threads);
   return g;
 }
 

@@ -221,7 +221,9 @@ class SceneRecognizer {
   bool sift_ = false;  ///< the database has SIFT features: scenes get them too
   std::vector<std::string> index_names_;
   LoadTimings load_timings_;
-  void init(TrainedModels&& m, const RecognizerParams& params, const IndexFactory& make_index);
+  /// `in_place`: where the descriptors of `m` lie (read from a mapped file), or nullptr (they are in `m`)
+  void init(TrainedModels&& m, const RecognizerParams& params, const IndexFactory& make_index,
+            const detail::RowsInPlace* in_place = nullptr);
 };
 
 /// Writes an RGB8 image (row-major, top row first) as PNG.

@@ -8,6 +8,7 @@
 #include <pcl/point_types.h>
 
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -577,9 +578,11 @@ C2F_WORKFLOW_DECL MatchParams sift_match_defaults() {
 C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params,
                                                    const IndexFactory& make_index) {
   const auto t0 = detail::Clock::now();
-  TrainedModels m = load_trained_models(file);
+  const detail::MappedFile f(file);  // mapped while the rows are merged: they are copied once, from the file
+  detail::RowsInPlace rows;
+  TrainedModels m = detail::parse_trained_models(f.data(), f.size(), file, &rows);
   const double read = detail::ms_since(t0);
-  init(std::move(m), params, make_index);
+  init(std::move(m), params, make_index, &rows);
   load_timings_.read = read;
   load_timings_.total += read;
 }
@@ -594,24 +597,46 @@ namespace internal {
 /// writes the colour histogram first and leaves the last 352 values zero: a database whose rows end so has no shape
 /// part (an early c2f wrote such databases at `--threads 0`; docs/history/ has it), while scenes are described
 /// with both parts, so such a database would match nothing: refused.
-inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings& settings) {
+inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings& settings,
+                                  const detail::RowsInPlace* in_place) {
   if (!settings.color) return;
-  for (const TrainedObject& o : m.objects)
-    for (const TrainedSurface& s : o.surfaces) {
-      if (s.descriptors.rows() == 0 || s.descriptors.cols() != 1344) continue;
-      detail::require(s.descriptors.rightCols(352).cwiseAbs().maxCoeff() > 0.0f,
-                      "the database's SHOT-colour descriptors have no shape part (object '", o.name,
-                      "'): it was trained by a c2f that left it out at --threads 0; train it again");
+  for (std::size_t o = 0; o < m.objects.size(); ++o)
+    for (std::size_t i = 0; i < m.objects[o].surfaces.size(); ++i) {
+      const TrainedSurface& s = m.objects[o].surfaces[i];
+      const Eigen::Index n = s.keypoints.points.cols();
+      if (n == 0 || s.descriptors.cols() != 1344) continue;
+      const char* rows = in_place ? (*in_place)[0][o][i] : reinterpret_cast<const char*>(s.descriptors.data());
+      float most = 0.0f;
+      for (Eigen::Index r = 0; r < n; ++r)
+        for (Eigen::Index c = 1344 - 352; c < 1344; ++c) {
+          float v;  // at any alignment in a file's bytes
+          std::memcpy(&v, rows + sizeof(float) * std::size_t(r * 1344 + c), sizeof(float));
+          most = std::max(most, std::abs(v));
+        }
+      detail::require(most > 0.0f, "the database's SHOT-colour descriptors have no shape part (object '",
+                      m.objects[o].name, "'): it was trained by a c2f that left it out at --threads 0; train it again");
       return;  // one surface tells: every surface of a database is described alike
     }
+}
+
+/// Adds the surfaces of descriptor type `type` (0: primary, t + 1: extra type t) to a builder as
+/// TrainedModels::add_to / add_extra_to do (the primary descriptors moved), or with their rows in place.
+inline void add_type_to(TrainedModels& m, std::size_t type, const detail::RowsInPlace* in_place,
+                        FeatureDatabaseBuilder& b) {
+  if (in_place)
+    detail::add_rows_in_place(m, type, *in_place, b);
+  else if (type == 0)
+    m.move_to(b);
+  else
+    m.add_extra_to(b, type - 1);
 }
 }  // namespace internal
 
 C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const RecognizerParams& params,
-                                             const IndexFactory& make_index) {
+                                             const IndexFactory& make_index, const detail::RowsInPlace* in_place) {
   const auto t0 = detail::Clock::now();
   settings_ = FeatureSettings::from_json(m.metadata);
-  internal::check_shot_color_rows(m, settings_);
+  internal::check_shot_color_rows(m, settings_, in_place);
   settings_.threads = int(std::min<std::size_t>(params.num_threads, 4096));  // the scene's features too
   double max_diameter = 0;
   for (const TrainedObject& o : m.objects) max_diameter = std::max(max_diameter, approximate_diameter(o.dense.points));
@@ -626,7 +651,7 @@ C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const Recognizer
       if (make_index) {
         i = make_index(v);
       } else if (const StoredGraph* g = m.graph(type)) {
-        i = AnyIndex(GraphIndex::load(g->bytes, v, "the database's stored graph"), "hnsw (stored)");
+        i = AnyIndex(GraphIndex::load(g->bytes, v, "the database's stored graph", true, threads), "hnsw (stored)");
       } else {
         BruteForceParams bp;
         bp.num_threads = threads;
@@ -638,7 +663,7 @@ C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const Recognizer
     };
   };
   FeatureDatabaseBuilder b;
-  m.move_to(b);  // the rows are merged once, not copied first
+  internal::add_type_to(m, 0, in_place, b);  // the rows are merged once, not copied first
   RecognizerParams p = params;
   if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = kSiftSupportMargin;
   auto db = b.build(index(0));
@@ -653,7 +678,7 @@ C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const Recognizer
     detail::require(have_sift(), "the database holds SIFT features, but this build has no OpenCV adapter");
     t_merge = detail::Clock::now();
     FeatureDatabaseBuilder e;
-    m.add_extra_to(e, t);
+    internal::add_type_to(m, t + 1, in_place, e);
     if (e.num_surfaces() == 0) continue;
     rec_->add_descriptor_type(e.build(index(t + 1)), sift_match_defaults());
     sift_ = true;
