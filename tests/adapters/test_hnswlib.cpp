@@ -296,6 +296,20 @@ TEST_CASE("A saved HNSW graph loads as a GraphIndex that answers as the built on
     hits += idx[0] == c2f::test::naive_knn(data, queries.row(q).data(), 1)[0].second;
   }
   CHECK(double(hits) / double(queries.rows()) >= 0.95);
+  {  // the codes made on several threads (4,096 nodes per task): the same index as on one
+    const auto rows = c2f::test::clustered_rows(9000, 8, 40, 0.05f, 83);
+    const auto near = noisy_copies(rows, 200, 17, 84);
+    const c2f::HnswIndex big(c2f::make_view(rows), p);
+    const std::vector<std::uint8_t> saved = big.save();
+    const auto one = c2f::traits::knn_search_batch(c2f::GraphIndex::load(saved, c2f::make_view(rows), "test", true, 1),
+                                                   c2f::make_view(near), k, 1);
+    const auto three = c2f::traits::knn_search_batch(
+        c2f::GraphIndex::load(saved, c2f::make_view(rows), "test", true, 3), c2f::make_view(near), k, 1);
+    const auto direct = c2f::traits::knn_search_batch(big, c2f::make_view(near), k, 1);
+    CHECK(one.indices == three.indices);
+    CHECK(one.sq_dists == three.sq_dists);
+    CHECK(one.indices == direct.indices);
+  }
   // an empty index saves and loads empty
   const c2f::DescriptorMatrix none(0, 64);
   const c2f::GraphIndex empty =

@@ -34,22 +34,26 @@ void merge_in_place(const char* bytes, std::size_t size) {
   const c2f::TrainedModels copied = c2f::parse_trained_models(bytes, size, "fuzz.c2f");
   for (std::size_t type = 0; type < rows.size(); ++type) {
     std::vector<float> merged;
+    bool in_place_ok = false, copied_ok = false, copied_empty = true;
     c2f::fuzz::expect_clear_error_or_result([&] {
       c2f::FeatureDatabaseBuilder b;
       c2f::detail::add_rows_in_place(m, type, rows, b);
-      if (b.num_surfaces() == 0) return;
-      b.build([&](c2f::DescriptorView v) {
-        merged.assign(v.data(), v.data() + v.size());
-        return c2f::AnyIndex();
-      });
+      if (b.num_surfaces() > 0)
+        b.build([&](c2f::DescriptorView v) {
+          merged.assign(v.data(), v.data() + v.size());
+          return c2f::AnyIndex();
+        });
+      in_place_ok = true;
     });
-    if (merged.empty()) continue;
     c2f::fuzz::expect_clear_error_or_result([&] {
-      copied.with_merged_rows(type, [&](c2f::DescriptorView v) {
+      copied_empty = !copied.with_merged_rows(type, [&](c2f::DescriptorView v) {
         if (std::size_t(v.size()) != merged.size() || std::memcmp(v.data(), merged.data(), merged.size() * 4) != 0)
-          __builtin_trap();  // the two readers disagree
+          __builtin_trap();  // the two readers merge other rows
       });
+      copied_ok = true;
     });
+    if (in_place_ok != copied_ok || (copied_ok && copied_empty != merged.empty()))
+      __builtin_trap();  // one reader refuses what the other takes
   }
 }
 }  // namespace

@@ -78,14 +78,21 @@ TEST_CASE("PCD headers: every malformed, truncated or oversized claim is refused
   CHECK_THAT(pcd_error(pcd("x x z", "4 4 4", "F F F", "1 1 1", "1", "ascii")), Contains("'x' appears twice"));
   CHECK_THAT(pcd_error(pcd("x y z", "4 4 4", "F F F", "1 1 1", "0", "ascii", "7")), Contains("POINTS 7"));
   CHECK_THAT(pcd_error(pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "json")), Contains("DATA must be"));
-  // a key twice: PCL's reader acts on the first POINTS line (2^31 points of 16 bytes: 32 GiB), this check on the
-  // last; FIELDS and COLUMNS are one key
+  // the keys in the format's order, each once: PCL's reader acts on each line as it comes, so a first POINTS line
+  // (2^31 points of 16 bytes: 32 GiB) or a COUNT after POINTS (a buffer too small for the points it then writes)
+  // is not what this check would read; FIELDS and COLUMNS are one key
   const std::string twice = pcd("x y z w", "4 4 4 4", "F F F F", "1 1 1 1", "1", "ascii", "2147483644\nPOINTS 1");
   CHECK_THAT(pcd_error(twice + "1 2 3 4\n"), Contains("f.pcd") && Contains("a second POINTS line"));
-  CHECK_THAT(pcd_error("COLUMNS x\n" + pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "ascii") + "1 2 3\n"),
-             Contains("a second FIELDS (or COLUMNS) line"));
-  CHECK_THAT(pcd_error(pcd("x y z", "4 4 4", "F F F", "1 1 1", "1", "ascii").insert(0, "WIDTH 9\n") + "1 2 3\n"),
-             Contains("a second WIDTH line"));
+  CHECK_THAT(pcd_error("FIELDS x y z\nCOLUMNS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n"),
+             Contains("a second FIELDS line"));
+  const std::string late_count =
+      "FIELDS x y z a\nSIZE 4 4 4 4\nTYPE F F F F\nWIDTH 1\nPOINTS 1\nCOUNT 1 1 1 2\nDATA ascii\n1 2 3 4 5\n";
+  CHECK_THAT(pcd_error(late_count), Contains("the header's COUNT line comes after its POINTS line"));
+  CHECK_THAT(pcd_error("FIELDS x y z\nPOINTS 1\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n"),
+             Contains("SIZE line comes after its POINTS line"));
+  CHECK_THAT(pcd_error("WIDTH 1\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nDATA ascii\n1 2 3\n"),
+             Contains("FIELDS line comes after its WIDTH line"));
+  CHECK(pcd_error("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nDATA ascii\n1 2 3\n").empty());  // in order
   // binary: a header claiming ten million points in a small file
   const std::string big = pcd("x y z", "4 4 4", "F F F", "1 1 1", "10000000", "binary");
   CHECK_THAT(pcd_error(big + std::string(64, '\0')), Contains("is truncated") && Contains("10000000 points"));

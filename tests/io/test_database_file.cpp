@@ -283,7 +283,25 @@ TEST_CASE("a database file's rows merged from the mapped file give the database 
       CHECK(a.surface(s).object == b.surface(s).object);
       CHECK(a.surface(s).view == b.surface(s).view);
       CHECK(a.surface(s).first == b.surface(s).first);
+      CHECK(a.surface(s).count == b.surface(s).count);
     }
+    for (std::size_t row = 0; row < a.size(); ++row) CHECK(a.surface_of(row) == b.surface_of(row));
+  }
+  {  // rows in place beside rows moved and copied in one builder: merged in the order added
+    FeatureDatabaseBuilder mixed;
+    const std::size_t id = mixed.add_object("mixed");
+    const TrainedSurface& s0 = m.objects[0].surfaces[0];
+    const TrainedSurface& s1 = m.objects[0].surfaces[1];
+    mixed.add_surface(id, s0.keypoints, s0.descriptors);                    // copied
+    mixed.add_surface_rows(id, s1.keypoints, rows[0][0][1], 21, 8);         // in place
+    mixed.add_surface(id, s0.keypoints, DescriptorMatrix(s0.descriptors));  // moved
+    const auto db = mixed.build<BruteForceIndex>();
+    REQUIRE(db.size() == 61);
+    CHECK(db.descriptors().topRows(20) == s0.descriptors);
+    CHECK(db.descriptors().middleRows(20, 21) == s1.descriptors);
+    CHECK(db.descriptors().bottomRows(20) == s0.descriptors);
+    CHECK(db.surface(1).first == 20);
+    CHECK(db.surface(2).first == 41);
   }
   // rows read at build(): a NaN among them is refused there, naming the object
   DescriptorMatrix bad = DescriptorMatrix::Random(20, 8);
@@ -292,8 +310,10 @@ TEST_CASE("a database file's rows merged from the mapped file give the database 
   b.add_surface_rows(b.add_object("cup"), m.objects[0].surfaces[0].keypoints, bad.data(), 20, 8);
   CHECK_THROWS_WITH(b.build<BruteForceIndex>(),
                     Catch::Contains("descriptor 3") && Catch::Contains("'cup'") && Catch::Contains("NaN"));
+  CHECK(b.num_surfaces() == 0);  // left empty, not half built
+  CHECK(b.num_objects() == 0);
   FeatureDatabaseBuilder c;  // counts and dimensions are checked when the surface is added
   CHECK_THROWS_WITH(c.add_surface_rows(c.add_object("cup"), m.objects[0].surfaces[0].keypoints, bad.data(), 19, 8),
-                    Catch::Contains("20 points but descriptors has 19 rows"));
+                    Catch::Contains("add_surface_rows") && Catch::Contains("20 points but descriptors has 19 rows"));
   CHECK(c.num_surfaces() == 0);
 }

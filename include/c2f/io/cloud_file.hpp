@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <locale>
 #include <sstream>
 #include <string>
@@ -213,14 +214,24 @@ inline void check_after_data_line(std::string_view bytes, std::uint64_t offset, 
                        " bytes");
 }
 
-/// Refuses a PCD header key that came before (COLUMNS counts as FIELDS): PCL's reader acts on each line as
-/// it comes, allocating POINTS x the point size of the lines read so far, where this check reads the
-/// header as a whole; a first "POINTS 2147483644" made it allocate 32 GiB (a fuzzer's find).
-inline void require_first(std::vector<std::string_view>& seen, std::string_view key, std::string_view file) {
-  if (key == "COLUMNS") key = "FIELDS";
-  c2f::detail::require(std::find(seen.begin(), seen.end(), key) == seen.end(), "'", file, "': the header has a ",
-                       "second ", key, key == "FIELDS" ? " (or COLUMNS)" : "", " line");
-  seen.push_back(key);
+/// Requires the PCD header's keys in the order of the format's specification (VERSION, FIELDS or COLUMNS, SIZE,
+/// TYPE, COUNT, WIDTH, HEIGHT, VIEWPOINT, POINTS, DATA), each at most once. PCL's reader acts on each line as it
+/// comes: it allocates POINTS x the point size of the lines read so far and sets the row step at WIDTH, where
+/// this check reads the header as a whole. A second POINTS line (a fuzzer's find: 32 GiB for a first
+/// "POINTS 2147483644"), or a COUNT or SIZE after POINTS (a buffer smaller than the points PCL writes into it),
+/// would let the two disagree. `rank` is the rank of the last key read.
+inline void require_in_order(std::size_t& rank, std::string_view key, std::string_view file) {
+  static constexpr std::string_view order[] = {"VERSION", "FIELDS", "SIZE",      "TYPE",   "COUNT",
+                                               "WIDTH",   "HEIGHT", "VIEWPOINT", "POINTS", "DATA"};
+  const std::string_view k = key == "COLUMNS" ? "FIELDS" : key;
+  std::size_t r = 0;
+  while (r < std::size(order) && order[r] != k) ++r;
+  if (r == std::size(order)) return;  // not a key: refused as such by the caller
+  c2f::detail::require(r + 1 != rank, "'", file, "': the header has a second ", k, " line");
+  c2f::detail::require(r + 1 > rank, "'", file, "': the header's ", key, " line comes after its ", order[rank - 1],
+                       " line (the PCD format's order: VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, VIEWPOINT, ",
+                       "POINTS, DATA)");
+  rank = r + 1;
 }
 
 /// Refuses a header line with control characters (other than tab): readers split lines at different ones.
@@ -322,7 +333,7 @@ inline PcdHeader parse_pcd_header(std::string_view bytes, std::uint64_t file_siz
                                           [](std::string_view l) { return l.substr(0, 5) == "DATA "; });
   std::vector<std::string_view> names, sizes, types, counts;
   bool width = false, points = false;
-  std::vector<std::string_view> seen;  // the keys read so far
+  std::size_t rank = 0;  // of the last key read (detail::require_in_order)
   for (std::string_view line : lines) {
     if (line.empty()) continue;  // as PCL's reader: empty lines are skipped ...
     if (line.back() == '\r') line.remove_suffix(1);
@@ -334,7 +345,7 @@ inline PcdHeader parse_pcd_header(std::string_view bytes, std::uint64_t file_siz
     detail::require_plain_line(line, file);
     const std::string_view key = w[0];
     const std::vector<std::string_view> rest(w.begin() + 1, w.end());
-    detail::require_first(seen, key, file);
+    detail::require_in_order(rank, key, file);
     if (key == "VERSION") {
     } else if (key == "FIELDS" || key == "COLUMNS") {
       names = rest;

@@ -47,7 +47,7 @@ namespace c2f {
 /// One trained surface: keypoints with normals and their descriptors, in the object frame.
 struct TrainedSurface {
   PointNormalCloud keypoints;    ///< 3 x n keypoints and normals [m]
-  DescriptorMatrix descriptors;  ///< n x dim
+  DescriptorMatrix descriptors;  ///< n x dim (0 x dim where detail::parse_trained_models left the rows in the file)
   /// the view it was computed from (surfaces of two descriptor types pair by it); -1: its position
   std::int64_t view = -1;
 };
@@ -358,8 +358,9 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
 }
 
 namespace detail {
-/// A file's bytes, read-only: mapped where the system can (no copy through a buffer; c2f replaces a database by
-/// renaming a new file onto it, so a mapped file is never truncated under the reader by c2f itself), else read.
+/// A file's bytes, read-only: mapped where the system can (no copy through a buffer), else read. c2f replaces a
+/// database by renaming a new file onto it, so a mapped file is never changed under the reader by c2f itself; a
+/// file truncated in place by another program while it is mapped would end the process (SIGBUS).
 class MappedFile {
  public:
   explicit MappedFile(const std::string& path) {

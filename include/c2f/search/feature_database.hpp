@@ -120,8 +120,8 @@ class FeatureDatabaseBuilder {
   std::size_t add_surface(std::size_t object, const Cloud& keypoints, Features&& descriptors,
                           std::size_t view = invalid_index) {
     static_assert(traits::is_features_v<std::decay_t<Features>>, "c2f: descriptors need c2f::traits::feature_traits");
-    Surface s =
-        checked_surface(object, keypoints, traits::num_features(descriptors), traits::feature_dim(descriptors), view);
+    Surface s = checked_surface("FeatureDatabaseBuilder::add_surface: ", object, keypoints,
+                                traits::num_features(descriptors), traits::feature_dim(descriptors), view);
     if constexpr (std::is_same_v<Features, DescriptorMatrix>) {  // an rvalue (an lvalue deduces a reference)
       for (std::size_t i = 0; i < s.rows; ++i)
         detail::require(detail::all_finite(descriptors.row(Eigen::Index(i)).data(), s.dim),
@@ -141,7 +141,7 @@ class FeatureDatabaseBuilder {
   std::size_t add_surface_rows(std::size_t object, const Cloud& keypoints, const void* rows, std::size_t n,
                                std::size_t dim, std::size_t view = invalid_index) {
     detail::require(rows != nullptr || n == 0, "FeatureDatabaseBuilder::add_surface_rows: no rows");
-    Surface s = checked_surface(object, keypoints, n, dim, view);
+    Surface s = checked_surface("FeatureDatabaseBuilder::add_surface_rows: ", object, keypoints, n, dim, view);
     s.borrowed = rows;
     return push(object, std::move(s));
   }
@@ -150,14 +150,19 @@ class FeatureDatabaseBuilder {
   std::size_t num_surfaces() const { return num_surfaces_; }
 
   /// Builds the database; `make_index(DescriptorView all_rows)` returns the index (it may keep the
-  /// view: the database keeps the rows alive and in place). The builder is left empty.
+  /// view: the database keeps the rows alive and in place). The builder is left empty, also when it throws.
   /// @throws c2f::invalid_argument when there is no surface, or (add_surface_rows) a NaN/inf value
   template <class MakeIndex>
   auto build(MakeIndex&& make_index) {
     using Index = std::decay_t<decltype(make_index(std::declval<DescriptorView>()))>;
     detail::require(num_surfaces_ > 0, "FeatureDatabaseBuilder::build: no surface was added");
     FeatureDatabase<Index> db;
-    merge_into(db);
+    try {
+      merge_into(db);
+    } catch (...) {
+      *this = FeatureDatabaseBuilder{};  // some surfaces' rows are already freed: left empty, not half built
+      throw;
+    }
     *this = FeatureDatabaseBuilder{};
     db.index_ = make_index(make_view(db.descriptors_));
     return db;
@@ -191,9 +196,9 @@ class FeatureDatabaseBuilder {
   /// The surface's keypoints and normals checked and copied; its descriptors' count and dimension checked
   /// (the builder's dimension and normals are set by push(), once the surface is accepted).
   template <class Cloud>
-  Surface checked_surface(std::size_t object, const Cloud& keypoints, std::size_t nd, std::size_t d, std::size_t view) {
+  Surface checked_surface(const char* fn, std::size_t object, const Cloud& keypoints, std::size_t nd, std::size_t d,
+                          std::size_t view) {
     static_assert(traits::is_cloud_v<Cloud>, "c2f: keypoints need c2f::traits::cloud_traits");
-    const char* fn = "FeatureDatabaseBuilder::add_surface: ";
     detail::require(object < objects_.size(), fn, "unknown object id ", object);
     const std::size_t n = traits::size(keypoints);
     detail::require(n > 0, fn, "surface of '", objects_[object].name, "' has no keypoints");

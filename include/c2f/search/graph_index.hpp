@@ -35,7 +35,7 @@ class GraphIndex {
   /// @throws c2f::invalid_argument on bytes that are not such a graph, are truncated or corrupt, or are of other
   ///         rows (another count or dimension: "train again")
   static GraphIndex load(const std::vector<std::uint8_t>& bytes, DescriptorView rows, const std::string& what,
-                         bool huge_pages = true, std::size_t num_threads = 0) {
+                         bool huge_pages = true, std::size_t num_threads = 1) {
     GraphIndex g;
     g.graph_ = detail::CompactGraph::load(bytes.data(), bytes.size(), rows, g.search_, huge_pages, what, num_threads);
     return g;

@@ -589,7 +589,7 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, cons
 
 C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const TrainedModels& m, const RecognizerParams& params,
                                                    const IndexFactory& make_index) {
-  init(TrainedModels(m), params, make_index);  // copied once, then moved into the database
+  init(TrainedModels(m), params, make_index);  // copied once (the primary rows then moved into the database)
 }
 
 namespace internal {
@@ -603,7 +603,7 @@ inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings&
   for (std::size_t o = 0; o < m.objects.size(); ++o)
     for (std::size_t i = 0; i < m.objects[o].surfaces.size(); ++i) {
       const TrainedSurface& s = m.objects[o].surfaces[i];
-      const Eigen::Index n = s.keypoints.points.cols();
+      const Eigen::Index n = in_place ? s.keypoints.points.cols() : s.descriptors.rows();
       if (n == 0 || s.descriptors.cols() != 1344) continue;
       const char* rows = in_place ? (*in_place)[0][o][i] : reinterpret_cast<const char*>(s.descriptors.data());
       float most = 0.0f;
