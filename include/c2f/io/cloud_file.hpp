@@ -228,9 +228,10 @@ inline void require_in_order(std::size_t& rank, std::string_view key, std::strin
   while (r < std::size(order) && order[r] != k) ++r;
   if (r == std::size(order)) return;  // not a key: refused as such by the caller
   c2f::detail::require(r + 1 != rank, "'", file, "': the header has a second ", k, " line");
-  c2f::detail::require(r + 1 > rank, "'", file, "': the header's ", key, " line comes after its ", order[rank - 1],
-                       " line (the PCD format's order: VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, VIEWPOINT, ",
-                       "POINTS, DATA)");
+  if (r + 1 < rank)  // (the message's arguments are evaluated only here: order[rank - 1] needs rank > 0)
+    c2f::detail::throw_invalid("'", file, "': the header's ", key, " line comes after its ", order[rank - 1],
+                               " line (the PCD format's order: VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, ",
+                               "VIEWPOINT, POINTS, DATA)");
   rank = r + 1;
 }
 
