@@ -228,10 +228,12 @@ inline void require_in_order(std::size_t& rank, std::string_view key, std::strin
   while (r < std::size(order) && order[r] != k) ++r;
   if (r == std::size(order)) return;  // not a key: refused as such by the caller
   c2f::detail::require(r + 1 != rank, "'", file, "': the header has a second ", k, " line");
-  if (r + 1 < rank)  // (the message's arguments are evaluated only here: order[rank - 1] needs rank > 0)
+  if (r + 1 < rank) {  // (the message is built only here: order[rank - 1] needs rank > 0)
+    std::string all;
+    for (std::string_view o : order) all += (all.empty() ? "" : ", ") + std::string(o);
     c2f::detail::throw_invalid("'", file, "': the header's ", key, " line comes after its ", order[rank - 1],
-                               " line (the PCD format's order: VERSION, FIELDS, SIZE, TYPE, COUNT, WIDTH, HEIGHT, ",
-                               "VIEWPOINT, POINTS, DATA)");
+                               " line (the PCD format's order: ", all, ")");
+  }
   rank = r + 1;
 }
 
@@ -287,9 +289,6 @@ inline void check_pcd_fields(PcdHeader& h, const std::vector<std::string_view>& 
   expect("label", "UI");
 }
 
-}  // namespace detail
-
-namespace detail {
 /// Checks the point data a PCD header claims against the file's size (and binary_compressed's sizes after it).
 inline void check_pcd_body(const PcdHeader& h, std::string_view bytes, std::uint64_t file_size,
                            const FileLimits& limits, std::string_view file) {

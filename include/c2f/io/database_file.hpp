@@ -64,6 +64,24 @@ struct TrainedObject {
   std::vector<std::vector<TrainedSurface>> extra;
 };
 
+namespace detail {
+/// Adds every object to a builder, in object order, and hands each of its surfaces of descriptor type `type`
+/// (0: primary, t + 1: extra type t) to `add(object id, surface, object index, surface index)`; objects without
+/// such surfaces are added empty, so that object ids agree across the types.
+template <class Objects, class Add>
+void add_objects_to(Objects& objects, FeatureDatabaseBuilder& b, std::size_t type, Add&& add) {
+  for (std::size_t o = 0; o < objects.size(); ++o) {
+    auto& obj = objects[o];
+    const std::size_t id = b.add_object(obj.name);
+    if (type > 0 && type - 1 >= obj.extra.size()) continue;
+    auto& list = type == 0 ? obj.surfaces : obj.extra[type - 1];
+    for (std::size_t i = 0; i < list.size(); ++i) add(id, list[i], o, i);
+  }
+}
+/// The surface's view number for FeatureDatabaseBuilder::add_surface (invalid_index: its position).
+inline std::size_t view_of(const TrainedSurface& s) { return s.view < 0 ? invalid_index : std::size_t(s.view); }
+}  // namespace detail
+
 /// A graph index over the merged rows of one descriptor type (HnswIndex::save(); loaded by GraphIndex::load()
 /// over the rows that TrainedModels::add_to / add_extra_to give the database builder).
 struct StoredGraph {
@@ -87,30 +105,23 @@ struct TrainedModels {
 
   /// Adds every surface to a builder, in object order.
   void add_to(FeatureDatabaseBuilder& builder) const {
-    for (const auto& o : objects) {
-      const std::size_t id = builder.add_object(o.name);
-      for (const auto& s : o.surfaces)
-        builder.add_surface(id, s.keypoints, s.descriptors, s.view < 0 ? invalid_index : std::size_t(s.view));
-    }
+    detail::add_objects_to(objects, builder, 0, [&](std::size_t id, const TrainedSurface& s, std::size_t, std::size_t) {
+      builder.add_surface(id, s.keypoints, s.descriptors, detail::view_of(s));
+    });
   }
   /// As add_to(), but moves every primary surface's descriptors into the builder (they are left empty here).
   void move_to(FeatureDatabaseBuilder& builder) {
-    for (auto& o : objects) {
-      const std::size_t id = builder.add_object(o.name);
-      for (auto& s : o.surfaces)
-        builder.add_surface(id, s.keypoints, std::move(s.descriptors),
-                            s.view < 0 ? invalid_index : std::size_t(s.view));
-    }
+    detail::add_objects_to(objects, builder, 0, [&](std::size_t id, TrainedSurface& s, std::size_t, std::size_t) {
+      builder.add_surface(id, s.keypoints, std::move(s.descriptors), detail::view_of(s));
+    });
   }
   /// Adds every object and its surfaces of extra type `t` to a builder, in object order (objects without
   /// such surfaces are added empty, so that object ids agree with add_to()).
   void add_extra_to(FeatureDatabaseBuilder& builder, std::size_t t) const {
-    for (const auto& o : objects) {
-      const std::size_t id = builder.add_object(o.name);
-      if (t < o.extra.size())
-        for (const auto& s : o.extra[t])
-          builder.add_surface(id, s.keypoints, s.descriptors, s.view < 0 ? invalid_index : std::size_t(s.view));
-    }
+    detail::add_objects_to(objects, builder, t + 1,
+                           [&](std::size_t id, const TrainedSurface& s, std::size_t, std::size_t) {
+                             builder.add_surface(id, s.keypoints, s.descriptors, detail::view_of(s));
+                           });
   }
   /// The merged descriptors of descriptor type `type` (0: primary, t + 1: extra type t), in the order the database
   /// builder merges them (add_to / add_extra_to): the rows a StoredGraph of that type is over. They are handed to
@@ -417,17 +428,10 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
 /// order of TrainedModels::add_to / add_extra_to; the rows must stay valid until the builder's build().
 inline void add_rows_in_place(const TrainedModels& m, std::size_t type, const RowsInPlace& in_place,
                               FeatureDatabaseBuilder& b) {
-  for (std::size_t o = 0; o < m.objects.size(); ++o) {
-    const std::size_t id = b.add_object(m.objects[o].name);
-    const TrainedObject& obj = m.objects[o];
-    if (type > 0 && type - 1 >= obj.extra.size()) continue;
-    const std::vector<TrainedSurface>& list = type == 0 ? obj.surfaces : obj.extra[type - 1];
-    for (std::size_t i = 0; i < list.size(); ++i) {
-      const TrainedSurface& s = list[i];
-      b.add_surface_rows(id, s.keypoints, in_place.at(type).at(o).at(i), std::size_t(s.keypoints.points.cols()),
-                         std::size_t(s.descriptors.cols()), s.view < 0 ? invalid_index : std::size_t(s.view));
-    }
-  }
+  add_objects_to(m.objects, b, type, [&](std::size_t id, const TrainedSurface& s, std::size_t o, std::size_t i) {
+    b.add_surface_rows(id, s.keypoints, in_place.at(type).at(o).at(i), std::size_t(s.keypoints.points.cols()),
+                       std::size_t(s.descriptors.cols()), view_of(s));
+  });
 }
 }  // namespace detail
 

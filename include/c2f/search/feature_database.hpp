@@ -125,7 +125,7 @@ class FeatureDatabaseBuilder {
     if constexpr (std::is_same_v<Features, DescriptorMatrix>) {  // an rvalue (an lvalue deduces a reference)
       for (std::size_t i = 0; i < s.rows; ++i)
         detail::require(detail::all_finite(descriptors.row(Eigen::Index(i)).data(), s.dim),
-                        "FeatureDatabaseBuilder::", "add_surface: descriptor ", i, " has a NaN or infinite value");
+                        "FeatureDatabaseBuilder::add_surface: descriptor ", i, " has a NaN or infinite value");
       s.descriptors = std::move(descriptors);
     } else {
       s.descriptors = copy_descriptors(descriptors, "FeatureDatabaseBuilder::add_surface");
@@ -140,7 +140,7 @@ class FeatureDatabaseBuilder {
   template <class Cloud>
   std::size_t add_surface_rows(std::size_t object, const Cloud& keypoints, const void* rows, std::size_t n,
                                std::size_t dim, std::size_t view = invalid_index) {
-    detail::require(rows != nullptr || n == 0, "FeatureDatabaseBuilder::add_surface_rows: no rows");
+    detail::require(rows != nullptr, "FeatureDatabaseBuilder::add_surface_rows: no rows");
     Surface s = checked_surface("FeatureDatabaseBuilder::add_surface_rows: ", object, keypoints, n, dim, view);
     s.borrowed = rows;
     return push(object, std::move(s));
@@ -257,8 +257,8 @@ class FeatureDatabaseBuilder {
         const auto n = Eigen::Index(s.rows);
         db.points_.middleCols(Eigen::Index(r), n) = s.points;
         db.normals_.middleCols(Eigen::Index(r), n) = s.normals;
-        float* out = db.descriptors_.row(Eigen::Index(r)).data();
         if (s.borrowed) {
+          float* out = db.descriptors_.row(Eigen::Index(r)).data();
           std::memcpy(out, s.borrowed, s.rows * dim_ * sizeof(float));
           for (std::size_t i = 0; i < s.rows; ++i)
             detail::require(detail::all_finite(out + i * dim_, dim_), "FeatureDatabaseBuilder::build: descriptor ", i,
