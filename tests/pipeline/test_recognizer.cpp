@@ -316,36 +316,52 @@ TEST_CASE("the explanation records every segment's candidates and where each hyp
   for (const Detection& d : rec.recognize(sc.segments)) CHECK(d.hypothesis == invalid_index);
 }
 
-TEST_CASE("a group whose RANSAC pose is a refined hypothesis' pose is not refined again, and the detections stay",
-          "[pipeline][explain]") {
+TEST_CASE(
+    "a group whose RANSAC or ICP pose is a refined hypothesis' pose is not refined or verified again, and "
+    "the detections stay",
+    "[pipeline][explain]") {
   const examples::SyntheticSceneWorld world;
-  RecognizerParams all_groups;
-  all_groups.skip_duplicate_groups = false;
-  const auto rec = make_recognizer(world);
-  const auto every = make_recognizer(world, all_groups);
-  REQUIRE(rec.params().skip_duplicate_groups);
-  std::size_t skipped = 0, duplicates_refined = 0;
-  for (std::uint64_t seed = 1; seed <= 2; ++seed) {
-    const examples::SyntheticScene sc = world.scene({0, 1, 2}, seed);
-    RecognitionExplanation why, why_every;
-    const std::vector<Detection> a = rec.recognize(sc.segments, {}, nullptr, &why);
-    const std::vector<Detection> b = every.recognize(sc.segments, {}, nullptr, &why_every);
-    INFO("scene seed " << seed);
-    REQUIRE(a.size() == b.size());
-    for (std::size_t i = 0; i < a.size(); ++i) {
-      CHECK(a[i].object == b[i].object);
-      CHECK(a[i].T_scene_model == b[i].T_scene_model);
-      CHECK(a[i].score == b[i].score);
+  // at the default duplicates (1 cm, 15 deg) RANSAC's poses of one instance are already duplicates; within
+  // 0.5 mm and 0.1 deg only ICP's are (it converges onto one pose from each of them)
+  NmsParams tight;
+  tight.max_translation = 0.0005;
+  tight.max_rotation = 0.1 * 3.14159265 / 180.0;
+  for (const NmsParams& nms : {NmsParams{}, tight}) {
+    RecognizerParams skip, all_groups;
+    skip.nms = all_groups.nms = nms;
+    all_groups.skip_duplicate_groups = false;
+    const auto rec = make_recognizer(world, skip);
+    const auto every = make_recognizer(world, all_groups);
+    REQUIRE(rec.params().skip_duplicate_groups);
+    std::size_t skipped = 0, unverified = 0, duplicates_refined = 0;
+    for (std::uint64_t seed = 1; seed <= 2; ++seed) {
+      const examples::SyntheticScene sc = world.scene({0, 1, 2}, seed);
+      RecognitionExplanation why, why_every;
+      const std::vector<Detection> a = rec.recognize(sc.segments, {}, nullptr, &why);
+      const std::vector<Detection> b = every.recognize(sc.segments, {}, nullptr, &why_every);
+      INFO("scene seed " << seed << ", duplicates within " << nms.max_translation << " m");
+      REQUIRE(a.size() == b.size());
+      for (std::size_t i = 0; i < a.size(); ++i) {
+        CHECK(a[i].object == b[i].object);
+        CHECK(a[i].T_scene_model == b[i].T_scene_model);
+        CHECK(a[i].T_refined == b[i].T_refined);
+        CHECK(a[i].score == b[i].score);
+      }
+      for (const HypothesisRecord& h : why.hypotheses) {
+        skipped += h.stage == Stage::duplicate && h.reason.find("not refined") != std::string::npos;
+        unverified += h.stage == Stage::duplicate && h.reason.find("not verified") != std::string::npos;
+      }
+      for (const HypothesisRecord& h : why_every.hypotheses) {
+        CHECK(h.reason.find("not refined") == std::string::npos);
+        CHECK(h.reason.find("not verified") == std::string::npos);
+        duplicates_refined += h.stage == Stage::duplicate;
+      }
     }
-    for (const HypothesisRecord& h : why.hypotheses)
-      skipped += h.stage == Stage::duplicate && h.reason.find("not refined") != std::string::npos;
-    for (const HypothesisRecord& h : why_every.hypotheses) {
-      CHECK(h.reason.find("not refined") == std::string::npos);
-      duplicates_refined += h.stage == Stage::duplicate;
-    }
+    // the checks are reached on these scenes, and skip only groups that refining dropped as duplicates too
+    CHECK(skipped + unverified > 0);
+    CHECK(skipped + unverified <= duplicates_refined);
+    if (nms.max_translation == tight.max_translation) CHECK(unverified > 0);
   }
-  CHECK(skipped > 0);                    // the check is reached on these scenes ...
-  CHECK(skipped <= duplicates_refined);  // ... and skips only groups that refining dropped as duplicates too
 }
 
 TEST_CASE("a support plane drops hypotheses that sink into it", "[pipeline][plane]") {

@@ -583,6 +583,27 @@ TEST_CASE(
     CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev).changed);
     ev.scene_colours = &scene_rgb;
     ev.model_colours = &model_rgb;
+    // a turn's scene-side searches give its colour pairs: the agreement of searching them again
+    std::size_t agreeing = 0, finite = 0;
+    const std::size_t step = detail::colour_step(view.seen.points.cols(), RevolutionParams{}.max_points);
+    for (std::size_t k = 0; k < 24; k += 3) {
+      const Eigen::Matrix4f Tk = detail::turned_pose(T_off, axis, k, 24);
+      std::vector<std::size_t> nearest;
+      detail::turn_score(model_cloud, segment, Tk, {}, {}, ev, &nearest, step);
+      const double of_pairs = detail::colour_correlation_of(nearest, step, model_rgb, scene_rgb);
+      const double searched =
+          detail::colour_correlation(model_cloud, model_rgb, view.seen.points, scene_rgb, Tk,
+                                     VerificationParams{}.inlier_distance, RevolutionParams{}.max_points);
+      INFO("turn " << k);
+      CHECK(std::isnan(of_pairs) == std::isnan(searched));  // NaN: too few pairs, or a plain part in view
+      if (std::isnan(searched)) continue;
+      CHECK(of_pairs == Approx(searched).margin(1e-12));
+      ++finite;
+      agreeing += searched > 0.25;
+    }
+    CHECK(finite >= 4);
+    CHECK(agreeing >= 1);  // the print agrees with some turns, not with all
+    CHECK(agreeing < finite);
     const TurnResult back = resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev);
     REQUIRE(back.changed);
     CHECK(back.turn == 22);

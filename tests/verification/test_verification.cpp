@@ -1,5 +1,6 @@
 // The normal histogram (Eq. 6-8) and the pose verifier against ground truth.
 #include <catch2/catch.hpp>
+#include <random>
 
 #include "../examples/common/synthetic_scene.hpp"
 #include "c2f/c2f.hpp"
@@ -196,6 +197,60 @@ struct SupportHyp {
   std::size_t support = 0;
 };
 }  // namespace
+
+TEST_CASE("an image of the nearest depths over the window gives free_space_check's results in one read a point",
+          "[verification][free_space]") {
+  // steps, slopes and holes (NaN) in a 64 x 48 image, a patch in front of it, beside it and across its edges
+  c2f::DepthImage img;
+  img.width = 64, img.height = 48, img.fx = 60.0f, img.fy = 61.0f, img.cx = 31.5f, img.cy = 23.5f;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> unit(0.0f, 1.0f);
+  for (int v = 0; v < img.height; ++v)
+    for (int u = 0; u < img.width; ++u)
+      img.depth.push_back(unit(rng) < 0.15f ? std::numeric_limits<float>::quiet_NaN()
+                                            : (u < 30 ? 1.0f : 1.1f) + 0.002f * float(v) + 0.01f * unit(rng));
+  Eigen::Matrix3Xf patch(3, 400), normals(3, 400);
+  for (int i = 0; i < 400; ++i) {
+    patch.col(i) = Eigen::Vector3f(0.012f * float(i % 20) - 0.12f, 0.012f * float(i / 20) - 0.12f, 0.0f);
+    normals.col(i) = Eigen::Vector3f(0.2f * unit(rng) - 0.1f, 0.2f * unit(rng) - 0.1f, -1.0f).normalized();
+  }
+  for (int window = 0; window <= 2; ++window) {
+    c2f::FreeSpaceParams fp;
+    fp.window = window;
+    const c2f::DepthImage nearest = img.nearest_over(window);
+    CHECK(nearest.nearest_window == window);
+    std::size_t tested = 0, violations = 0;
+    for (float z : {0.9f, 1.0f, 1.05f, 1.12f})
+      for (float x : {-0.3f, 0.0f, 0.08f, 0.4f}) {
+        const Eigen::Matrix4f T = Eigen::Isometry3f(Eigen::Translation3f(x, 0.05f, z)).matrix();
+        const c2f::FreeSpaceResult a = c2f::free_space_check(patch, normals, T, img, fp);
+        const c2f::FreeSpaceResult b = c2f::free_space_check(patch, normals, T, nearest, fp);
+        INFO("window " << window << ", x " << x << ", z " << z);
+        CHECK(a.tested == b.tested);
+        CHECK(a.explained == b.explained);
+        CHECK(a.violations == b.violations);
+        tested += a.tested, violations += a.violations;
+      }
+    CHECK(tested > 1000);  // the poses test points, and some of them see through the patch
+    CHECK(violations > 100);
+    // an image of nearest depths goes with its own window only, and is not filtered again
+    c2f::FreeSpaceParams other;
+    other.window = window + 1;
+    if (window > 0) {
+      CHECK_THROWS_WITH(c2f::free_space_check(patch, normals, Eigen::Matrix4f::Identity(), nearest, other),
+                        Catch::Contains("nearest depths over a window of"));
+      CHECK_THROWS_AS(nearest.nearest_over(1), c2f::invalid_argument);
+    }
+  }
+  CHECK_THROWS_AS(img.nearest_over(-1), c2f::invalid_argument);
+  // a pixel whose whole window has no depth stays without one
+  c2f::DepthImage holes = img;
+  for (int v = 10; v < 15; ++v)
+    for (int u = 10; u < 15; ++u)
+      holes.depth[std::size_t(v * holes.width + u)] = std::numeric_limits<float>::quiet_NaN();
+  CHECK(std::isnan(holes.nearest_over(2).at(12, 12)));
+  CHECK(std::isfinite(holes.nearest_over(2).at(9, 12)));
+}
 
 TEST_CASE("drop_outsupported: of competing poses of one instance, clearly better-supported wins close scores",
           "[verification][support]") {

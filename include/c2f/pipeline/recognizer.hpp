@@ -131,6 +131,9 @@ struct Detection {
   std::size_t object = 0;                                       ///< object id in the database
   std::string name;                                             ///< object name
   Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< model frame -> scene (camera) frame
+  /// The pose ICP refined, before a turn about the model's axis replaced it (RecognizerParams::revolution; equal
+  /// to T_scene_model where none did)
+  Eigen::Matrix4f T_refined = Eigen::Matrix4f::Identity();
   double score = 0.0;                 ///< verification score in [0, 1], comparable across objects
   std::vector<std::size_t> segments;  ///< segments it explains (more than one after a merge)
   DetectionStats stats;
@@ -160,8 +163,12 @@ struct RecognizerParams {
   VerificationParams verification;  ///< validation: normal histograms and inlier ratios
   NmsParams nms;                    ///< validation: duplicates
   /// A group's RANSAC pose that is already a duplicate (nms) of a refined hypothesis of the segment is not refined
-  /// (ICP, verifier, turns): it would converge onto that pose and be dropped as its duplicate. The later groups
-  /// of a well-seen object mostly are such poses (docs/benchmarks.md has what it saves); false refines them all.
+  /// (ICP, verifier, turns): it would converge onto that pose and be dropped as its duplicate. Nor is a hypothesis
+  /// verified whose ICP pose (Detection::T_refined) repeats an earlier one's of the same kind (both from descriptor
+  /// correspondences, or both from point pair features): the same pose, or for a model with an axis of near symmetry
+  /// the axis where a valid earlier one put it, which then tried every turn about it with the same evidence. The
+  /// later groups of a well-seen object mostly are such poses (docs/benchmarks.md has what it saves); false refines
+  /// and verifies them all.
   bool skip_duplicate_groups = true;
   SceneConsistencyParams consistency;  ///< validation: overlapping hypotheses
   double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
@@ -366,6 +373,12 @@ class Recognizer {
                                                  RecognitionExplanation* explain = nullptr,
                                                  const Eigen::Vector4f* support_plane = nullptr) const {
     for (std::size_t s = 0; s < segments.size(); ++s) check_segment(segments[s], s);
+    // every pose's free-space test reads the nearest depth over the window: made once here for the whole scene
+    DepthImage nearest;
+    if (depth && !depth->empty() && depth->nearest_window == 0 && params_.free_space.window > 0) {
+      nearest = depth->nearest_over(params_.free_space.window);
+      depth = &nearest;
+    }
     const std::size_t threads = resolve_threads(params_.num_threads);
     const std::size_t inner = segments.size() > 1 ? 1 : threads;
     std::vector<std::unique_ptr<IndexedCloud<PointIndex>>> clouds(segments.size());
@@ -685,9 +698,12 @@ class Recognizer {
       evidence.depth = ctx.depth;
       evidence.free_space = params_.free_space;
       with_colours(evidence, ctx.seg.colours, cand.object);
-      refine_and_verify(d, ctx.seg.points, ctx.cloud, ctx.threads, tm, evidence, ctx.scene);
-      d.timings = tm;
-      keep_hypothesis(std::move(d), std::move(h), out, ctx.hrec);
+      if (refine_and_verify(d, ctx.seg.points, ctx.cloud, ctx.threads, tm, evidence, ctx.scene, &out)) {
+        d.timings = tm;
+        keep_hypothesis(std::move(d), std::move(h), out, ctx.hrec);
+      } else {
+        drop_refined_duplicate(d, std::move(h), ctx.hrec);
+      }
     }
   }
 
@@ -728,7 +744,7 @@ class Recognizer {
       }
       return;
     }
-    if (params_.skip_duplicate_groups && duplicate_of_refined(cand.object, rr.T_target_source, out)) {
+    if (params_.skip_duplicate_groups && duplicate_of(cand.object, rr.T_target_source, out)) {
       if (ctx.hrec) {
         close_record(h, Stage::duplicate,
                      "RANSAC's pose is that of an earlier hypothesis of the segment (not refined)");
@@ -757,7 +773,8 @@ class Recognizer {
     evidence.scene_keypoints = &cm.Q;
     evidence.model_keypoints = &cm.M;
     with_colours(evidence, ctx.seg.colours, cand.object);
-    refine_and_verify(d, ctx.seg.points, ctx.cloud, ctx.threads, tm, evidence, ctx.scene);
+    if (!refine_and_verify(d, ctx.seg.points, ctx.cloud, ctx.threads, tm, evidence, ctx.scene, &out))
+      return drop_refined_duplicate(d, std::move(h), ctx.hrec);
     d.timings = tm;
     keep_hypothesis(std::move(d), std::move(h), out, ctx.hrec);
   }
@@ -817,12 +834,45 @@ class Recognizer {
   }
 
   // a pose of `object` that is a duplicate (nms) of a refined hypothesis already in `out`
-  bool duplicate_of_refined(std::size_t object, const Eigen::Matrix4f& T_scene_model,
-                            const std::vector<Detection>& out) const {
+  bool duplicate_of(std::size_t object, const Eigen::Matrix4f& T_scene_model, const std::vector<Detection>& out) const {
     Detection pose;  // is_duplicate compares like with like: object and pose are all it reads
     pose.object = object;
     pose.T_scene_model = T_scene_model;
     return std::any_of(out.begin(), out.end(), [&](const Detection& f) { return is_duplicate(pose, f, params_.nms); });
+  }
+
+  // The ICP pose of `d` repeats that of a hypothesis in `out` with the same evidence for its turn (both from
+  // descriptor correspondences, or both from point pair features): the same pose (nms), or for a model with an axis
+  // of near symmetry the same axis (point and direction within nms) where the earlier one was valid, so that it
+  // tried every turn about that axis (try_turns).
+  bool refined_duplicate(const Detection& d, const std::vector<Detection>& out) const {
+    const RevolutionAxis& axis = axes_[d.object];
+    auto axis_of = [&](const Eigen::Matrix4f& T) {
+      return std::make_pair(Eigen::Vector3f(T.topLeftCorner<3, 3>() * axis.point + T.topRightCorner<3, 1>()),
+                            Eigen::Vector3f(T.topLeftCorner<3, 3>() * axis.direction));
+    };
+    const auto [p, v] = axis_of(d.T_refined);
+    Detection pose, earlier;  // is_duplicate compares like with like: object and pose are all it reads
+    pose.object = d.object;
+    pose.T_scene_model = d.T_refined;
+    return std::any_of(out.begin(), out.end(), [&](const Detection& f) {
+      if (f.object != d.object || (f.stats.ppf_votes > 0) != (d.stats.ppf_votes > 0)) return false;
+      earlier.object = f.object;
+      earlier.T_scene_model = f.T_refined;
+      if (is_duplicate(pose, earlier, params_.nms)) return true;
+      if (!axis.found || !valid(f)) return false;
+      const auto [q, w] = axis_of(f.T_refined);
+      const float c = std::clamp(v.dot(w) / (v.norm() * w.norm()), -1.0f, 1.0f);
+      return double((p - q).norm()) < params_.nms.max_translation && double(std::acos(c)) < params_.nms.max_rotation;
+    });
+  }
+
+  // a hypothesis whose ICP pose repeats an earlier one's, recorded (refine_and_verify returned false)
+  static void drop_refined_duplicate(const Detection& d, HypothesisRecord h, std::vector<HypothesisRecord>* hrec) {
+    if (!hrec) return;
+    h.T_scene_model = d.T_scene_model;
+    close_record(h, Stage::duplicate, "ICP's pose is that of an earlier hypothesis of the segment (not verified)");
+    hrec->push_back(std::move(h));
   }
 
   // A verified hypothesis joins the segment's unless it repeats one: groups come largest first, so a smaller
@@ -834,7 +884,7 @@ class Recognizer {
       h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio;
       h.scene_inlier_ratio = d.stats.scene_inlier_ratio, h.T_scene_model = d.T_scene_model;
     }
-    if (duplicate_of_refined(d.object, d.T_scene_model, out)) {
+    if (duplicate_of(d.object, d.T_scene_model, out)) {
       if (hrec) {
         close_record(h, Stage::duplicate, "the pose of an earlier hypothesis of the segment");
         hrec->push_back(std::move(h));
@@ -928,11 +978,12 @@ class Recognizer {
     return d.score >= min_score_of(d) && d.stats.model_inlier_ratio >= params_.min_model_inlier_ratio;
   }
 
-  // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics.
+  // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics. False, with
+  // only ICP run, where the ICP pose is a duplicate of an earlier hypothesis' (skip_duplicate_groups).
   template <class SegmentIndex>
-  void refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
+  bool refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
                          std::size_t threads, StageTimings& tm, const TurnEvidence& evidence,
-                         const IndexedCloud<PointIndex>* scene) const {
+                         const IndexedCloud<PointIndex>* scene, const std::vector<Detection>* earlier = nullptr) const {
     const IndexedCloud<PointIndex>& model = models_[d.object];
     auto t0 = Clock::now();
     IcpParams ip = params_.icp;
@@ -951,11 +1002,14 @@ class Recognizer {
     tm.icp_ms = detail::ms_since(t0);
     record(d, ir);
     if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
+    d.T_refined = d.T_scene_model;
+    if (earlier && params_.skip_duplicate_groups && refined_duplicate(d, *earlier)) return false;
     t0 = Clock::now();
     record(d, verify_pose(model, cloud, d.T_scene_model, params_.verification));
     scene_model_inliers(d, scene);
     tm.verification_ms = detail::ms_since(t0);
     if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence, scene);
+    return true;
   }
 
   // An object cut in two by occlusion or split by the segmentation spans several segments: the model points

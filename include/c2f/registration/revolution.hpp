@@ -221,29 +221,23 @@ struct TurnEvidence {
 };
 
 namespace detail {
-/// The colour agreement of TurnEvidence for one pose: the correlation of the chromaticities (r, g, b) / (r + g + b)
-/// of the segment points (every (n / max_points)-th: between max_points and twice as many) with those of the nearest
-/// model points within max_distance, pairs too dark for a hue left out; NaN when fewer than 30 pairs are found or
-/// either side's chromaticities hardly vary (a plain or grey surface says nothing).
-template <class ModelIndex>
-double colour_correlation(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix3Xf& model_colours,
-                          const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& colours,
-                          const Eigen::Matrix4f& T_scene_model, float max_distance, std::size_t max_points) {
-  const Eigen::Matrix4f T = inverse_pose(T_scene_model);
-  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>();
-  const Eigen::Vector3f t = T.topRightCorner<3, 1>();
-  const Eigen::Index n = points.cols();
-  const Eigen::Index step = std::max<Eigen::Index>(1, n / Eigen::Index(std::max<std::size_t>(1, max_points)));
+/// The step of the colour agreement's subsample of n segment points: every step-th, between max_points and twice
+/// as many.
+inline std::size_t colour_step(Eigen::Index n, std::size_t max_points) {
+  return std::size_t(std::max<Eigen::Index>(1, n / Eigen::Index(std::max<std::size_t>(1, max_points))));
+}
+
+/// The colour agreement of TurnEvidence from its pairs: `nearest` holds the model point paired with every `step`-th
+/// segment point (invalid_index: none within the distance); see colour_correlation.
+inline double colour_correlation_of(const std::vector<std::size_t>& nearest, std::size_t step,
+                                    const Eigen::Matrix3Xf& model_colours, const Eigen::Matrix3Xf& colours) {
   Eigen::Vector3d ss = Eigen::Vector3d::Zero(), sm = ss, sss = ss, smm = ss, ssm = ss;
   double pairs = 0.0;
-  const float max_sq = max_distance * max_distance;
   constexpr double min_brightness = 0.15;  // r + g + b
-  for (Eigen::Index i = 0; i < n; i += step) {
-    const Eigen::Vector3f q = R * points.col(i) + t;
-    std::size_t idx = 0;
-    float sq = 0.0f;
-    if (traits::nearest_within(model.index(), q.data(), max_sq, &idx, &sq) == 0) continue;
-    Eigen::Vector3d a = colours.col(i).cast<double>(), b = model_colours.col(Eigen::Index(idx)).cast<double>();
+  for (std::size_t j = 0; j < nearest.size(); ++j) {
+    if (nearest[j] == invalid_index) continue;
+    Eigen::Vector3d a = colours.col(Eigen::Index(j * step)).cast<double>(),
+                    b = model_colours.col(Eigen::Index(nearest[j])).cast<double>();
     if (a.sum() < min_brightness || b.sum() < min_brightness) continue;  // too dark for a hue
     a /= a.sum(), b /= b.sum();                                          // chromaticity: shading divides out
     ss += a, sm += b, sss += a.cwiseProduct(a), smm += b.cwiseProduct(b), ssm += a.cwiseProduct(b);
@@ -255,6 +249,37 @@ double colour_correlation(const IndexedCloud<ModelIndex>& model, const Eigen::Ma
   constexpr double min_variance = 1e-3;  // per pair, over the channels: a plain or grey print is below
   if (vs < min_variance * pairs || vm < min_variance * pairs) return std::numeric_limits<double>::quiet_NaN();
   return cov / std::sqrt(vs * vm);
+}
+
+/// The pairs of the colour agreement of one pose: the model point nearest to every step-th segment point within
+/// max_distance (invalid_index where none is).
+template <class ModelIndex>
+std::vector<std::size_t> colour_pairs(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix3Xf& points,
+                                      const Eigen::Matrix4f& T_scene_model, float max_distance, std::size_t step) {
+  const Eigen::Matrix4f T = inverse_pose(T_scene_model);
+  const Eigen::Matrix3f R = T.topLeftCorner<3, 3>();
+  const Eigen::Vector3f t = T.topRightCorner<3, 1>();
+  std::vector<std::size_t> nearest((std::size_t(points.cols()) + step - 1) / step, invalid_index);
+  const float max_sq = max_distance * max_distance;
+  for (std::size_t j = 0; j < nearest.size(); ++j) {
+    const Eigen::Vector3f q = R * points.col(Eigen::Index(j * step)) + t;
+    float sq = 0.0f;
+    if (traits::nearest_within(model.index(), q.data(), max_sq, &nearest[j], &sq) == 0) nearest[j] = invalid_index;
+  }
+  return nearest;
+}
+
+/// The colour agreement of TurnEvidence for one pose: the correlation of the chromaticities (r, g, b) / (r + g + b)
+/// of the segment points (every colour_step-th) with those of the nearest model points within max_distance, pairs
+/// too dark for a hue left out; NaN when fewer than 30 pairs are found or either side's chromaticities hardly vary
+/// (a plain or grey surface says nothing).
+template <class ModelIndex>
+double colour_correlation(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix3Xf& model_colours,
+                          const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& colours,
+                          const Eigen::Matrix4f& T_scene_model, float max_distance, std::size_t max_points) {
+  const std::size_t step = colour_step(points.cols(), max_points);
+  return colour_correlation_of(colour_pairs(model, points, T_scene_model, max_distance, step), step, model_colours,
+                               colours);
 }
 }  // namespace detail
 
@@ -305,17 +330,23 @@ inline double fit_of(double scene_inlier_ratio, double model_inlier_ratio, const
 }
 
 /// The fit of one turn, the same number as turn_fit's without the verifier's histograms (and, with a depth image,
-/// without the model side's searches, which the fit does not use).
+/// without the model side's searches, which the fit does not use). With `nearest`, the scene side's searches also
+/// give the pairs of the turn's colour agreement (scene_inlier_ratio; empty when no model point faces the camera).
 template <class ModelIndex, class SegmentIndex>
 double turn_score(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
                   const Eigen::Matrix4f& T, const VerificationParams& verification, const RevolutionParams& params,
-                  const TurnEvidence& evidence) {
+                  const TurnEvidence& evidence, std::vector<std::size_t>* nearest = nullptr, std::size_t step = 1) {
   check_verify_inputs(model.size(), model.has_normals(), segment.size(), segment.has_normals(), T, verification);
-  const VisibleModel v = visible_model(model, T, verification);
+  if (nearest) nearest->clear();
   double scene = 0.0, model_side = 0.0;  // the verifier's ratios: both 0 when no model point faces the camera
-  if (v.points.cols() > 0) {
-    scene = scene_inlier_ratio(model, segment, T, verification);
-    if (!evidence.depth || evidence.depth->empty()) model_side = model_inlier_ratio(v, segment, verification);
+  if (evidence.depth && !evidence.depth->empty()) {
+    if (any_visible(model, T, verification)) scene = scene_inlier_ratio(model, segment, T, verification, nearest, step);
+  } else {
+    const VisibleModel v = visible_model(model, T, verification);
+    if (v.points.cols() > 0) {
+      scene = scene_inlier_ratio(model, segment, T, verification, nearest, step);
+      model_side = model_inlier_ratio(v, segment, verification);
+    }
   }
   return fit_of(scene, model_side, T, model.points(), model.normals(), params, evidence);
 }
@@ -346,16 +377,14 @@ inline double keypoint_agreement(const Eigen::Matrix4f& T, const TurnEvidence& e
 
 /// The plausible turn of the best colour agreement where it reaches min_colour_correlation, with `left` reduced to
 /// the turns within colour_margin of it; else params.turns (colours do not decide) and `left` as it was.
-template <class ModelIndex>
-std::size_t colour_turn(const IndexedCloud<ModelIndex>& model, const RevolutionAxis& axis,
-                        const Eigen::Matrix3Xf& points, const Eigen::Matrix4f& T_scene_model,
-                        const RevolutionParams& params, float inlier_distance, const TurnEvidence& evidence,
-                        std::vector<std::size_t>& left) {
+/// `nearest[k]` holds turn k's pairs of every `step`-th segment point (turn_score; empty: none).
+inline std::size_t colour_turn(const std::vector<std::vector<std::size_t>>& nearest, std::size_t step,
+                               const RevolutionParams& params, const TurnEvidence& evidence,
+                               std::vector<std::size_t>& left) {
   std::size_t by_colour = params.turns;
   std::vector<double> r(params.turns, std::numeric_limits<double>::quiet_NaN());
   for (std::size_t k : left)
-    r[k] = colour_correlation(model, *evidence.model_colours, points, *evidence.scene_colours,
-                              turned_pose(T_scene_model, axis, k, params.turns), inlier_distance, params.max_points);
+    r[k] = colour_correlation_of(nearest[k], step, *evidence.model_colours, *evidence.scene_colours);
   for (std::size_t k : left)
     if (std::isfinite(r[k]) && (by_colour == params.turns || r[k] > r[by_colour])) by_colour = k;
   if (by_colour == params.turns || !(r[by_colour] >= params.min_colour_correlation)) return params.turns;
@@ -442,17 +471,21 @@ template <class ModelIndex, class SegmentIndex>
   const bool exact = axis.min_overlap > params.exact_overlap;
   if (!axis.found || (exact && (!colours || params.min_colour_correlation > 1.0))) return out;
   std::vector<double> fits(params.turns);
-  for (std::size_t k = 0; k < params.turns; ++k)
-    fits[k] = detail::turn_score(model, segment, detail::turned_pose(T_scene_model, axis, k, params.turns),
-                                 verification, params, evidence);
+  std::vector<std::vector<std::size_t>> nearest(colours ? params.turns : 0);  // each turn's colour pairs
+  const std::size_t step = detail::colour_step(points.cols(), params.max_points);
+  for (std::size_t k = 0; k < params.turns; ++k) {
+    const Eigen::Matrix4f Tk = detail::turned_pose(T_scene_model, axis, k, params.turns);
+    fits[k] =
+        detail::turn_score(model, segment, Tk, verification, params, evidence, colours ? &nearest[k] : nullptr, step);
+    if (colours && nearest[k].empty())  // no model point faced the camera: the scene side was not searched
+      nearest[k] = detail::colour_pairs(model, points, Tk, verification.inlier_distance, step);
+  }
   const double best_fit = *std::max_element(fits.begin(), fits.end());
   std::vector<std::size_t> left;  // the plausible turns, ascending (turn 0 first when it is one)
   for (std::size_t k = 0; k < params.turns; ++k)
     if (fits[k] >= best_fit - params.margin) left.push_back(k);
   const std::size_t by_colour =  // the best colour agreement, when colours decide
-      colours ? detail::colour_turn(model, axis, points, T_scene_model, params, verification.inlier_distance, evidence,
-                                    left)
-              : params.turns;
+      colours ? detail::colour_turn(nearest, step, params, evidence, left) : params.turns;
   if (exact && by_colour == params.turns) return out;  // only a print tells an exact surface's turns apart
   const std::size_t chosen = detail::chosen_turn(left, fits, by_colour, T_scene_model, axis, params, evidence);
   const bool by_print = by_colour < params.turns;

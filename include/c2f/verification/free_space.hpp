@@ -33,6 +33,43 @@ struct DepthImage {
   float at(int u, int v) const { return depth[std::size_t(v) * std::size_t(width) + std::size_t(u)]; }
 
   std::size_t outliers = 0;  ///< valid points off the fitted camera's rays, left out (NaN depth)
+  /// 0: each pixel holds its own depth. w > 0: each pixel holds the nearest depth over the (2 w + 1)^2 pixels
+  /// around it (nearest_over(w)), so free_space_check with FreeSpaceParams::window == w reads one pixel.
+  int nearest_window = 0;
+
+  /// This image with each pixel's depth the nearest (smallest) over the (2 window + 1)^2 pixels around it that lie
+  /// in the image, NaN where none of them has a depth: what free_space_check tests against with that window,
+  /// made once for the many poses tested in one scene (the same results).
+  /// @throws c2f::invalid_argument when window < 0 or this image is already one of nearest depths
+  DepthImage nearest_over(int window) const {
+    detail::require(window >= 0 && nearest_window == 0,
+                    "DepthImage::nearest_over: window must be >= 0 on an image "
+                    "of measured depths, got window ",
+                    window, " on one of nearest depths over ", nearest_window);
+    DepthImage out = *this;
+    out.nearest_window = window;
+    if (window == 0 || empty()) return out;
+    constexpr float inf = std::numeric_limits<float>::infinity();
+    const std::size_t w = std::size_t(width);
+    std::vector<float> rows(depth.size());  // the nearest along each row first; the minimum is separable
+    for (int v = 0; v < height; ++v)
+      for (int u = 0; u < width; ++u) {
+        float z = inf;
+        for (int uu = std::max(0, u - window); uu <= std::min(width - 1, u + window); ++uu) {
+          const float d = at(uu, v);
+          if (std::isfinite(d) && d < z) z = d;
+        }
+        rows[std::size_t(v) * w + std::size_t(u)] = z;
+      }
+    for (int v = 0; v < height; ++v)
+      for (int u = 0; u < width; ++u) {
+        float z = inf;
+        for (int vv = std::max(0, v - window); vv <= std::min(height - 1, v + window); ++vv)
+          z = std::min(z, rows[std::size_t(vv) * w + std::size_t(u)]);
+        out.depth[std::size_t(v) * w + std::size_t(u)] = z < inf ? z : std::numeric_limits<float>::quiet_NaN();
+      }
+    return out;
+  }
 
   /// From an organized cloud (point (u, v) in column v * width + u, NaN where invalid); the intrinsics
   /// are fitted to the points by least squares (u = fx x / z + cx, v = fy y / z + cy), three times, each
@@ -127,7 +164,10 @@ struct FreeSpaceResult {
   double violation_ratio() const { return tested ? double(violations) / double(tested) : 0.0; }
 };
 
-/// Tests the posed model's points (model frame, with normals) against the depth image.
+/// Tests the posed model's points (model frame, with normals) against the depth image: each point against the
+/// nearest depth over params.window, which an image made by DepthImage::nearest_over(params.window) holds already.
+/// @throws c2f::invalid_argument when sizes disagree, a parameter is out of range, or the image holds the nearest
+///         depths over another window than params.window
 inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Eigen::Matrix3Xf& normals,
                                         const Eigen::Matrix4f& T_scene_model, const DepthImage& image,
                                         const FreeSpaceParams& params = {}) {
@@ -136,8 +176,12 @@ inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Ei
   detail::require(params.window >= 0, "free_space_check: window must be >= 0, got ", params.window);
   detail::require(params.tolerance > 0.0f && params.min_view_cosine >= 0.0f && params.min_view_cosine < 1.0f,
                   "free_space_check: tolerance must be > 0 and min_view_cosine in [0, 1)");
+  detail::require(image.nearest_window == 0 || image.nearest_window == params.window, "free_space_check: the image ",
+                  "holds the nearest depths over a window of ", image.nearest_window, ", the check asks for ",
+                  params.window);
   FreeSpaceResult r;
   if (image.empty()) return r;
+  const int window = params.window - image.nearest_window;  // 0 on an image of nearest depths: one pixel
   const Eigen::Isometry3f T(T_scene_model);
   const Eigen::Matrix3f R = T.linear();
   for (Eigen::Index i = 0; i < points.cols(); ++i) {
@@ -150,8 +194,8 @@ inline FreeSpaceResult free_space_check(const Eigen::Matrix3Xf& points, const Ei
     const int v = int(std::lround(image.fy * q.y() / q.z() + image.cy));
     if (u < 0 || v < 0 || u >= image.width || v >= image.height) continue;
     float z = std::numeric_limits<float>::infinity();
-    for (int dv = -params.window; dv <= params.window; ++dv)
-      for (int du = -params.window; du <= params.window; ++du) {
+    for (int dv = -window; dv <= window; ++dv)
+      for (int du = -window; du <= window; ++du) {
         const int uu = u + du, vv = v + dv;
         if (uu < 0 || vv < 0 || uu >= image.width || vv >= image.height) continue;
         const float d = image.at(uu, vv);

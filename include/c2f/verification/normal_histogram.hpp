@@ -156,6 +156,20 @@ VisibleModel visible_model(const IndexedCloud<ModelIndex>& model, const Eigen::M
   return v;
 }
 
+/// Whether any posed model point faces the camera: visible_model's points are not empty (without making them).
+template <class ModelIndex>
+bool any_visible(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix4f& T_scene_model,
+                 const VerificationParams& params) {
+  if (!params.visible_only) return model.size() > 0;
+  const Eigen::Matrix3f R = T_scene_model.topLeftCorner<3, 3>();
+  const Eigen::Vector3f t = T_scene_model.topRightCorner<3, 1>();
+  for (Eigen::Index i = 0; i < model.points().cols(); ++i) {
+    const Eigen::Vector3f p = R * model.points().col(i) + t, n = R * model.normals().col(i);
+    if (n.dot(params.viewpoint - p) > params.min_view_cosine * (params.viewpoint - p).norm()) return true;
+  }
+  return false;
+}
+
 /// Of the visible model points, those with a segment point within inlier_distance (`explained`) and those with
 /// one within support_distance (`supported`, every point when that is 0).
 struct ModelSupport {
@@ -186,16 +200,23 @@ ModelSupport model_support(const Eigen::Matrix3Xf& VP, const IndexedCloud<Segmen
   return m;
 }
 
-/// The share of segment points with a posed model point within inlier_distance.
+/// The share of segment points with a posed model point within inlier_distance. With `nearest`, also the model
+/// point nearest to every `step`-th segment point (0, step, 2 step, ...) within that distance, invalid_index where
+/// none is: what the colour agreement of the same pose pairs (colour_correlation), from the same searches.
 template <class ModelIndex, class SegmentIndex>
 double scene_inlier_ratio(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
-                          const Eigen::Matrix4f& T_scene_model, const VerificationParams& params) {
+                          const Eigen::Matrix4f& T_scene_model, const VerificationParams& params,
+                          std::vector<std::size_t>* nearest = nullptr, std::size_t step = 1) {
   const float max_sq = params.inlier_distance * params.inlier_distance;
   const Eigen::Matrix3Xf S = transform_points(inverse_pose(T_scene_model), segment.points());
+  if (nearest) nearest->assign((std::size_t(S.cols()) + step - 1) / step, invalid_index);
   std::size_t idx = 0, explained = 0;
   float sq = 0.0f;
-  for (Eigen::Index k = 0; k < S.cols(); ++k)
-    if (traits::nearest_within(model.index(), S.col(k).data(), max_sq, &idx, &sq) > 0) ++explained;
+  for (Eigen::Index k = 0; k < S.cols(); ++k) {
+    if (traits::nearest_within(model.index(), S.col(k).data(), max_sq, &idx, &sq) == 0) continue;
+    ++explained;
+    if (nearest && std::size_t(k) % step == 0) (*nearest)[std::size_t(k) / step] = idx;
+  }
   return double(explained) / double(S.cols());
 }
 
