@@ -166,6 +166,9 @@ class PpfModel {
     const std::size_t ns = kept.size(), nm = size(), na = params_.angle_steps;
     const float max_d = float(diameter_), two_pi = float(2.0 * M_PI);
     std::vector<std::uint32_t> acc(nm * na);
+    Eigen::Matrix3Xf unit(3, Eigen::Index(ns));  // the sampled points' normals, normalised once
+    for (std::size_t i = 0; i < ns; ++i)
+      unit.col(Eigen::Index(i)) = scene_normals.col(Eigen::Index(kept[i])).normalized();
     struct Pose {
       Eigen::Isometry3f T;
       std::uint32_t votes;
@@ -173,19 +176,19 @@ class PpfModel {
     std::vector<Pose> poses;
     for (std::size_t r = 0; r < ns; r += params_.reference_step) {
       const Eigen::Vector3f sr = scene_points.col(Eigen::Index(kept[r]));
-      const Eigen::Vector3f nr = scene_normals.col(Eigen::Index(kept[r])).normalized();
+      const Eigen::Vector3f nr = unit.col(Eigen::Index(r));
       const Eigen::Isometry3f Ts = detail::ppf_frame(sr, nr);
       std::fill(acc.begin(), acc.end(), 0u);
       for (std::size_t i = 0; i < ns; ++i) {
         if (i == r) continue;
         const Eigen::Vector3f si = scene_points.col(Eigen::Index(kept[i]));
         if ((si - sr).squaredNorm() > max_d * max_d) continue;
-        const Eigen::Vector3f ni = scene_normals.col(Eigen::Index(kept[i])).normalized();
-        const std::uint64_t key = feature_key(sr, nr, si, ni);
+        const std::uint64_t key = feature_key(sr, nr, si, unit.col(Eigen::Index(i)));
         if (key == no_key) continue;
-        const float alpha_s = detail::ppf_alpha(Ts * si);
         auto lo = std::lower_bound(entries_.begin(), entries_.end(), key,
                                    [](const Entry& e, std::uint64_t k) { return e.key < k; });
+        if (lo == entries_.end() || lo->key != key) continue;  // no model pair like it: no vote, no angle
+        const float alpha_s = detail::ppf_alpha(Ts * si);
         for (; lo != entries_.end() && lo->key == key; ++lo) {
           float a = lo->alpha - alpha_s;
           a -= two_pi * std::floor(a / two_pi);
