@@ -364,6 +364,18 @@ TEST_CASE(
   }
 }
 
+TEST_CASE("recognize refuses a depth image of nearest depths over another window than free_space.window",
+          "[pipeline][errors]") {
+  const examples::SyntheticSceneWorld world;
+  const auto rec = make_recognizer(world);
+  const examples::SyntheticScene sc = world.scene({0}, 1);
+  DepthImage other;
+  other.width = other.height = 1;
+  other.depth = {1.0f};
+  other.nearest_window = rec.params().free_space.window + 1;
+  CHECK_THROWS_WITH(rec.recognize(sc.segments, {}, &other), Catch::Contains("nearest depths over a window of 2"));
+}
+
 TEST_CASE("a support plane drops hypotheses that sink into it", "[pipeline][plane]") {
   const examples::SyntheticSceneWorld world;
   const auto rec = make_recognizer(world);

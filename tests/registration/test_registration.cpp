@@ -583,6 +583,11 @@ TEST_CASE(
     CHECK_FALSE(resolve_turn(model_cloud, axis, view.seen.points, segment, T_off, {}, {}, {}, ev).changed);
     ev.scene_colours = &scene_rgb;
     ev.model_colours = &model_rgb;
+    // the segment indexed must be the points given, one for one (colours are per point)
+    const IndexedCloud<KdTreeIndex> part(Eigen::Matrix3Xf(view.seen.points.leftCols(100)),
+                                         Eigen::Matrix3Xf(view.seen.normals.leftCols(100)));
+    CHECK_THROWS_WITH(resolve_turn(model_cloud, axis, view.seen.points, part, T_off, {}, {}, {}, ev),
+                      Catch::Contains("points indexed but"));
     // a turn's scene-side searches give its colour pairs: the agreement of searching them again
     std::size_t agreeing = 0, finite = 0;
     const std::size_t step = detail::colour_step(view.seen.points.cols(), RevolutionParams{}.max_points);

@@ -243,6 +243,36 @@ TEST_CASE("an image of the nearest depths over the window gives free_space_check
     }
   }
   CHECK_THROWS_AS(img.nearest_over(-1), c2f::invalid_argument);
+  // every pixel against the smallest finite depth of its window clipped to the image, on images smaller than the
+  // window too, with infinite depths (no measurement either)
+  for (const int w : {64, 5, 2}) {
+    c2f::DepthImage small;
+    small.width = w, small.height = w == 2 ? 1 : 3;
+    for (int i = 0; i < small.width * small.height; ++i)
+      small.depth.push_back(i % 7 == 3    ? std::numeric_limits<float>::quiet_NaN()
+                            : i % 11 == 5 ? std::numeric_limits<float>::infinity()
+                                          : 1.0f + unit(rng));
+    for (int window = 0; window <= 3; ++window) {
+      const c2f::DepthImage n = small.nearest_over(window);
+      for (int v = 0; v < small.height; ++v)
+        for (int u = 0; u < small.width; ++u) {
+          float z = std::numeric_limits<float>::infinity();
+          for (int vv = v - window; vv <= v + window; ++vv)
+            for (int uu = u - window; uu <= u + window; ++uu)
+              if (uu >= 0 && vv >= 0 && uu < small.width && vv < small.height && std::isfinite(small.at(uu, vv)))
+                z = std::min(z, small.at(uu, vv));
+          INFO("width " << w << ", window " << window << ", pixel " << u << ", " << v);
+          if (std::isfinite(z))
+            CHECK(n.at(u, v) == z);
+          else
+            CHECK(std::isnan(n.at(u, v)));
+        }
+    }
+  }
+  c2f::DepthImage torn = img;
+  torn.depth.pop_back();
+  CHECK_THROWS_WITH(torn.nearest_over(1), Catch::Contains("depths for 64 x 48 pixels"));
+  CHECK(img.nearest_over(1000).at(0, 0) == img.nearest_over(200).at(0, 0));  // a window past the image
   // a pixel whose whole window has no depth stays without one
   c2f::DepthImage holes = img;
   for (int v = 10; v < 15; ++v)

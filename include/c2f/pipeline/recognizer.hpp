@@ -132,7 +132,8 @@ struct Detection {
   std::string name;                                             ///< object name
   Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< model frame -> scene (camera) frame
   /// The pose ICP refined, before a turn about the model's axis replaced it (RecognizerParams::revolution; equal
-  /// to T_scene_model where none did)
+  /// to T_scene_model where none did). Where ICP did not converge, the pose it started from; after a merge of two
+  /// segments (scene consistency), the merge's ICP pose.
   Eigen::Matrix4f T_refined = Eigen::Matrix4f::Identity();
   double score = 0.0;                 ///< verification score in [0, 1], comparable across objects
   std::vector<std::size_t> segments;  ///< segments it explains (more than one after a merge)
@@ -166,9 +167,9 @@ struct RecognizerParams {
   /// (ICP, verifier, turns): it would converge onto that pose and be dropped as its duplicate. Nor is a hypothesis
   /// verified whose ICP pose (Detection::T_refined) repeats an earlier one's of the same kind (both from descriptor
   /// correspondences, or both from point pair features): the same pose, or for a model with an axis of near symmetry
-  /// the axis where a valid earlier one put it, which then tried every turn about it with the same evidence. The
-  /// later groups of a well-seen object mostly are such poses (docs/benchmarks.md has what it saves); false refines
-  /// and verifies them all.
+  /// the same pose or the same axis where the earlier one was valid and clear of free space, so that it tried the
+  /// turns about that axis with the same evidence. The later groups of a well-seen object mostly are such poses
+  /// (docs/benchmarks.md has what it saves); false refines and verifies them all.
   bool skip_duplicate_groups = true;
   SceneConsistencyParams consistency;  ///< validation: overlapping hypotheses
   double min_score = 0.3;              ///< detections scoring less are dropped, in [0, 1]
@@ -359,20 +360,24 @@ class Recognizer {
   /// Recognises the objects of one scene.
   /// @param segments the scene's segments (any that are empty are skipped)
   /// @param progress optional callback, called as segments pass the stages
-  /// @param depth    optional depth image of the scene (organized scenes): enables the free-space check
+  /// @param depth    optional depth image of the scene (organized scenes): enables the free-space check; measured
+  ///                 depths, or the nearest depths over free_space.window (DepthImage::nearest_over)
   /// @param explain  optional: filled with every segment's candidates and every hypothesis' end (why a
   ///                 scene gave what it gave; explanation_text prints it)
   /// @param support_plane optional: the plane (n, d) the objects stand on, n . p + d > 0 above it (scene frame):
   ///                 enables the check of max_below_plane
   /// @return detections by descending score
   /// @throws c2f::invalid_argument when a segment's sizes disagree, its descriptors have the wrong dimension,
-  ///         or a value is NaN/inf
+  ///         a value is NaN/inf, or the depth image holds the nearest depths over another window
   [[nodiscard]] std::vector<Detection> recognize(const std::vector<SceneSegment>& segments,
                                                  const RecognitionCallback& progress = {},
                                                  const DepthImage* depth = nullptr,
                                                  RecognitionExplanation* explain = nullptr,
                                                  const Eigen::Vector4f* support_plane = nullptr) const {
     for (std::size_t s = 0; s < segments.size(); ++s) check_segment(segments[s], s);
+    detail::require(!depth || depth->nearest_window == 0 || depth->nearest_window == params_.free_space.window,
+                    "Recognizer::recognize: the depth image holds the nearest depths over a window of ",
+                    depth ? depth->nearest_window : 0, ", free_space.window is ", params_.free_space.window);
     // every pose's free-space test reads the nearest depth over the window: made once here for the whole scene
     DepthImage nearest;
     if (depth && !depth->empty() && depth->nearest_window == 0 && params_.free_space.window > 0) {
@@ -842,16 +847,18 @@ class Recognizer {
   }
 
   // The ICP pose of `d` repeats that of a hypothesis in `out` with the same evidence for its turn (both from
-  // descriptor correspondences, or both from point pair features): the same pose (nms), or for a model with an axis
-  // of near symmetry the same axis (point and direction within nms) where the earlier one was valid, so that it
-  // tried every turn about that axis (try_turns).
-  bool refined_duplicate(const Detection& d, const std::vector<Detection>& out) const {
+  // descriptor correspondences, or both from point pair features): the same pose (nms); for a model with an axis of
+  // near symmetry, the same pose or the same axis (point and direction within nms) where the earlier one was valid
+  // and clear of free space, so that it tried the turns about that axis (try_turns) and its turn stood.
+  bool refined_duplicate(const Detection& d, const std::vector<Detection>& out, const DepthImage* depth) const {
     const RevolutionAxis& axis = axes_[d.object];
     auto axis_of = [&](const Eigen::Matrix4f& T) {
       return std::make_pair(Eigen::Vector3f(T.topLeftCorner<3, 3>() * axis.point + T.topRightCorner<3, 1>()),
                             Eigen::Vector3f(T.topLeftCorner<3, 3>() * axis.direction));
     };
-    const auto [p, v] = axis_of(d.T_refined);
+    const std::pair<Eigen::Vector3f, Eigen::Vector3f> pv =
+        axis_of(d.T_refined);  // C++17 lambdas cannot capture bindings
+    const Eigen::Vector3f p = pv.first, v = pv.second;
     Detection pose, earlier;  // is_duplicate compares like with like: object and pose are all it reads
     pose.object = d.object;
     pose.T_scene_model = d.T_refined;
@@ -859,8 +866,10 @@ class Recognizer {
       if (f.object != d.object || (f.stats.ppf_votes > 0) != (d.stats.ppf_votes > 0)) return false;
       earlier.object = f.object;
       earlier.T_scene_model = f.T_refined;
+      if (!axis.found) return is_duplicate(pose, earlier, params_.nms);  // its final pose: kept would drop d
+      Detection probe = f;
+      if (!valid(f) || !free_space_ok(probe, depth)) return false;
       if (is_duplicate(pose, earlier, params_.nms)) return true;
-      if (!axis.found || !valid(f)) return false;
       const auto [q, w] = axis_of(f.T_refined);
       const float c = std::clamp(v.dot(w) / (v.norm() * w.norm()), -1.0f, 1.0f);
       return double((p - q).norm()) < params_.nms.max_translation && double(std::acos(c)) < params_.nms.max_rotation;
@@ -1003,7 +1012,7 @@ class Recognizer {
     record(d, ir);
     if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
     d.T_refined = d.T_scene_model;
-    if (earlier && params_.skip_duplicate_groups && refined_duplicate(d, *earlier)) return false;
+    if (earlier && params_.skip_duplicate_groups && refined_duplicate(d, *earlier, evidence.depth)) return false;
     t0 = Clock::now();
     record(d, verify_pose(model, cloud, d.T_scene_model, params_.verification));
     scene_model_inliers(d, scene);

@@ -466,6 +466,8 @@ template <class ModelIndex, class SegmentIndex>
                                       const VerificationParams& verification = {}, IcpParams icp_params = {},
                                       const TurnEvidence& evidence = {}) {
   detail::check_turn_inputs(params, points, model.size(), evidence);
+  detail::require(segment.size() == std::size_t(points.cols()), "resolve_turn: the segment has ", segment.size(),
+                  " points indexed but ", points.cols(), " points");
   TurnResult out;
   const bool colours = evidence.scene_colours && evidence.model_colours;
   const bool exact = axis.min_overlap > params.exact_overlap;

@@ -46,9 +46,12 @@ struct DepthImage {
                     "DepthImage::nearest_over: window must be >= 0 on an image "
                     "of measured depths, got window ",
                     window, " on one of nearest depths over ", nearest_window);
+    detail::require(depth.size() == std::size_t(std::max(width, 0)) * std::size_t(std::max(height, 0)),
+                    "DepthImage::nearest_over: ", depth.size(), " depths for ", width, " x ", height, " pixels");
     DepthImage out = *this;
     out.nearest_window = window;
-    if (window == 0 || empty()) return out;
+    if (empty()) return out;
+    window = std::min(window, std::max(width, height));  // wider reaches no further pixel
     constexpr float inf = std::numeric_limits<float>::infinity();
     const std::size_t w = std::size_t(width);
     std::vector<float> rows(depth.size());  // the nearest along each row first; the minimum is separable

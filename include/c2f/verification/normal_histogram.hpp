@@ -201,14 +201,16 @@ ModelSupport model_support(const Eigen::Matrix3Xf& VP, const IndexedCloud<Segmen
 }
 
 /// The share of segment points with a posed model point within inlier_distance. With `nearest`, also the model
-/// point nearest to every `step`-th segment point (0, step, 2 step, ...) within that distance, invalid_index where
-/// none is: what the colour agreement of the same pose pairs (colour_correlation), from the same searches.
+/// point nearest to every `step`-th segment point (0, step, 2 step, ...; step >= 1) within that distance,
+/// invalid_index where none is: what the colour agreement of the same pose pairs (colour_correlation), from the same
+/// searches (up to rounding: these points are moved by one matrix product, colour_correlation's one by one).
 template <class ModelIndex, class SegmentIndex>
 double scene_inlier_ratio(const IndexedCloud<ModelIndex>& model, const IndexedCloud<SegmentIndex>& segment,
                           const Eigen::Matrix4f& T_scene_model, const VerificationParams& params,
                           std::vector<std::size_t>* nearest = nullptr, std::size_t step = 1) {
   const float max_sq = params.inlier_distance * params.inlier_distance;
   const Eigen::Matrix3Xf S = transform_points(inverse_pose(T_scene_model), segment.points());
+  step = std::max<std::size_t>(1, step);
   if (nearest) nearest->assign((std::size_t(S.cols()) + step - 1) / step, invalid_index);
   std::size_t idx = 0, explained = 0;
   float sq = 0.0f;
