@@ -866,13 +866,15 @@ class Recognizer {
       if (f.object != d.object || (f.stats.ppf_votes > 0) != (d.stats.ppf_votes > 0)) return false;
       earlier.object = f.object;
       earlier.T_scene_model = f.T_refined;
-      if (!axis.found) return is_duplicate(pose, earlier, params_.nms);  // its final pose: kept would drop d
-      Detection probe = f;
-      if (!valid(f) || !free_space_ok(probe, depth)) return false;
-      if (is_duplicate(pose, earlier, params_.nms)) return true;
-      const auto [q, w] = axis_of(f.T_refined);
-      const float c = std::clamp(v.dot(w) / (v.norm() * w.norm()), -1.0f, 1.0f);
-      return double((p - q).norm()) < params_.nms.max_translation && double(std::acos(c)) < params_.nms.max_rotation;
+      const bool same_pose = is_duplicate(pose, earlier, params_.nms);
+      if (!axis.found) return same_pose;  // its final pose: kept would drop d
+      if (!same_pose) {
+        const auto [q, w] = axis_of(f.T_refined);
+        const float c = std::clamp(v.dot(w) / (v.norm() * w.norm()), -1.0f, 1.0f);
+        if (!(double((p - q).norm()) < params_.nms.max_translation && double(std::acos(c)) < params_.nms.max_rotation))
+          return false;
+      }
+      return valid(f) && free_space_violation(f, depth) <= params_.max_free_space_violation;
     });
   }
 
@@ -933,13 +935,15 @@ class Recognizer {
 
   // the free-space check, recorded in the statistics; true without a depth image
   bool free_space_ok(Detection& d, const DepthImage* depth) const {
-    if (!depth || depth->empty()) return true;
-    const IndexedCloud<PointIndex>& model = models_[d.object];
-    if (!model.has_normals()) return true;
-    const FreeSpaceResult r =
-        free_space_check(model.points(), model.normals(), d.T_scene_model, *depth, params_.free_space);
-    d.stats.free_space_violation = r.violation_ratio();
+    d.stats.free_space_violation = free_space_violation(d, depth);
     return d.stats.free_space_violation <= params_.max_free_space_violation;
+  }
+  // the share of d's tested model points the depth image sees through (0 without one, or without model normals)
+  double free_space_violation(const Detection& d, const DepthImage* depth) const {
+    const IndexedCloud<PointIndex>& model = models_[d.object];
+    if (!depth || depth->empty() || !model.has_normals()) return 0.0;
+    return free_space_check(model.points(), model.normals(), d.T_scene_model, *depth, params_.free_space)
+        .violation_ratio();
   }
 
   // the support-plane check, recorded in the statistics; true without a plane

@@ -42,10 +42,8 @@ struct DepthImage {
   /// made once for the many poses tested in one scene (the same results).
   /// @throws c2f::invalid_argument when window < 0 or this image is already one of nearest depths
   DepthImage nearest_over(int window) const {
-    detail::require(window >= 0 && nearest_window == 0,
-                    "DepthImage::nearest_over: window must be >= 0 on an image "
-                    "of measured depths, got window ",
-                    window, " on one of nearest depths over ", nearest_window);
+    detail::require(window >= 0 && nearest_window == 0, "DepthImage::nearest_over: window must be >= 0 on an image of ",
+                    "measured depths, got window ", window, " on one of nearest depths over ", nearest_window);
     detail::require(depth.size() == std::size_t(std::max(width, 0)) * std::size_t(std::max(height, 0)),
                     "DepthImage::nearest_over: ", depth.size(), " depths for ", width, " x ", height, " pixels");
     DepthImage out = *this;

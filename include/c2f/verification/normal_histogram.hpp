@@ -134,6 +134,11 @@ inline void check_verify_inputs(std::size_t model_size, bool model_normals, std:
   require(params.min_view_cosine >= 0.0f && params.min_view_cosine < 1.0f, fn, "min_view_cosine must be in [0, 1)");
 }
 
+/// Whether a posed model point p with normal n faces the camera (always, without VerificationParams::visible_only).
+inline bool faces_camera(const Eigen::Vector3f& p, const Eigen::Vector3f& n, const VerificationParams& params) {
+  return !params.visible_only || n.dot(params.viewpoint - p) > params.min_view_cosine * (params.viewpoint - p).norm();
+}
+
 /// The posed model points facing the camera (VerificationParams::visible_only) and their normals, scene frame.
 struct VisibleModel {
   Eigen::Matrix3Xf points, normals;
@@ -145,9 +150,7 @@ VisibleModel visible_model(const IndexedCloud<ModelIndex>& model, const Eigen::M
   const Eigen::Matrix3Xf N = transform_normals(T_scene_model, model.normals());
   std::vector<Eigen::Index> visible;
   for (Eigen::Index i = 0; i < P.cols(); ++i)
-    if (!params.visible_only ||
-        N.col(i).dot(params.viewpoint - P.col(i)) > params.min_view_cosine * (params.viewpoint - P.col(i)).norm())
-      visible.push_back(i);
+    if (faces_camera(P.col(i), N.col(i), params)) visible.push_back(i);
   VisibleModel v{Eigen::Matrix3Xf(3, Eigen::Index(visible.size())), Eigen::Matrix3Xf(3, Eigen::Index(visible.size()))};
   for (std::size_t k = 0; k < visible.size(); ++k) {
     v.points.col(Eigen::Index(k)) = P.col(visible[k]);
@@ -163,10 +166,8 @@ bool any_visible(const IndexedCloud<ModelIndex>& model, const Eigen::Matrix4f& T
   if (!params.visible_only) return model.size() > 0;
   const Eigen::Matrix3f R = T_scene_model.topLeftCorner<3, 3>();
   const Eigen::Vector3f t = T_scene_model.topRightCorner<3, 1>();
-  for (Eigen::Index i = 0; i < model.points().cols(); ++i) {
-    const Eigen::Vector3f p = R * model.points().col(i) + t, n = R * model.normals().col(i);
-    if (n.dot(params.viewpoint - p) > params.min_view_cosine * (params.viewpoint - p).norm()) return true;
-  }
+  for (Eigen::Index i = 0; i < model.points().cols(); ++i)
+    if (faces_camera(R * model.points().col(i) + t, R * model.normals().col(i), params)) return true;
   return false;
 }
 
