@@ -317,3 +317,192 @@ TEST_CASE("a database file's rows merged from the mapped file give the database 
                     Catch::Contains("add_surface_rows") && Catch::Contains("20 points but descriptors has 19 rows"));
   CHECK(c.num_surfaces() == 0);
 }
+
+namespace {
+/// A closed cylinder (radius 3 cm, 10 cm high) with outward normals: a model with an axis of revolution.
+PointNormalCloud cylinder_model() {
+  PointNormalCloud c;
+  std::vector<Eigen::Vector3f> p, n;
+  for (int i = 0; i < 60; ++i)
+    for (int k = 0; k < 20; ++k) {
+      const float a = 6.2831853f * float(i) / 60.0f;
+      p.emplace_back(0.03f * std::cos(a), 0.03f * std::sin(a), 0.005f * float(k));
+      n.emplace_back(std::cos(a), std::sin(a), 0.0f);
+    }
+  for (int i = 0; i < 60; ++i)
+    for (int k = 1; k < 6; ++k)
+      for (const float z : {0.0f, 0.095f}) {
+        const float a = 6.2831853f * float(i) / 60.0f, r = 0.005f * float(k);
+        p.emplace_back(r * std::cos(a), r * std::sin(a), z);
+        n.emplace_back(0.0f, 0.0f, z > 0.0f ? 1.0f : -1.0f);
+      }
+  c.points.resize(3, Eigen::Index(p.size()));
+  c.normals.resize(3, Eigen::Index(p.size()));
+  for (std::size_t i = 0; i < p.size(); ++i)
+    c.points.col(Eigen::Index(i)) = p[i], c.normals.col(Eigen::Index(i)) = n[i];
+  return c;
+}
+}  // namespace
+
+TEST_CASE("format 5: each type's rows are one aligned block, which a database keeps as a view of the mapped file",
+          "[io][database]") {
+  const fs::path dir = test::scratch("db_view");
+  fs::create_directories(dir);
+  const std::string file = (dir / "db.c2f").string();
+  TrainedModels m = sample_models();
+  m.extra_types = {"extra"};
+  m.objects[1].extra = {{m.objects[1].surfaces[0]}};
+  m.objects[1].extra[0][0].descriptors = DescriptorMatrix::Random(20, 5);
+  save_trained_models(file, m);
+  std::vector<FeatureDatabase<BruteForceIndex>> dbs;
+  const char* begin = nullptr;
+  std::size_t size = 0;
+  {
+    auto f = std::make_shared<const detail::MappedFile>(file);
+    begin = f->data(), size = f->size();
+    detail::RowsInPlace rows;
+    const TrainedModels r = detail::parse_trained_models(f->data(), f->size(), file, &rows);
+    for (std::size_t type : {0, 1}) {
+      FeatureDatabaseBuilder b;
+      detail::add_rows_in_place(r, type, rows, b);
+      b.keep_rows_in_place(f);
+      dbs.push_back(b.build<BruteForceIndex>());
+    }
+  }  // the databases hold the mapping
+  for (std::size_t type : {0, 1}) {
+    FeatureDatabaseBuilder copied;
+    type == 0 ? m.add_to(copied) : m.add_extra_to(copied, 0);
+    const auto a = copied.build<BruteForceIndex>();
+    const FeatureDatabase<BruteForceIndex>& v = dbs[type];
+    const char* at = reinterpret_cast<const char*>(v.descriptors().data());
+    CHECK(at >= begin);  // a view of the file's bytes, not a copy
+    CHECK(at + v.size() * v.dim() * sizeof(float) <= begin + size);
+    CHECK(std::uintptr_t(at - begin) % detail::db_row_alignment == 0);
+    CHECK(a.descriptors() == v.descriptors());
+    CHECK(a.points() == v.points());
+    const float q0 = m.objects[1].surfaces[0].descriptors(3, 0);
+    if (type == 0) CHECK(v.descriptor(20 + 21 + 3)[0] == q0);  // object 1, surface 0, row 3
+    std::size_t idx = 0;
+    float d = 0;
+    v.index().knn_search(a.descriptor(7), 1, &idx, &d);
+    CHECK(idx == 7);
+  }
+  {  // rows in place that are not one block (a surface added twice) are copied, owner or not
+    auto f = std::make_shared<const detail::MappedFile>(file);
+    detail::RowsInPlace rows;
+    const TrainedModels r = detail::parse_trained_models(f->data(), f->size(), file, &rows);
+    FeatureDatabaseBuilder b;
+    const std::size_t id = b.add_object("twice");
+    const TrainedSurface& s = r.objects[0].surfaces[0];
+    b.add_surface_rows(id, s.keypoints, rows[0][0][0], 20, 8);
+    b.add_surface_rows(id, s.keypoints, rows[0][0][0], 20, 8);
+    b.keep_rows_in_place(f);
+    const auto db = b.build<BruteForceIndex>();
+    const char* at = reinterpret_cast<const char*>(db.descriptors().data());
+    CHECK((at < f->data() || at >= f->data() + f->size()));
+    CHECK(db.descriptors().topRows(20) == m.objects[0].surfaces[0].descriptors);
+    CHECK(db.descriptors().bottomRows(20) == m.objects[0].surfaces[0].descriptors);
+  }
+  {  // a NaN among the rows is refused when the file is written (format 5 never holds one)
+    TrainedModels bad = sample_models();
+    bad.objects[1].surfaces[1].descriptors(4, 4) = std::numeric_limits<float>::quiet_NaN();
+    CHECK_THROWS_WITH(save_trained_models(file, bad), Catch::Contains("'object_1'") && Catch::Contains("NaN"));
+  }
+}
+
+TEST_CASE(
+    "format 5: PPF tables and revolution axes made at training load, and a Recognizer uses them only where "
+    "its parameters are theirs",
+    "[io][database][ppf]") {
+  const fs::path dir = test::scratch("db_structures");
+  fs::create_directories(dir);
+  const std::string file = (dir / "db.c2f").string();
+  TrainedModels m = sample_models();
+  m.objects[0].dense = cylinder_model();
+  m.objects[1].dense = cylinder_model();
+  std::vector<IndexedCloud<KdTreeIndex>> clouds;
+  std::vector<double> diameters;
+  for (const TrainedObject& o : m.objects) {
+    clouds.emplace_back(o.dense.points, o.dense.normals);
+    diameters.push_back(approximate_diameter(o.dense.points));
+  }
+  clouds[1] = IndexedCloud<KdTreeIndex>(m.objects[1].dense.points);  // a model without normals: neither structure
+  m.structures = make_model_structures(clouds, diameters, true, PpfParams{}, RevolutionParams{}, 2);
+  REQUIRE(m.structures.ppf.size() == 2);
+  REQUIRE(m.structures.ppf[0].num_pairs() > 0);
+  CHECK(m.structures.ppf[1].size() == 0);
+  REQUIRE(m.structures.axes.size() == 2);
+  CHECK(m.structures.axes[0].found);
+  CHECK(m.structures.axes[0].direction.cwiseAbs().isApprox(Eigen::Vector3f::UnitZ(), 1e-3f));
+  save_trained_models(file, m);
+  const TrainedModels r = load_trained_models(file);
+  REQUIRE(r.structures.ppf.size() == 2);
+  const PpfModel &a = m.structures.ppf[0], &b = r.structures.ppf[0];
+  CHECK(b.diameter() == a.diameter());
+  CHECK(b.step() == a.step());
+  CHECK(b.sampled_points() == a.sampled_points());
+  CHECK(b.sampled_normals() == a.sampled_normals());
+  REQUIRE(b.num_pairs() == a.num_pairs());
+  CHECK(std::memcmp(a.entries().data(), b.entries().data(), a.num_pairs() * sizeof(PpfModel::Entry)) == 0);
+  CHECK(r.structures.ppf[1].size() == 0);
+  REQUIRE(r.structures.axes.size() == 2);
+  CHECK(r.structures.axes[0].point == m.structures.axes[0].point);
+  CHECK(r.structures.axes[0].min_overlap == m.structures.axes[0].min_overlap);
+  CHECK(r.structures.revolution.turns == RevolutionParams{}.turns);
+  // the loaded table votes as the one made here
+  const Eigen::Matrix3Xf scene = m.objects[0].dense.points.colwise() + Eigen::Vector3f(0.1f, 0.0f, 0.5f);
+  const auto ha = a.hypotheses(scene, m.objects[0].dense.normals), hb = b.hypotheses(scene, m.objects[0].dense.normals);
+  REQUIRE(ha.size() == hb.size());
+  REQUIRE(!ha.empty());
+  CHECK(ha[0].T_scene_model == hb[0].T_scene_model);
+  CHECK(ha[0].votes == hb[0].votes);
+
+  // a Recognizer takes them where its parameters are theirs: an axis moved by hand shows which it uses
+  auto make_db = [&] {
+    FeatureDatabaseBuilder fb;
+    r.add_to(fb);
+    return fb.build<BruteForceIndex>();
+  };
+  ModelStructures moved = r.structures;
+  moved.axes[0].point += Eigen::Vector3f(0.0f, 0.0f, 0.25f);
+  RecognizerParams p;
+  p.ppf_candidates = 1;
+  const std::vector<PointNormalCloud> dense = r.dense_models();
+  const Recognizer<BruteForceIndex> used(make_db(), dense, p, moved);
+  CHECK(used.revolution_axis(0).point == moved.axes[0].point);
+  RecognizerParams other = p;
+  other.revolution.tolerance *= 1.5f;  // another axis search: made again
+  const Recognizer<BruteForceIndex> again(make_db(), dense, other, moved);
+  CHECK_FALSE(again.revolution_axis(0).point == moved.axes[0].point);
+  CHECK(again.revolution_axis(0).found);
+  RecognizerParams fewer = p;
+  fewer.revolution.min_overlap = 1.0;  // only whether the axis counts changes: the stored one, not found
+  const Recognizer<BruteForceIndex> strict(make_db(), dense, fewer, moved);
+  CHECK(strict.revolution_axis(0).point == moved.axes[0].point);
+  CHECK(strict.revolution_axis(0).found == (moved.axes[0].min_overlap >= 1.0));
+  CHECK(r.structures.ppf_fits(PpfParams{}, diameters));
+  PpfParams steps;
+  steps.angle_steps = 20;
+  CHECK_FALSE(r.structures.ppf_fits(steps, diameters));
+  CHECK_FALSE(r.structures.ppf_fits(PpfParams{}, {diameters[0] * 1.01, diameters[1]}));
+  CHECK(r.structures.ppf_fits(PpfParams{}, {diameters[0] * (1 + 1e-7), diameters[1]}));  // float rounding
+
+  // parts that cannot be a table are refused
+  std::vector<PpfModel::Entry> e = a.entries();
+  std::swap(e.front(), e.back());
+  CHECK_THROWS_WITH(PpfModel(PpfParams{}, a.diameter(), a.sampled_points(), a.sampled_normals(), e),
+                    Catch::Contains("out of order"));
+  e = a.entries();
+  e[5].ref = std::uint32_t(a.size());
+  CHECK_THROWS_WITH(PpfModel(PpfParams{}, a.diameter(), a.sampled_points(), a.sampled_normals(), e),
+                    Catch::Contains("pair 5"));
+  e = a.entries();
+  e[9].alpha = std::numeric_limits<float>::quiet_NaN();
+  CHECK_THROWS_WITH(PpfModel(PpfParams{}, a.diameter(), a.sampled_points(), a.sampled_normals(), e),
+                    Catch::Contains("pair 9"));
+  ModelStructures wrong = m.structures;
+  wrong.axes.pop_back();
+  TrainedModels w = m;
+  w.structures = wrong;
+  CHECK_THROWS_WITH(save_trained_models(file, w), Catch::Contains("1 axes for 2 objects"));
+}

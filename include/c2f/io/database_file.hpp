@@ -17,7 +17,13 @@
 /// view number (-1: its position). Version 3 adds, after each object's dense model, u32 c (0 or n) and 3c
 /// floats: the RGB of its points in [0, 1]. Version 4 adds, after the last object, u32 stored graphs and per
 /// graph: u32 descriptor type (0: the primary one, t + 1: extra type t), u64 bytes, the bytes (GraphIndex).
-/// Versions 1 to 3 still load (without colours before 3, without graphs).
+/// Version 5 moves the descriptors out of the surface records (which keep u32 n, u32 dim) into one block per
+/// descriptor type, after the last object and before the graphs: u32 blocks (1 + extra types), per block u32 type,
+/// u32 dim, u64 rows, zero bytes up to the next file offset that is a multiple of 64, rows * dim floats: every
+/// surface's rows of that type in the order the database builder merges them (TrainedModels::add_to /
+/// add_extra_to). A loader can then keep a view of the mapped file as the merged rows instead of copying them
+/// (SceneRecognizer). Then, still before the graphs, the PPF tables and revolution axes made at training
+/// (detail::write_structures). Versions 1 to 4 still load (without colours before 3, without graphs before 4).
 
 #include <Eigen/Core>
 #if defined(__unix__) || defined(__APPLE__)
@@ -39,6 +45,7 @@
 
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/pipeline/model_structures.hpp"
 #include "c2f/search/any_index.hpp"
 #include "c2f/search/feature_database.hpp"
 
@@ -80,6 +87,15 @@ void add_objects_to(Objects& objects, FeatureDatabaseBuilder& b, std::size_t typ
 }
 /// The surface's view number for FeatureDatabaseBuilder::add_surface (invalid_index: its position).
 inline std::size_t view_of(const TrainedSurface& s) { return s.view < 0 ? invalid_index : std::size_t(s.view); }
+/// Calls `f(object, surface)` for every surface of descriptor type `type` (0: primary, t + 1: extra type t), in
+/// the order the database builder merges them.
+template <class Objects, class F>
+void for_each_surface(Objects& objects, std::size_t type, F&& f) {
+  for (auto& o : objects) {
+    if (type > 0 && type - 1 >= o.extra.size()) continue;
+    for (auto& s : type == 0 ? o.surfaces : o.extra[type - 1]) f(o, s);
+  }
+}
 }  // namespace detail
 
 /// A graph index over the merged rows of one descriptor type (HnswIndex::save(); loaded by GraphIndex::load()
@@ -95,6 +111,9 @@ struct TrainedModels {
   std::vector<TrainedObject> objects;
   std::vector<std::string> extra_types;  ///< names of the extra descriptor types (e.g. "sift"), in order
   std::vector<StoredGraph> graphs;       ///< at most one per descriptor type; empty: the index is built on load
+  /// The dense models' PPF tables and revolution axes, made at training (workflow::train) so that a load need not
+  /// make them (Recognizer's `made`); either part may be empty (made on load)
+  ModelStructures structures;
 
   /// The stored graph of descriptor type `type` (0: primary, t + 1: extra type t), or nullptr.
   const StoredGraph* graph(std::size_t type) const {
@@ -150,7 +169,9 @@ struct TrainedModels {
 
 namespace detail {
 inline constexpr char db_magic[8] = {'C', '2', 'F', 'D', 'B', '\r', '\n', '\x1a'};
-inline constexpr std::uint32_t db_version = 4;
+inline constexpr std::uint32_t db_version = 5;
+inline constexpr std::size_t db_header_bytes = sizeof(db_magic) + 4 + 8 + 8;
+inline constexpr std::size_t db_row_alignment = 64;  ///< version 5's row blocks start at file offsets so aligned
 
 inline std::uint64_t fnv1a64(const char* p, std::size_t n) {
   std::uint64_t h = 0xcbf29ce484222325ull;
@@ -221,12 +242,17 @@ class Writer {
     const char* c = reinterpret_cast<const char*>(p);
     buf.insert(buf.end(), c, c + n * sizeof(float));
   }
+  /// Zero bytes up to the next file offset (the payload follows the header) that is a multiple of `alignment`.
+  void align(std::size_t alignment) {
+    while ((db_header_bytes + buf.size()) % alignment != 0) buf.push_back('\0');
+  }
   std::vector<char> buf;
 };
 
 class Reader {
  public:
-  Reader(const char* p, std::size_t n, const std::string& path) : p_(p), end_(p + n), path_(path) {}
+  /// `p` is the payload, which follows db_header_bytes of header in the file
+  Reader(const char* p, std::size_t n, const std::string& path) : begin_(p), p_(p), end_(p + n), path_(path) {}
   template <class T>
   T pod() {
     need(sizeof(T));
@@ -261,6 +287,12 @@ class Reader {
     p_ += n;
     return at;
   }
+  /// Steps over the zero bytes that Writer::align() wrote.
+  void align(std::size_t alignment) {
+    while ((db_header_bytes + std::size_t(p_ - begin_)) % alignment != 0) {
+      require(pod<char>() == '\0', "corrupt database '", path_, "': padding that is not zero");
+    }
+  }
   bool done() const { return p_ == end_; }
   void need(std::size_t n) const {
     require(std::size_t(end_ - p_) >= n, "corrupt database '", path_, "': a record runs past the end of the file");
@@ -272,6 +304,7 @@ class Reader {
   }
 
  private:
+  const char* begin_;
   const char* p_;
   const char* end_;
   std::string path_;
@@ -290,6 +323,80 @@ inline PointNormalCloud read_cloud(Reader& r, std::uint32_t n) {
   r.floats(c.normals.data(), 3 * std::size_t(n));
   return c;
 }
+/// One object's surfaces of one descriptor type, without their rows (version 5: write_rows).
+inline void write_surfaces(Writer& w, const TrainedObject& o, const std::vector<TrainedSurface>& surfaces) {
+  w.pod(std::uint32_t(surfaces.size()));
+  for (const auto& s : surfaces) {
+    require(
+        s.keypoints.points.cols() == s.descriptors.rows() && s.keypoints.normals.cols() == s.keypoints.points.cols(),
+        "save_trained_models: a surface of '", o.name, "' has mismatched sizes");
+    w.pod(std::int64_t(s.view));
+    w.pod(std::uint32_t(s.keypoints.points.cols()));
+    w.pod(std::uint32_t(s.descriptors.cols()));
+    w.floats(s.keypoints.points.data(), std::size_t(s.keypoints.points.size()));
+    w.floats(s.keypoints.normals.data(), std::size_t(s.keypoints.normals.size()));
+  }
+}
+
+/// The row block of descriptor type `type`: every surface's rows of that type in the builder's merge order.
+inline void write_rows(Writer& w, const std::vector<TrainedObject>& objects, std::size_t type) {
+  std::uint64_t rows = 0;
+  std::uint32_t dim = 0;
+  for_each_surface(objects, type, [&](const TrainedObject& o, const TrainedSurface& s) {
+    if (s.descriptors.rows() == 0) return;
+    require(dim == 0 || std::size_t(s.descriptors.cols()) == dim, "save_trained_models: '", o.name,
+            "' has descriptors of ", s.descriptors.cols(), " dimensions where others of its type have ", dim);
+    require(all_finite(s.descriptors.data(), std::size_t(s.descriptors.size())),
+            "save_trained_models: a descriptor of '", o.name, "' has a NaN or infinite value");
+    dim = std::uint32_t(s.descriptors.cols());
+    rows += std::uint64_t(s.descriptors.rows());
+  });
+  w.pod(std::uint32_t(type));
+  w.pod(dim);
+  w.pod(rows);
+  w.align(db_row_alignment);
+  for_each_surface(objects, type, [&](const TrainedObject&, const TrainedSurface& s) {
+    w.floats(s.descriptors.data(), std::size_t(s.descriptors.size()));
+  });
+}
+
+/// Version 5's model structures (ModelStructures): u32 tables (0 or objects), per table u8 made, and where made
+/// f64 sampling_ratio, u32 angle_steps, f64 diameter, u32 n, 3n floats points, 3n floats normals, u64 pairs, per
+/// pair u64 key, u32 reference point, f32 alpha; then u32 axes (0 or objects), where there are axes u32 turns,
+/// f32 tolerance, u64 max_points, and per axis 3 + 3 floats point and direction, f64 min_overlap, u8 found.
+inline void write_structures(Writer& w, const ModelStructures& s, std::size_t objects) {
+  require(s.ppf.empty() || s.ppf.size() == objects, "save_trained_models: ", s.ppf.size(), " PPF tables for ", objects,
+          " objects");
+  require(s.axes.empty() || s.axes.size() == objects, "save_trained_models: ", s.axes.size(), " axes for ", objects,
+          " objects");
+  static_assert(sizeof(PpfModel::Entry) == 16, "a PPF pair is written as 16 bytes");
+  w.pod(std::uint32_t(s.ppf.size()));
+  for (const PpfModel& m : s.ppf) {
+    w.pod(std::uint8_t(m.size() > 0));
+    if (m.size() == 0) continue;
+    w.pod(m.params().sampling_ratio);
+    w.pod(std::uint32_t(m.params().angle_steps));
+    w.pod(m.diameter());
+    w.pod(std::uint32_t(m.size()));
+    w.floats(m.sampled_points().data(), 3 * m.size());
+    w.floats(m.sampled_normals().data(), 3 * m.size());
+    w.pod(std::uint64_t(m.entries().size()));
+    const char* e = reinterpret_cast<const char*>(m.entries().data());
+    w.buf.insert(w.buf.end(), e, e + m.entries().size() * sizeof(PpfModel::Entry));
+  }
+  w.pod(std::uint32_t(s.axes.size()));
+  if (s.axes.empty()) return;
+  w.pod(std::uint32_t(s.revolution.turns));
+  w.pod(s.revolution.tolerance);
+  w.pod(std::uint64_t(s.revolution.max_points));
+  for (const RevolutionAxis& a : s.axes) {
+    w.floats(a.point.data(), 3);
+    w.floats(a.direction.data(), 3);
+    w.pod(a.min_overlap);
+    w.pod(std::uint8_t(a.found));
+  }
+}
+
 }  // namespace detail
 
 /// Writes a database file (to `path`.tmp, synced to the disk, then renamed onto `path`; the .tmp is removed
@@ -303,23 +410,9 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
   w.pod(std::uint32_t(models.extra_types.size()));
   for (const auto& t : models.extra_types) w.str(t);
   w.pod(std::uint32_t(models.objects.size()));
-  auto write_surfaces = [&](const TrainedObject& o, const std::vector<TrainedSurface>& surfaces) {
-    w.pod(std::uint32_t(surfaces.size()));
-    for (const auto& s : surfaces) {
-      detail::require(
-          s.keypoints.points.cols() == s.descriptors.rows() && s.keypoints.normals.cols() == s.keypoints.points.cols(),
-          "save_trained_models: a surface of '", o.name, "' has mismatched sizes");
-      w.pod(std::int64_t(s.view));
-      w.pod(std::uint32_t(s.keypoints.points.cols()));
-      w.pod(std::uint32_t(s.descriptors.cols()));
-      w.floats(s.keypoints.points.data(), std::size_t(s.keypoints.points.size()));
-      w.floats(s.keypoints.normals.data(), std::size_t(s.keypoints.normals.size()));
-      w.floats(s.descriptors.data(), std::size_t(s.descriptors.size()));
-    }
-  };
   for (const auto& o : models.objects) {
     w.str(o.name);
-    write_surfaces(o, o.surfaces);
+    detail::write_surfaces(w, o, o.surfaces);
     detail::require(o.dense.normals.cols() == o.dense.points.cols(), "save_trained_models: the dense model of '",
                     o.name, "' needs one normal per point");
     detail::write_cloud(w, o.dense);
@@ -331,8 +424,11 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
     detail::require(o.extra.size() <= models.extra_types.size(), "save_trained_models: '", o.name, "' has ",
                     o.extra.size(), " extra descriptor types but the models name ", models.extra_types.size());
     for (std::size_t t = 0; t < models.extra_types.size(); ++t)
-      write_surfaces(o, t < o.extra.size() ? o.extra[t] : std::vector<TrainedSurface>{});
+      detail::write_surfaces(w, o, t < o.extra.size() ? o.extra[t] : std::vector<TrainedSurface>{});
   }
+  w.pod(std::uint32_t(1 + models.extra_types.size()));
+  for (std::size_t type = 0; type <= models.extra_types.size(); ++type) detail::write_rows(w, models.objects, type);
+  detail::write_structures(w, models.structures, models.objects.size());
   w.pod(std::uint32_t(models.graphs.size()));
   for (std::size_t i = 0; i < models.graphs.size(); ++i) {
     const StoredGraph& g = models.graphs[i];
@@ -407,6 +503,13 @@ class MappedFile {
   MappedFile(const MappedFile&) = delete;
   MappedFile& operator=(const MappedFile&) = delete;
 
+  /// Takes back the read-ahead hint of the first pass (MADV_SEQUENTIAL, under which Linux may drop pages soon after
+  /// they are read): for a mapping that a database keeps (its rows in place) and searches from then on.
+  void advise_kept() const {
+#if (defined(__unix__) || defined(__APPLE__)) && defined(MADV_NORMAL)
+    if (map_) ::madvise(map_, size_, MADV_NORMAL);
+#endif
+  }
   const char* data() const { return map_ ? static_cast<const char*>(map_) : copy_.data(); }
   std::size_t size() const { return size_; }
 
@@ -452,7 +555,7 @@ inline TrainedModels load_trained_models(const std::string& path) {
 namespace detail {
 /// The header of a database file's bytes checked (magic, version, size, checksum); returns the format version.
 inline std::uint32_t check_database_header(std::string_view all, const std::string& path) {
-  const std::size_t header = sizeof(db_magic) + 4 + 8 + 8;
+  const std::size_t header = db_header_bytes;
   require(all.size() >= sizeof(db_magic) && std::memcmp(all.data(), db_magic, sizeof(db_magic)) == 0, "'", path,
           "' is not a c2f database (wrong magic bytes)");
   require(all.size() >= header, "corrupt database '", path, "': truncated header");
@@ -482,11 +585,14 @@ inline std::vector<TrainedSurface> read_surfaces(Reader& r, std::uint32_t versio
     const std::uint32_t n = r.pod<std::uint32_t>(), dim = r.pod<std::uint32_t>();
     require(n == 0 || (dim >= 1 && dim <= (1u << 16)), "corrupt database '", path, "': a surface of ", dim,
             "-dimensional descriptors");
-    r.need_records(n, (6 + std::uint64_t(dim)) * sizeof(float));
+    r.need_records(n, (6 + (version >= 5 ? 0 : std::uint64_t(dim))) * sizeof(float));
     TrainedSurface ts;
     ts.view = view;
     ts.keypoints = read_cloud(r, n);
-    if (in_place) {
+    if (version >= 5) {  // the rows follow in their type's block (read_row_blocks)
+      ts.descriptors.resize(0, Eigen::Index(dim));
+      if (in_place) in_place->push_back(nullptr);
+    } else if (in_place) {
       ts.descriptors.resize(0, Eigen::Index(dim));
       in_place->push_back(r.skip(std::size_t(n) * dim * sizeof(float)));
     } else {
@@ -523,6 +629,96 @@ inline TrainedObject read_object(Reader& r, std::uint32_t version, std::size_t e
   return obj;
 }
 
+/// Version 5's row blocks: each surface's rows copied into its descriptors, or (`in_place`) where they begin set.
+inline void read_row_blocks(Reader& r, TrainedModels& m, const std::string& path, RowsInPlace* in_place) {
+  const std::uint32_t blocks = r.pod<std::uint32_t>();
+  require(blocks == 1 + m.extra_types.size(), "corrupt database '", path, "': ", blocks, " row blocks for ",
+          1 + m.extra_types.size(), " descriptor types");
+  for (std::uint32_t type = 0; type < blocks; ++type) {
+    require(r.pod<std::uint32_t>() == type, "corrupt database '", path, "': row block ", type, " of another type");
+    const std::uint32_t dim = r.pod<std::uint32_t>();
+    const std::uint64_t rows = r.pod<std::uint64_t>();
+    r.align(db_row_alignment);
+    std::uint64_t expected = 0;
+    for_each_surface(m.objects, type, [&](const TrainedObject& o, const TrainedSurface& s) {
+      const auto n = std::uint64_t(s.keypoints.points.cols());
+      require(n == 0 || std::size_t(s.descriptors.cols()) == dim, "corrupt database '", path, "': a surface of '",
+              o.name, "' has ", s.descriptors.cols(), "-dimensional descriptors in a block of ", dim);
+      expected += n;
+    });
+    require(rows == expected, "corrupt database '", path, "': a row block of ", rows, " rows for ", expected,
+            " keypoints");
+    r.need_records(rows, std::uint64_t(dim) * sizeof(float));
+    const char* block = r.skip(std::size_t(rows) * dim * sizeof(float));
+    std::size_t at = 0;
+    for (std::size_t o = 0; o < m.objects.size(); ++o) {
+      TrainedObject& obj = m.objects[o];
+      if (type > 0 && type - 1 >= obj.extra.size()) continue;
+      auto& list = type == 0 ? obj.surfaces : obj.extra[type - 1];
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        TrainedSurface& s = list[i];
+        const std::size_t n = std::size_t(s.keypoints.points.cols()), bytes = n * dim * sizeof(float);
+        if (in_place) {
+          (*in_place).at(type).at(o).at(i) = block + at;
+        } else {
+          s.descriptors.resize(Eigen::Index(n), Eigen::Index(n == 0 ? s.descriptors.cols() : dim));
+          if (bytes > 0) std::memcpy(s.descriptors.data(), block + at, bytes);
+        }
+        at += bytes;
+      }
+    }
+  }
+}
+
+/// One PPF table of version 5's model structures (write_structures), checked by PpfModel's constructor.
+inline PpfModel read_ppf_table(Reader& r, const std::string& path, const std::string& object) {
+  PpfParams p;
+  p.sampling_ratio = r.pod<double>();
+  p.angle_steps = r.pod<std::uint32_t>();
+  const double diameter = r.pod<double>();
+  const std::uint32_t n = r.pod<std::uint32_t>();
+  r.need_records(n, 6 * sizeof(float));
+  const PointNormalCloud sampled = read_cloud(r, n);
+  const std::uint64_t pairs = r.pod<std::uint64_t>();
+  r.need_records(pairs, sizeof(PpfModel::Entry));
+  std::vector<PpfModel::Entry> entries(static_cast<std::size_t>(pairs));
+  r.bytes(reinterpret_cast<char*>(entries.data()), entries.size() * sizeof(PpfModel::Entry));
+  try {
+    return PpfModel(p, diameter, sampled.points, sampled.normals, std::move(entries));
+  } catch (const invalid_argument& e) {
+    throw_invalid("corrupt database '", path, "': the PPF table of '", object, "': ", e.what());
+  }
+}
+
+/// Version 5's model structures (write_structures).
+inline void read_structures(Reader& r, TrainedModels& m, const std::string& path) {
+  const std::uint32_t tables = r.pod<std::uint32_t>();
+  require(tables == 0 || tables == m.objects.size(), "corrupt database '", path, "': ", tables, " PPF tables for ",
+          m.objects.size(), " objects");
+  for (std::uint32_t o = 0; o < tables; ++o) {
+    const std::uint8_t made = r.pod<std::uint8_t>();
+    m.structures.ppf.push_back(made ? read_ppf_table(r, path, m.objects[o].name) : PpfModel());
+  }
+  const std::uint32_t axes = r.pod<std::uint32_t>();
+  require(axes == 0 || axes == m.objects.size(), "corrupt database '", path, "': ", axes, " revolution axes for ",
+          m.objects.size(), " objects");
+  if (axes == 0) return;
+  m.structures.revolution.turns = r.pod<std::uint32_t>();
+  m.structures.revolution.tolerance = r.pod<float>();
+  m.structures.revolution.max_points = std::size_t(r.pod<std::uint64_t>());
+  for (std::uint32_t o = 0; o < axes; ++o) {
+    RevolutionAxis a;
+    r.floats(a.point.data(), 3);
+    r.floats(a.direction.data(), 3);
+    a.min_overlap = r.pod<double>();
+    a.found = r.pod<std::uint8_t>() != 0;
+    require(a.point.allFinite() && a.direction.allFinite() && std::abs(a.direction.norm() - 1.0f) < 1e-3f &&
+                std::isfinite(a.min_overlap),
+            "corrupt database '", path, "': the revolution axis of '", m.objects[o].name, "'");
+    m.structures.axes.push_back(a);
+  }
+}
+
 /// Version 4's stored graphs, at most one per descriptor type (checked by GraphIndex::load when used).
 inline void read_graphs(Reader& r, TrainedModels& m, const std::string& path) {
   const std::uint32_t graphs = r.pod<std::uint32_t>();
@@ -546,7 +742,7 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
                                           RowsInPlace* in_place) {
   const std::string_view all(data, bytes);
   const std::uint32_t version = detail::check_database_header(all, path);
-  const std::size_t header = sizeof(detail::db_magic) + 4 + 8 + 8;
+  const std::size_t header = detail::db_header_bytes;
   detail::Reader r(all.data() + header, all.size() - header, path);
   TrainedModels m;
   m.metadata = r.str();
@@ -559,6 +755,8 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
   const std::uint32_t objects = r.pod<std::uint32_t>();
   for (std::uint32_t o = 0; o < objects; ++o)
     m.objects.push_back(read_object(r, version, m.extra_types.size(), path, in_place));
+  if (version >= 5) read_row_blocks(r, m, path, in_place);
+  if (version >= 5) read_structures(r, m, path);
   if (version >= 4) read_graphs(r, m, path);
   require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
   return m;

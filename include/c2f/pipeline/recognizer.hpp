@@ -29,6 +29,7 @@
 #include "c2f/core/traits.hpp"
 #include "c2f/core/types.hpp"
 #include "c2f/pipeline/explanation.hpp"
+#include "c2f/pipeline/model_structures.hpp"
 #include "c2f/recognition/geometric_consistency.hpp"
 #include "c2f/recognition/matching.hpp"
 #include "c2f/recognition/voting.hpp"
@@ -245,8 +246,11 @@ class Recognizer {
   ///               the database keypoints (which then need normals)
   /// @throws c2f::invalid_argument when models has the wrong size, a model is empty, has NaN or zero normals,
   ///         or the database has no normals and no models are given
+  /// @param made   PPF tables and revolution axes made before over the same models (e.g. stored with the database
+  ///               at training): used where they were made with the parameters `params` has
+  ///               (ModelStructures::ppf_fits, axes_fit), made here where not
   explicit Recognizer(FeatureDatabase<DbIndex> db, const std::vector<PointNormalCloud>& models = {},
-                      const Params& params = {})
+                      const Params& params = {}, ModelStructures made = {})
       : db_(std::move(db)), params_(params) {
     const char* fn = "Recognizer: ";
     detail::require(db_.size() > 0, fn, "the database is empty");
@@ -283,21 +287,20 @@ class Recognizer {
                              db_.normals().middleCols(Eigen::Index(first), Eigen::Index(count)));
       }
     }
-    axes_.resize(models_.size());
-    if (params.ppf_candidates > 0) {
-      ppf_.resize(models_.size());
-      detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
-        if (!models_[o].has_normals()) return;
-        const double diameter = approximate_diameter(models_[o].points());
-        if (diameter > 0.0) ppf_[o] = PpfModel(models_[o].points(), models_[o].normals(), diameter, params.ppf);
-      });
-    }
     detail::check_revolution_params(params.revolution, fn);
-    if (params.revolution.turns > 0) {
-      detail::parallel_for(models_.size(), resolve_threads(params.num_threads), [&](std::size_t o) {
-        if (models_[o].has_normals()) axes_[o] = find_revolution_axis(models_[o], params.revolution);
-      });
-    }
+    std::vector<double> diameters(models_.size());
+    for (std::size_t o = 0; o < models_.size(); ++o) diameters[o] = approximate_diameter(models_[o].points());
+    const bool use_ppf = params.ppf_candidates > 0 && made.ppf_fits(params.ppf, diameters),
+               use_axes = params.revolution.turns > 0 && made.axes_fit(params.revolution, models_.size());
+    RevolutionParams look_for_axes = params.revolution;
+    if (use_axes) look_for_axes.turns = 0;  // they come with `made`
+    ModelStructures own = make_model_structures(models_, diameters, params.ppf_candidates > 0 && !use_ppf, params.ppf,
+                                                look_for_axes, resolve_threads(params.num_threads));
+    ppf_ = std::move(use_ppf ? made.ppf : own.ppf);
+    for (PpfModel& m : ppf_) m.retune(params.ppf);  // the scene side's parameters (the table's are the same)
+    axes_ = std::move(use_axes ? made.axes : own.axes);
+    for (RevolutionAxis& a : axes_) a.found = use_axes ? a.min_overlap >= params.revolution.min_overlap : a.found;
+    axes_.resize(models_.size());  // no axis where revolution is off
   }
 
   /// Adds a descriptor type with its own merged database (one index over all its surfaces) over the same

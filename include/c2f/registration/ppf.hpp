@@ -115,10 +115,7 @@ class PpfModel {
                     " columns but normals has ", normals.cols());
     detail::require(points.allFinite() && normals.allFinite(), fn, "a point or normal is NaN or infinite");
     detail::require(diameter > 0.0 && std::isfinite(diameter), fn, "the diameter must be > 0 [m]");
-    detail::require(params.sampling_ratio > 0.0 && params.sampling_ratio <= 1.0, fn,
-                    "sampling_ratio must be in (0, 1]");
-    detail::require(params.angle_steps >= 4 && params.angle_steps <= 180, fn, "angle_steps must be in [4, 180]");
-    detail::require(params.reference_step >= 1, fn, "reference_step must be >= 1");
+    check_params(params);
     step_ = float(params.sampling_ratio * diameter);
     const std::vector<std::size_t> kept = uniform_sample(points, step_);
     points_.resize(3, Eigen::Index(kept.size()));
@@ -143,6 +140,56 @@ class PpfModel {
       }
     sort_by_key();
   }
+
+  /// One model pair: its quantised feature, the pair's reference point (into sampled_points()) and alpha_m [rad].
+  struct Entry {
+    std::uint64_t key;
+    std::uint32_t ref;
+    float alpha;
+  };
+
+  /// A model from the parts of one made before by the other constructor (e.g. stored with a database at training):
+  /// sampled_points(), sampled_normals() and entries() of a model of `diameter` made with `params`' sampling_ratio
+  /// and angle_steps (the other fields, which only the scene side reads, may differ).
+  /// @throws c2f::invalid_argument on parts that cannot be such a model (sizes, NaN, keys out of order, a reference
+  ///         point or an angle out of range) or parameters out of range
+  PpfModel(const PpfParams& params, double diameter, Eigen::Matrix3Xf sampled_points, Eigen::Matrix3Xf sampled_normals,
+           std::vector<Entry> entries)
+      : diameter_(diameter),
+        points_(std::move(sampled_points)),
+        normals_(std::move(sampled_normals)),
+        entries_(std::move(entries)) {
+    const char* fn = "PpfModel: ";
+    detail::require(diameter > 0.0 && std::isfinite(diameter), fn, "the diameter must be > 0 [m]");
+    retune(params);  // checks the parameters, sets step_
+    const std::size_t n = size();
+    detail::require(normals_.cols() == points_.cols() && n > 0 && points_.allFinite() && normals_.allFinite(), fn,
+                    "sampled points and normals of other sizes, none, or NaN");
+    for (std::size_t i = 0; i < entries_.size(); ++i) {
+      const Entry& e = entries_[i];
+      detail::require(e.ref < n && std::abs(e.alpha) <= 3.2f && (i == 0 || entries_[i - 1].key <= e.key), fn, "pair ",
+                      i, " is out of range or out of order");
+    }
+    frames_.resize(n);
+    for (std::size_t i = 0; i < n; ++i)
+      frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
+  }
+
+  /// Takes `params` for the scene side (hypotheses()); false, changing nothing, when their sampling_ratio or
+  /// angle_steps differ from the table's, which would need another table.
+  /// @throws c2f::invalid_argument on parameters out of range
+  bool retune(const PpfParams& params) {
+    check_params(params);
+    if (step_ > 0.0f && (params.sampling_ratio != params_.sampling_ratio || params.angle_steps != params_.angle_steps))
+      return false;
+    params_ = params;
+    step_ = float(params.sampling_ratio * diameter_);
+    return true;
+  }
+
+  const Eigen::Matrix3Xf& sampled_points() const { return points_; }    ///< the model's sampled points [m]
+  const Eigen::Matrix3Xf& sampled_normals() const { return normals_; }  ///< their unit normals
+  const std::vector<Entry>& entries() const { return entries_; }        ///< every pair, grouped by key ascending
 
   std::size_t size() const { return std::size_t(points_.cols()); }  ///< sampled model points
   std::size_t num_pairs() const { return entries_.size(); }
@@ -251,11 +298,13 @@ class PpfModel {
     const std::uint64_t s = params_.angle_steps;
     return ((f1 * s + f2) * s + f3) * s + f4;
   }
-  struct Entry {
-    std::uint64_t key;
-    std::uint32_t ref;
-    float alpha;
-  };
+  static void check_params(const PpfParams& params) {
+    const char* fn = "PpfModel: ";
+    detail::require(params.sampling_ratio > 0.0 && params.sampling_ratio <= 1.0, fn,
+                    "sampling_ratio must be in (0, 1]");
+    detail::require(params.angle_steps >= 4 && params.angle_steps <= 180, fn, "angle_steps must be in [4, 180]");
+    detail::require(params.reference_step >= 1, fn, "reference_step must be >= 1");
+  }
   /// Groups the entries by key, keeping the order they were made in (reference point, then partner) within a
   /// key: a counting sort over the key range ((1 / sampling_ratio + 1) x angle_steps^3 keys) where it is small,
   /// else a stable sort. A lookup only counts the votes of a key's entries, so their order within it is free.

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -45,7 +46,7 @@ class FeatureDatabase {
   FeatureDatabase& operator=(const FeatureDatabase&) = delete;
 
   std::size_t size() const { return entry_surface_.size(); }  ///< number of entries (rows)
-  std::size_t dim() const { return std::size_t(descriptors_.cols()); }
+  std::size_t dim() const { return dim_; }
   std::size_t num_objects() const { return object_names_.size(); }
   std::size_t num_surfaces() const { return surfaces_.size(); }
   bool has_normals() const { return has_normals_; }
@@ -73,11 +74,13 @@ class FeatureDatabase {
   std::size_t object_of(std::size_t row) const { return surfaces_[entry_surface_[row]].object; }
   Eigen::Vector3f point(std::size_t row) const { return points_.col(Eigen::Index(row)); }
   Eigen::Vector3f normal(std::size_t row) const { return normals_.col(Eigen::Index(row)); }
-  const float* descriptor(std::size_t row) const { return descriptors_.row(Eigen::Index(row)).data(); }
+  const float* descriptor(std::size_t row) const { return rows_ + row * dim_; }
 
   const Eigen::Matrix3Xf& points() const { return points_; }
   const Eigen::Matrix3Xf& normals() const { return normals_; }
-  const DescriptorMatrix& descriptors() const { return descriptors_; }
+  /// Every row, size() x dim(): the database's own, or a view of the rows the builder was told to keep in place
+  /// (FeatureDatabaseBuilder::keep_rows_in_place).
+  DescriptorView descriptors() const { return {rows_, Eigen::Index(size()), Eigen::Index(dim_)}; }
   /// The one index over every descriptor; row ids are database rows.
   const Index& index() const { return index_; }
 
@@ -88,7 +91,10 @@ class FeatureDatabase {
   std::vector<std::pair<std::size_t, std::size_t>> object_surfaces_;
   std::vector<std::uint32_t> entry_surface_;
   Eigen::Matrix3Xf points_, normals_;
-  DescriptorMatrix descriptors_;
+  DescriptorMatrix descriptors_;            // the rows, unless they are kept in place
+  std::shared_ptr<const void> rows_owner_;  // what holds the rows kept in place (e.g. a mapped file)
+  const float* rows_ = nullptr;             // descriptors_.data(), or the rows in place
+  std::size_t dim_ = 0;
   bool has_normals_ = false;
   Index index_;
 };
@@ -149,6 +155,12 @@ class FeatureDatabaseBuilder {
   std::size_t num_objects() const { return objects_.size(); }
   std::size_t num_surfaces() const { return num_surfaces_; }
 
+  /// The rows given to add_surface_rows() belong to `owner` (e.g. a mapped database file of format 5, whose rows of
+  /// each descriptor type are one block in merge order). When every surface was added so and each one's rows follow
+  /// the previous one's in memory, at float alignment, build() keeps `owner` and a view of the rows in the
+  /// database instead of copying them; otherwise it copies them as without this call.
+  void keep_rows_in_place(std::shared_ptr<const void> owner) { rows_owner_ = std::move(owner); }
+
   /// Builds the database; `make_index(DescriptorView all_rows)` returns the index (it may keep the
   /// view: the database keeps the rows alive and in place). The builder is left empty, also when it throws.
   /// @throws c2f::invalid_argument when there is no surface, or (add_surface_rows) a NaN/inf value
@@ -164,7 +176,7 @@ class FeatureDatabaseBuilder {
       throw;
     }
     *this = FeatureDatabaseBuilder{};
-    db.index_ = make_index(make_view(db.descriptors_));
+    db.index_ = make_index(db.descriptors());
     return db;
   }
 
@@ -237,7 +249,25 @@ class FeatureDatabaseBuilder {
     return objects_[object].surfaces.size() - 1;
   }
 
-  /// Every surface's rows into the database's merged arrays, in object then surface order.
+  /// The first surface's rows when every surface's rows are in place (add_surface_rows), one block in merge order at
+  /// float alignment, and their owner is known (keep_rows_in_place); else nullptr.
+  const float* rows_block() const {
+    if (!rows_owner_) return nullptr;
+    const char* next = nullptr;
+    const void* first = nullptr;
+    for (const auto& o : objects_)
+      for (const auto& s : o.surfaces) {
+        const char* at = static_cast<const char*>(s.borrowed);
+        if (!at || (next && at != next)) return nullptr;
+        if (!first) first = at;
+        next = at + s.rows * dim_ * sizeof(float);
+      }
+    if (reinterpret_cast<std::uintptr_t>(first) % alignof(float) != 0) return nullptr;
+    return static_cast<const float*>(first);
+  }
+
+  /// Every surface's rows into the database's merged arrays, in object then surface order (the descriptors a view
+  /// of the rows in place where rows_block() finds them one block).
   template <class Index>
   void merge_into(FeatureDatabase<Index>& db) {
     std::size_t rows = 0;
@@ -245,8 +275,16 @@ class FeatureDatabaseBuilder {
       for (const auto& s : o.surfaces) rows += s.rows;
     db.points_.resize(3, Eigen::Index(rows));
     db.normals_.resize(3, Eigen::Index(rows));
-    db.descriptors_.resize(Eigen::Index(rows), Eigen::Index(dim_));
-    detail::advise_huge_pages(db.descriptors_.data(), rows * dim_ * sizeof(float));  // before its first write
+    db.dim_ = dim_;
+    const float* block = rows_block();
+    if (block) {
+      db.rows_ = block;
+      db.rows_owner_ = rows_owner_;
+    } else {
+      db.descriptors_.resize(Eigen::Index(rows), Eigen::Index(dim_));
+      detail::advise_huge_pages(db.descriptors_.data(), rows * dim_ * sizeof(float));  // before its first write
+      db.rows_ = db.descriptors_.data();
+    }
     db.entry_surface_.resize(rows);
     db.has_normals_ = has_normals_;
     std::size_t r = 0;
@@ -258,8 +296,9 @@ class FeatureDatabaseBuilder {
         db.points_.middleCols(Eigen::Index(r), n) = s.points;
         db.normals_.middleCols(Eigen::Index(r), n) = s.normals;
         if (s.borrowed) {
-          float* out = db.descriptors_.row(Eigen::Index(r)).data();
-          std::memcpy(out, s.borrowed, s.rows * dim_ * sizeof(float));
+          const float* out = db.rows_ + r * dim_;
+          if (!block)
+            std::memcpy(db.descriptors_.row(Eigen::Index(r)).data(), s.borrowed, s.rows * dim_ * sizeof(float));
           for (std::size_t i = 0; i < s.rows; ++i)
             detail::require(detail::all_finite(out + i * dim_, dim_), "FeatureDatabaseBuilder::build: descriptor ", i,
                             " of a surface of '", objects_[o].name, "' has a NaN or infinite value");
@@ -277,6 +316,7 @@ class FeatureDatabaseBuilder {
   std::vector<Object> objects_;
   std::size_t dim_ = 0, num_surfaces_ = 0;
   bool has_normals_ = false;
+  std::shared_ptr<const void> rows_owner_;  // keep_rows_in_place
 };
 
 }  // namespace c2f

@@ -175,6 +175,11 @@ RecognizerParams scene_recognizer_defaults();
 /// The matching parameters of SIFT beside SHOT (unit-length SIFT): a match within distance 0.7
 /// (max_sq_dist 0.49; unrelated descriptors are about 1.0-1.2 apart).
 MatchParams sift_match_defaults();
+/// Makes every object's PPF table and revolution axis as a SceneRecognizer with `params` would (TrainedModels::
+/// structures), on `threads` threads (0: every core), so that a database saved after it loads without making them;
+/// train() calls it with scene_recognizer_defaults().
+void store_model_structures(TrainedModels& models, const RecognizerParams& params = scene_recognizer_defaults(),
+                            std::size_t threads = 0);
 /// The support margin a database with a second descriptor type (SIFT) is recognised with when the
 /// parameters leave RecognizerParams::support_margin at 0 (measured on the rendered sets; docs/tuning.md).
 inline constexpr double kSiftSupportMargin = 0.1;
@@ -221,9 +226,10 @@ class SceneRecognizer {
   bool sift_ = false;  ///< the database has SIFT features: scenes get them too
   std::vector<std::string> index_names_;
   LoadTimings load_timings_;
-  /// `in_place`: where the descriptors of `m` lie (read from a mapped file), or nullptr (they are in `m`)
+  /// `in_place`: where the descriptors of `m` lie (read from a mapped file that `rows_owner` holds), or nullptr
+  /// (they are in `m`)
   void init(TrainedModels&& m, const RecognizerParams& params, const IndexFactory& make_index,
-            const detail::RowsInPlace* in_place = nullptr);
+            const detail::RowsInPlace* in_place = nullptr, const std::shared_ptr<const void>& rows_owner = {});
 };
 
 /// Writes an RGB8 image (row-major, top row first) as PNG.

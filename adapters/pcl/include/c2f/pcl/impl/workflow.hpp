@@ -496,7 +496,19 @@ C2F_WORKFLOW_DECL TrainedModels train(const std::vector<ModelSource>& models, co
     settings.model_spacing = spacings[spacings.size() / 2];
   }
   m.metadata = settings.to_json();
+  store_model_structures(m, scene_recognizer_defaults(), std::size_t(std::max(0, settings.threads)));
   return m;
+}
+
+C2F_WORKFLOW_DECL void store_model_structures(TrainedModels& m, const RecognizerParams& params, std::size_t threads) {
+  std::vector<IndexedCloud<KdTreeIndex>> models;
+  std::vector<double> diameters;
+  for (const TrainedObject& o : m.objects) {
+    models.emplace_back(o.dense.points, o.dense.normals);
+    diameters.push_back(approximate_diameter(o.dense.points));
+  }
+  m.structures = make_model_structures(models, diameters, params.ppf_candidates > 0, params.ppf, params.revolution,
+                                       resolve_threads(threads));
 }
 
 C2F_WORKFLOW_DECL Scene Scene::load(const std::string& file, double scale) {
@@ -578,11 +590,14 @@ C2F_WORKFLOW_DECL MatchParams sift_match_defaults() {
 C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, const RecognizerParams& params,
                                                    const IndexFactory& make_index) {
   const auto t0 = detail::Clock::now();
-  const detail::MappedFile f(file);  // mapped while the rows are merged: they are copied once, from the file
+  // mapped for as long as the databases use it: a file of format 5 holds each descriptor type's rows as one block,
+  // which the database keeps as a view of the mapping (older formats' rows are copied once, from the file)
+  const auto f = std::make_shared<const detail::MappedFile>(file);
   detail::RowsInPlace rows;
-  TrainedModels m = detail::parse_trained_models(f.data(), f.size(), file, &rows);
+  TrainedModels m = detail::parse_trained_models(f->data(), f->size(), file, &rows);
+  f->advise_kept();  // read through once (the checksum); kept and searched from here on
   const double read = detail::ms_since(t0);
-  init(std::move(m), params, make_index, &rows);
+  init(std::move(m), params, make_index, &rows, f);
   load_timings_.read = read;
   load_timings_.total += read;
 }
@@ -622,18 +637,21 @@ inline void check_shot_color_rows(const TrainedModels& m, const FeatureSettings&
 /// Adds the surfaces of descriptor type `type` (0: primary, t + 1: extra type t) to a builder as
 /// TrainedModels::add_to / add_extra_to do (the primary descriptors moved), or with their rows in place.
 inline void add_type_to(TrainedModels& m, std::size_t type, const detail::RowsInPlace* in_place,
-                        FeatureDatabaseBuilder& b) {
-  if (in_place)
+                        const std::shared_ptr<const void>& rows_owner, FeatureDatabaseBuilder& b) {
+  if (in_place) {
     detail::add_rows_in_place(m, type, *in_place, b);
-  else if (type == 0)
+    b.keep_rows_in_place(rows_owner);
+  } else if (type == 0) {
     m.move_to(b);
-  else
+  } else {
     m.add_extra_to(b, type - 1);
+  }
 }
 }  // namespace internal
 
 C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const RecognizerParams& params,
-                                             const IndexFactory& make_index, const detail::RowsInPlace* in_place) {
+                                             const IndexFactory& make_index, const detail::RowsInPlace* in_place,
+                                             const std::shared_ptr<const void>& rows_owner) {
   const auto t0 = detail::Clock::now();
   settings_ = FeatureSettings::from_json(m.metadata);
   internal::check_shot_color_rows(m, settings_, in_place);
@@ -663,12 +681,12 @@ C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const Recognizer
     };
   };
   FeatureDatabaseBuilder b;
-  internal::add_type_to(m, 0, in_place, b);  // the rows are merged once, not copied first
+  internal::add_type_to(m, 0, in_place, rows_owner, b);  // the rows are merged once, not copied first
   RecognizerParams p = params;
   if (!m.extra_types.empty() && p.support_margin == 0.0) p.support_margin = kSiftSupportMargin;
   auto db = b.build(index(0));
   const auto t_models = detail::Clock::now();
-  rec_ = std::make_unique<Recognizer<AnyIndex>>(std::move(db), m.dense_models(), p);
+  rec_ = std::make_unique<Recognizer<AnyIndex>>(std::move(db), m.dense_models(), p, std::move(m.structures));
   load_timings_.models = detail::ms_since(t_models);
   for (std::size_t o = 0; o < m.objects.size(); ++o)  // the print picks among a mug's turns (colours of the views)
     if (m.objects[o].dense_colours.cols() > 0) rec_->set_model_colours(o, m.objects[o].dense_colours);
@@ -678,7 +696,7 @@ C2F_WORKFLOW_DECL void SceneRecognizer::init(TrainedModels&& m, const Recognizer
     detail::require(have_sift(), "the database holds SIFT features, but this build has no OpenCV adapter");
     t_merge = detail::Clock::now();
     FeatureDatabaseBuilder e;
-    internal::add_type_to(m, t + 1, in_place, e);
+    internal::add_type_to(m, t + 1, in_place, rows_owner, e);
     if (e.num_surfaces() == 0) continue;
     rec_->add_descriptor_type(e.build(index(t + 1)), sift_match_defaults());
     sift_ = true;
