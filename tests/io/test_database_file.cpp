@@ -506,3 +506,46 @@ TEST_CASE(
   w.structures = wrong;
   CHECK_THROWS_WITH(save_trained_models(file, w), Catch::Contains("1 axes for 2 objects"));
 }
+
+TEST_CASE("format 5's checksum is the same on any number of threads and changes with any one word", "[io]") {
+  std::vector<char> b((std::size_t(1) << 22) * 3 + 1234);  // three whole chunks and a short one
+  std::uint32_t x = 12345;
+  for (char& c : b) c = char((x = x * 1103515245u + 12345u) >> 24);
+  const std::uint64_t one = detail::payload_checksum(b.data(), b.size(), 5, 1);
+  CHECK(detail::payload_checksum(b.data(), b.size(), 5, 2) == one);
+  CHECK(detail::payload_checksum(b.data(), b.size(), 5, 0) == one);
+  CHECK(detail::payload_checksum(b.data(), b.size(), 4) != one);  // version 4's sum is another
+  for (const std::size_t at : {std::size_t(0), (std::size_t(1) << 22) - 1, std::size_t(1) << 22, b.size() - 1}) {
+    b[at] = char(b[at] ^ 1);
+    CHECK(detail::payload_checksum(b.data(), b.size(), 5, 2) != one);
+    b[at] = char(b[at] ^ 1);
+  }
+  CHECK(detail::payload_checksum(b.data(), b.size() - 1, 5, 2) != one);  // the length counts
+  CHECK(detail::payload_checksum(b.data(), 0, 5, 2) == detail::payload_checksum(b.data(), 0, 5, 1));
+}
+
+TEST_CASE("the graph's 8-bit codes round half up and clamp, NaN to 0, as the branching form did", "[io][graph_index]") {
+  detail::CodeBook book;
+  book.lo = -0.25f;
+  book.scale = 255.0f / 1.5f;
+  std::vector<float> x;
+  for (int k = -300; k <= 600; ++k) x.push_back(book.lo + (float(k) * 0.5f) / book.scale);  // ties at every half step
+  std::uint32_t r = 7;
+  for (int i = 0; i < 20000; ++i)
+    x.push_back(-0.5f + 2.0f * float((r = r * 1664525u + 1013904223u) >> 8) / 16777216.0f);
+  x.push_back(std::numeric_limits<float>::quiet_NaN());
+  x.push_back(std::numeric_limits<float>::infinity());
+  x.push_back(-std::numeric_limits<float>::infinity());
+  std::vector<std::uint8_t> codes(x.size());
+  book.encode(x.data(), x.size(), codes.data());
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    const float v = (x[i] - book.lo) * book.scale;  // the form before: branches per value
+    const std::uint8_t before = v >= 254.5f ? std::uint8_t(255) : v > 0.0f ? std::uint8_t(v + 0.5f) : std::uint8_t(0);
+    differ += codes[i] != before;
+  }
+  CHECK(differ == 0);
+  CHECK(codes[codes.size() - 3] == 0);    // NaN
+  CHECK(codes[codes.size() - 2] == 255);  // +inf
+  CHECK(codes[codes.size() - 1] == 0);    // -inf
+}

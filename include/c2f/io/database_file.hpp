@@ -9,7 +9,9 @@
 ///
 /// Layout (little-endian): "C2FDB\r\n\x1a" | u32 version | u64 payload bytes | u64 checksum of the
 /// payload | payload. The checksum is FNV-1a-64 over the bytes up to version 3; from version 4 it is FNV-1a-64
-/// over 8-byte words in four lanes (detail::payload_checksum), which is not bound by one multiply per byte.
+/// over 8-byte words in four lanes (detail::payload_checksum), which is not bound by one multiply per byte; from
+/// version 5 it is that sum of each 4 MiB chunk, summed again (detail::chunked_checksum), so that the chunks can be
+/// summed on several threads.
 /// Payload: string metadata | u32 objects | per object: string name, u32 surfaces, per surface: u32 n, u32 dim, 3n
 /// floats points, 3n floats normals, n*dim floats descriptors; then u32 n, 3n floats points, 3n floats normals of its
 /// dense model. Version 2 adds, after the metadata, u32 extra descriptor types and their names (strings), and after
@@ -43,6 +45,7 @@
 #include <string_view>
 #include <vector>
 
+#include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
 #include "c2f/pipeline/model_structures.hpp"
@@ -207,9 +210,23 @@ inline std::uint64_t fnv1a64_lanes(const char* p, std::size_t n) {
   return (r ^ std::uint64_t(n)) * prime;
 }
 
-/// The payload checksum of a database file of format `version` (see the file comment).
-inline std::uint64_t payload_checksum(const char* p, std::size_t n, std::uint32_t version) {
-  return version >= 4 ? fnv1a64_lanes(p, n) : fnv1a64(p, n);
+/// Version 5's checksum: fnv1a64_lanes of each 4 MiB chunk of the payload (the last one shorter), then fnv1a64_lanes
+/// over those sums (8 bytes each, in chunk order) with the payload's length folded in; the chunks on `threads`
+/// threads (0: every core; the same sum on any number).
+inline std::uint64_t chunked_checksum(const char* p, std::size_t n, std::size_t threads) {
+  constexpr std::size_t chunk = std::size_t(1) << 22;
+  std::vector<std::uint64_t> sums((n + chunk - 1) / chunk);
+  parallel_for(sums.size(), threads,
+               [&](std::size_t c) { sums[c] = fnv1a64_lanes(p + c * chunk, std::min(chunk, n - c * chunk)); });
+  const std::uint64_t h =
+      fnv1a64_lanes(reinterpret_cast<const char*>(sums.data()), sums.size() * sizeof(std::uint64_t));
+  return (h ^ std::uint64_t(n)) * 0x100000001b3ull;
+}
+
+/// The payload checksum of a database file of format `version` (see the file comment), on `threads` threads from
+/// version 5 on.
+inline std::uint64_t payload_checksum(const char* p, std::size_t n, std::uint32_t version, std::size_t threads = 1) {
+  return version >= 5 ? chunked_checksum(p, n, threads) : version >= 4 ? fnv1a64_lanes(p, n) : fnv1a64(p, n);
 }
 
 /// Flushes a written file to the disk (fsync), so that a rename after it never leaves a torn file.
@@ -525,7 +542,7 @@ class MappedFile {
 using RowsInPlace = std::vector<std::vector<std::vector<const char*>>>;
 
 inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,
-                                          RowsInPlace* in_place);
+                                          RowsInPlace* in_place, std::size_t threads = 1);
 
 /// Adds every object, and its surfaces of descriptor type `type` with their rows in place, to a builder in the
 /// order of TrainedModels::add_to / add_extra_to; the rows must stay valid until the builder's build().
@@ -554,7 +571,7 @@ inline TrainedModels load_trained_models(const std::string& path) {
 
 namespace detail {
 /// The header of a database file's bytes checked (magic, version, size, checksum); returns the format version.
-inline std::uint32_t check_database_header(std::string_view all, const std::string& path) {
+inline std::uint32_t check_database_header(std::string_view all, const std::string& path, std::size_t threads = 1) {
   const std::size_t header = db_header_bytes;
   require(all.size() >= sizeof(db_magic) && std::memcmp(all.data(), db_magic, sizeof(db_magic)) == 0, "'", path,
           "' is not a c2f database (wrong magic bytes)");
@@ -568,7 +585,7 @@ inline std::uint32_t check_database_header(std::string_view all, const std::stri
           "; this c2f reads versions 1 to ", db_version, ": train it again");
   require(all.size() - header == size, "corrupt database '", path, "': truncated (", all.size() - header, " of ", size,
           " payload bytes)");
-  require(payload_checksum(all.data() + header, size, version) == sum, "corrupt database '", path,
+  require(payload_checksum(all.data() + header, size, version, threads) == sum, "corrupt database '", path,
           "': checksum mismatch");
   return version;
 }
@@ -737,11 +754,12 @@ inline void read_graphs(Reader& r, TrainedModels& m, const std::string& path) {
   }
 }
 
-/// parse_trained_models(); with `in_place`, every surface's descriptors are left in `data` (RowsInPlace).
+/// parse_trained_models(); with `in_place`, every surface's descriptors are left in `data` (RowsInPlace). The
+/// checksum is summed on `threads` threads (0: every core) where the format allows.
 inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,
-                                          RowsInPlace* in_place) {
+                                          RowsInPlace* in_place, std::size_t threads) {
   const std::string_view all(data, bytes);
-  const std::uint32_t version = detail::check_database_header(all, path);
+  const std::uint32_t version = detail::check_database_header(all, path, threads);
   const std::size_t header = detail::db_header_bytes;
   detail::Reader r(all.data() + header, all.size() - header, path);
   TrainedModels m;

@@ -121,10 +121,13 @@ struct CodeBook {
     c.scale = float(std::min(scale, double(std::numeric_limits<float>::max())));  // a denormal range
     return c;
   }
+  /// Rounded half up, clamped; NaN gives 0. Written without a branch or a libm call, so that the compiler vectorises
+  /// it (it runs over every row of a database at load): (x - lo) * scale + 0.5 clamped to [0, 255] and truncated,
+  /// which is round-half-up of the value in range, 255 from 254.5 on and 0 up to 0.
   void encode(const float* x, std::size_t dim, std::uint8_t* out) const {
-    for (std::size_t j = 0; j < dim; ++j) {  // rounded half up (no libm call: this runs over every row at load)
-      const float v = (x[j] - lo) * scale;   // NaN -> 0 below
-      out[j] = v >= 254.5f ? std::uint8_t(255) : v > 0.0f ? std::uint8_t(v + 0.5f) : std::uint8_t(0);
+    for (std::size_t j = 0; j < dim; ++j) {
+      const float v = (x[j] - lo) * scale + 0.5f;
+      out[j] = std::uint8_t(std::int32_t(std::min(255.0f, std::max(0.0f, v))));  // max(0, NaN) is 0
     }
   }
 };
