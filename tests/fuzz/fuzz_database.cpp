@@ -4,6 +4,7 @@
 // the rows they are of) and searched, and its rows are merged from the bytes in place as well (the loader's
 // path in SceneRecognizer), which must give the same rows.
 #include <cstring>
+#include <memory>
 #include <vector>
 
 #include "c2f/io/database_file.hpp"
@@ -13,6 +14,8 @@
 namespace {
 void read_and_search(const char* bytes, std::size_t size) {
   const c2f::TrainedModels m = c2f::parse_trained_models(bytes, size, "fuzz.c2f");
+  for (const c2f::PpfModel& t : m.structures.ppf)  // a stored PPF table that loads votes within its bounds
+    if (t.size() > 0) (void)t.hypotheses(t.sampled_points(), t.sampled_normals());
   for (const c2f::StoredGraph& g : m.graphs)
     c2f::fuzz::expect_clear_error_or_result([&] {
       m.with_merged_rows(g.type, [&](c2f::DescriptorView rows) {
@@ -45,6 +48,17 @@ void merge_in_place(const char* bytes, std::size_t size) {
         });
       in_place_ok = true;
     });
+    c2f::fuzz::expect_clear_error_or_result([&] {  // kept in place where the rows are one block (format 5)
+      c2f::FeatureDatabaseBuilder b;
+      c2f::detail::add_rows_in_place(m, type, rows, b);
+      b.keep_rows_in_place(std::shared_ptr<const void>(bytes, [](const void*) {}));  // the bytes outlive the call
+      if (b.num_surfaces() > 0) {
+        const auto db = b.build([](c2f::DescriptorView) { return c2f::AnyIndex(); });
+        if (std::size_t(db.descriptors().size()) != merged.size() ||
+            std::memcmp(db.descriptors().data(), merged.data(), merged.size() * 4) != 0)
+          __builtin_trap();  // the view holds other rows than the copy
+      }
+    });
     c2f::fuzz::expect_clear_error_or_result([&] {
       copied_empty = !copied.with_merged_rows(type, [&](c2f::DescriptorView v) {
         if (std::size_t(v.size()) != merged.size() || std::memcmp(v.data(), merged.data(), merged.size() * 4) != 0)
@@ -65,7 +79,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (size < header) return 0;
   std::vector<char> fixed(bytes, bytes + size);
   std::memcpy(fixed.data(), c2f::detail::db_magic, 8);
-  std::uint32_t version;  // the checksum's kind follows the version (FNV-1a bytes up to 3, words from 4)
+  std::uint32_t version;  // the checksum's kind follows the version (FNV-1a bytes up to 3, words from 4, chunks from 5)
   std::memcpy(&version, fixed.data() + 8, 4);
   const std::uint64_t payload = size - header,
                       sum = c2f::detail::payload_checksum(fixed.data() + header, payload, version);

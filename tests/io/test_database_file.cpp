@@ -480,12 +480,14 @@ TEST_CASE(
   const Recognizer<BruteForceIndex> strict(make_db(), dense, fewer, moved);
   CHECK(strict.revolution_axis(0).point == moved.axes[0].point);
   CHECK(strict.revolution_axis(0).found == (moved.axes[0].min_overlap >= 1.0));
-  CHECK(r.structures.ppf_fits(PpfParams{}, diameters));
+  const std::vector<double> tabled = {diameters[0], 0.0};  // object 1 (no normals) has no table
+  CHECK(r.structures.ppf_fits(PpfParams{}, tabled));
+  CHECK_FALSE(r.structures.ppf_fits(PpfParams{}, diameters));  // a table missing where one would be made
   PpfParams steps;
   steps.angle_steps = 20;
-  CHECK_FALSE(r.structures.ppf_fits(steps, diameters));
-  CHECK_FALSE(r.structures.ppf_fits(PpfParams{}, {diameters[0] * 1.01, diameters[1]}));
-  CHECK(r.structures.ppf_fits(PpfParams{}, {diameters[0] * (1 + 1e-7), diameters[1]}));  // float rounding
+  CHECK_FALSE(r.structures.ppf_fits(steps, tabled));
+  CHECK_FALSE(r.structures.ppf_fits(PpfParams{}, {diameters[0] * 1.01, 0.0}));
+  CHECK(r.structures.ppf_fits(PpfParams{}, {diameters[0] * (1 + 1e-7), 0.0}));  // float rounding
 
   // parts that cannot be a table are refused
   std::vector<PpfModel::Entry> e = a.entries();
@@ -548,4 +550,41 @@ TEST_CASE("the graph's 8-bit codes round half up and clamp, NaN to 0, as the bra
   CHECK(codes[codes.size() - 3] == 0);    // NaN
   CHECK(codes[codes.size() - 2] == 255);  // +inf
   CHECK(codes[codes.size() - 1] == 0);    // -inf
+}
+
+TEST_CASE("a database of format 4 still loads: its rows are copied, read in place or not, and its graph reads",
+          "[io][database]") {
+  const std::string file = std::string(C2F_SOURCE_DIR) + "/tests/fuzz/seeds/database/seed_stored_graph.c2f";
+  const auto f = std::make_shared<const detail::MappedFile>(file);
+  std::uint32_t version = 0;
+  std::memcpy(&version, f->data() + 8, 4);
+  REQUIRE(version == 4);  // written before format 5 (tests/fuzz/make_seed_stored_graph.cpp)
+  const TrainedModels copied = load_trained_models(file);
+  detail::RowsInPlace rows;
+  const TrainedModels r = detail::parse_trained_models(f->data(), f->size(), file, &rows);
+  REQUIRE(copied.objects.size() == 2);
+  REQUIRE(copied.graphs.size() == 1);
+  CHECK(copied.structures.ppf.empty());  // made on load
+  CHECK(copied.structures.axes.empty());
+  FeatureDatabaseBuilder a, b;
+  copied.add_to(a);
+  detail::add_rows_in_place(r, 0, rows, b);
+  b.keep_rows_in_place(f);  // format 4's rows are not one block: copied all the same
+  const auto da = a.build<BruteForceIndex>(), db = b.build<BruteForceIndex>();
+  CHECK(da.descriptors() == db.descriptors());
+  const char* at = reinterpret_cast<const char*>(db.descriptors().data());
+  CHECK((at < f->data() || at >= f->data() + f->size()));
+  const GraphIndex g = GraphIndex::load(copied.graph(0)->bytes, da.descriptors(), "seed");
+  std::size_t idx = 0;
+  float d = 0;
+  REQUIRE(g.knn_search(da.descriptor(5), 1, &idx, &d) == 1);
+  CHECK(idx == 5);
+  // saved again, it is format 5, with the same rows
+  const fs::path dir = test::scratch("db_v4");
+  fs::create_directories(dir);
+  save_trained_models((dir / "db.c2f").string(), copied);
+  const TrainedModels again = load_trained_models((dir / "db.c2f").string());
+  FeatureDatabaseBuilder c;
+  again.add_to(c);
+  CHECK(c.build<BruteForceIndex>().descriptors() == da.descriptors());
 }

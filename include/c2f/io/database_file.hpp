@@ -484,7 +484,9 @@ inline void save_trained_models(const std::string& path, const TrainedModels& mo
 namespace detail {
 /// A file's bytes, read-only: mapped where the system can (no copy through a buffer), else read. c2f replaces a
 /// database by renaming a new file onto it, so a mapped file is never changed under the reader by c2f itself; a
-/// file truncated in place by another program while it is mapped would end the process (SIGBUS).
+/// file truncated or rewritten in place by another program (`cp` over it, `rsync --inplace`) while it is mapped
+/// would end the process (SIGBUS) or change the rows under a database that keeps them in place: replace a
+/// database that a process has loaded by renaming the new file onto it, as c2f does.
 class MappedFile {
  public:
   explicit MappedFile(const std::string& path) {
@@ -528,6 +530,7 @@ class MappedFile {
 #endif
   }
   const char* data() const { return map_ ? static_cast<const char*>(map_) : copy_.data(); }
+  bool mapped() const { return map_ != nullptr; }  ///< false: the bytes were read into memory
   std::size_t size() const { return size_; }
 
  private:
@@ -538,7 +541,9 @@ class MappedFile {
 
 /// Where each surface's descriptor rows begin in a database file's bytes, by descriptor type (0: primary,
 /// t + 1: extra type t), object and surface (parse_trained_models with rows left in place).
-/// The rows are floats at any alignment (the file's records are packed), so they are read with memcpy.
+/// Before format 5 the rows are floats at any alignment (the file's records are packed), read with memcpy; format 5's
+/// row blocks lie at 64-byte file offsets, which FeatureDatabaseBuilder::keep_rows_in_place reads as floats in place
+/// (it refuses a block that is not float-aligned and copies it instead).
 using RowsInPlace = std::vector<std::vector<std::vector<const char*>>>;
 
 inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,

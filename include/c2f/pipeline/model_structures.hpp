@@ -29,14 +29,18 @@ struct ModelStructures {
   std::vector<RevolutionAxis> axes;
   RevolutionParams revolution;
 
-  /// True when the tables can serve a recognizer with PPF parameters `p` over models of these diameters: the same
+  /// True when the tables can serve a recognizer with PPF parameters `p` over models of these diameters (a table for
+  /// each model of a diameter > 0, none for the others): the same
   /// sampling_ratio and angle_steps, each table made for its model's diameter up to float rounding (a program built
   /// with other floating-point contraction computes the diameter a few ulps apart).
   bool ppf_fits(const PpfParams& p, const std::vector<double>& diameters) const {
     if (ppf.size() != diameters.size()) return false;
     for (std::size_t o = 0; o < ppf.size(); ++o) {
       const PpfModel& m = ppf[o];
-      if (m.size() == 0) continue;
+      if (m.size() == 0) {
+        if (diameters[o] > 0.0) return false;  // no table for a model that would have one: make them here
+        continue;
+      }
       if (!(std::abs(m.diameter() - diameters[o]) <= 1e-5 * diameters[o]) ||
           m.params().sampling_ratio != p.sampling_ratio || m.params().angle_steps != p.angle_steps)
         return false;
@@ -53,7 +57,7 @@ struct ModelStructures {
 /// Makes the PPF table (`make_ppf`) and the revolution axis (`revolution.turns > 0`) of each model, on
 /// `num_threads` threads (0: every core; the same structures on any number).
 /// @param models   each object's model (points with normals for either; a model without normals gets neither)
-/// @param diameters each model's approximate_diameter()
+/// @param diameters each model's approximate_diameter(), or 0 where it is to have no PPF table
 template <class Index>
 ModelStructures make_model_structures(const std::vector<IndexedCloud<Index>>& models,
                                       const std::vector<double>& diameters, bool make_ppf, const PpfParams& ppf,

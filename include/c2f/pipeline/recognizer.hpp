@@ -289,7 +289,8 @@ class Recognizer {
     }
     detail::check_revolution_params(params.revolution, fn);
     std::vector<double> diameters(models_.size());
-    for (std::size_t o = 0; o < models_.size(); ++o) diameters[o] = approximate_diameter(models_[o].points());
+    for (std::size_t o = 0; o < models_.size(); ++o)  // 0: no PPF table (a model without normals)
+      diameters[o] = models_[o].has_normals() ? approximate_diameter(models_[o].points()) : 0.0;
     const bool use_ppf = params.ppf_candidates > 0 && made.ppf_fits(params.ppf, diameters),
                use_axes = params.revolution.turns > 0 && made.axes_fit(params.revolution, models_.size());
     RevolutionParams look_for_axes = params.revolution;

@@ -197,6 +197,9 @@ struct LoadTimings {
 /// A loaded database ready to recognise.
 class SceneRecognizer {
  public:
+  /// The file stays mapped for as long as the recognizer lives: a database of format 5 searches its rows where they
+  /// lie in the file. Replace a loaded database by renaming a new file onto it (as `c2f train` does); rewriting it
+  /// in place (`cp` over it) would end the process or change the rows under the recognizer.
   /// @param make_index the merged descriptor index (see IndexFactory); empty: exact brute force, right up to
   ///        some 10^5 rows
   /// @throws c2f::invalid_argument on a missing, corrupt or truncated database file, radii out of proportion to

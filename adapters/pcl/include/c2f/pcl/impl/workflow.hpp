@@ -597,7 +597,7 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, cons
   TrainedModels m = detail::parse_trained_models(f->data(), f->size(), file, &rows, params.num_threads);
   f->advise_kept();  // read through once (the checksum); kept and searched from here on
   const double read = detail::ms_since(t0);
-  init(std::move(m), params, make_index, &rows, f);
+  init(std::move(m), params, make_index, &rows, f->mapped() ? f : nullptr);  // a file read into memory: the rows copied
   load_timings_.read = read;
   load_timings_.total += read;
 }
@@ -640,7 +640,7 @@ inline void add_type_to(TrainedModels& m, std::size_t type, const detail::RowsIn
                         const std::shared_ptr<const void>& rows_owner, FeatureDatabaseBuilder& b) {
   if (in_place) {
     detail::add_rows_in_place(m, type, *in_place, b);
-    b.keep_rows_in_place(rows_owner);
+    if (rows_owner) b.keep_rows_in_place(rows_owner);
   } else if (type == 0) {
     m.move_to(b);
   } else {
