@@ -443,7 +443,7 @@ TEST_CASE(
   CHECK(b.sampled_points() == a.sampled_points());
   CHECK(b.sampled_normals() == a.sampled_normals());
   REQUIRE(b.num_pairs() == a.num_pairs());
-  CHECK(std::memcmp(a.entries().data(), b.entries().data(), a.num_pairs() * sizeof(PpfModel::Entry)) == 0);
+  CHECK(std::memcmp(a.entries(), b.entries(), a.num_pairs() * sizeof(PpfModel::Entry)) == 0);
   CHECK(r.structures.ppf[1].size() == 0);
   REQUIRE(r.structures.axes.size() == 2);
   CHECK(r.structures.axes[0].point == m.structures.axes[0].point);
@@ -456,6 +456,23 @@ TEST_CASE(
   REQUIRE(!ha.empty());
   CHECK(ha[0].T_scene_model == hb[0].T_scene_model);
   CHECK(ha[0].votes == hb[0].votes);
+  {  // read in place (as SceneRecognizer reads a mapped file): the pairs are the file's bytes, the votes the same
+    PpfModel c;
+    {
+      const auto f = std::make_shared<const detail::MappedFile>(file);
+      detail::RowsInPlace rows;
+      const TrainedModels v = detail::parse_trained_models(f->data(), f->size(), file, &rows, 2, f);
+      c = v.structures.ppf[0];
+      const char* at = reinterpret_cast<const char*>(c.entries());
+      CHECK(at >= f->data());
+      CHECK(at + c.num_pairs() * sizeof(PpfModel::Entry) <= f->data() + f->size());
+    }  // the table keeps the mapping
+    REQUIRE(c.num_pairs() == a.num_pairs());
+    CHECK(std::memcmp(a.entries(), c.entries(), a.num_pairs() * sizeof(PpfModel::Entry)) == 0);
+    const auto hc = c.hypotheses(scene, m.objects[0].dense.normals);
+    REQUIRE(hc.size() == ha.size());
+    CHECK(hc[0].T_scene_model == ha[0].T_scene_model);
+  }
 
   // a Recognizer takes them where its parameters are theirs: an axis moved by hand shows which it uses
   auto make_db = [&] {
@@ -490,15 +507,16 @@ TEST_CASE(
   CHECK(r.structures.ppf_fits(PpfParams{}, {diameters[0] * (1 + 1e-7), 0.0}));  // float rounding
 
   // parts that cannot be a table are refused
-  std::vector<PpfModel::Entry> e = a.entries();
+  const std::vector<PpfModel::Entry> all(a.entries(), a.entries() + a.num_pairs());
+  std::vector<PpfModel::Entry> e = all;
   std::swap(e.front(), e.back());
   CHECK_THROWS_WITH(PpfModel(PpfParams{}, a.diameter(), a.sampled_points(), a.sampled_normals(), e),
                     Catch::Contains("out of order"));
-  e = a.entries();
+  e = all;
   e[5].ref = std::uint32_t(a.size());
   CHECK_THROWS_WITH(PpfModel(PpfParams{}, a.diameter(), a.sampled_points(), a.sampled_normals(), e),
                     Catch::Contains("pair 5"));
-  e = a.entries();
+  e = all;
   e[9].alpha = std::numeric_limits<float>::quiet_NaN();
   CHECK_THROWS_WITH(PpfModel(PpfParams{}, a.diameter(), a.sampled_points(), a.sampled_normals(), e),
                     Catch::Contains("pair 9"));

@@ -40,6 +40,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -378,9 +379,10 @@ inline void write_rows(Writer& w, const std::vector<TrainedObject>& objects, std
 }
 
 /// Version 5's model structures (ModelStructures): u32 tables (0 or objects), per table u8 made, and where made
-/// f64 sampling_ratio, u32 angle_steps, f64 diameter, u32 n, 3n floats points, 3n floats normals, u64 pairs, per
-/// pair u64 key, u32 reference point, f32 alpha; then u32 axes (0 or objects), where there are axes u32 turns,
-/// f32 tolerance, u64 max_points, and per axis 3 + 3 floats point and direction, f64 min_overlap, u8 found.
+/// f64 sampling_ratio, u32 angle_steps, f64 diameter, u32 n, 3n floats points, 3n floats normals, u64 pairs, zero
+/// bytes up to a file offset that is a multiple of 8, per pair u64 key, u32 reference point, f32 alpha; then u32 axes
+/// (0 or objects), where there are axes u32 turns, f32 tolerance, u64 max_points, and per axis 3 + 3 floats point and
+/// direction, f64 min_overlap, u8 found.
 inline void write_structures(Writer& w, const ModelStructures& s, std::size_t objects) {
   require(s.ppf.empty() || s.ppf.size() == objects, "save_trained_models: ", s.ppf.size(), " PPF tables for ", objects,
           " objects");
@@ -397,9 +399,10 @@ inline void write_structures(Writer& w, const ModelStructures& s, std::size_t ob
     w.pod(std::uint32_t(m.size()));
     w.floats(m.sampled_points().data(), 3 * m.size());
     w.floats(m.sampled_normals().data(), 3 * m.size());
-    w.pod(std::uint64_t(m.entries().size()));
-    const char* e = reinterpret_cast<const char*>(m.entries().data());
-    w.buf.insert(w.buf.end(), e, e + m.entries().size() * sizeof(PpfModel::Entry));
+    w.pod(std::uint64_t(m.num_pairs()));
+    w.align(alignof(PpfModel::Entry));  // a loader can read the pairs in place
+    const char* e = reinterpret_cast<const char*>(m.entries());
+    w.buf.insert(w.buf.end(), e, e + m.num_pairs() * sizeof(PpfModel::Entry));
   }
   w.pod(std::uint32_t(s.axes.size()));
   if (s.axes.empty()) return;
@@ -547,7 +550,8 @@ class MappedFile {
 using RowsInPlace = std::vector<std::vector<std::vector<const char*>>>;
 
 inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,
-                                          RowsInPlace* in_place, std::size_t threads = 1);
+                                          RowsInPlace* in_place, std::size_t threads = 1,
+                                          const std::shared_ptr<const void>& owner = {});
 
 /// Adds every object, and its surfaces of descriptor type `type` with their rows in place, to a builder in the
 /// order of TrainedModels::add_to / add_extra_to; the rows must stay valid until the builder's build().
@@ -692,8 +696,10 @@ inline void read_row_blocks(Reader& r, TrainedModels& m, const std::string& path
   }
 }
 
-/// One PPF table of version 5's model structures (write_structures), checked by PpfModel's constructor.
-inline PpfModel read_ppf_table(Reader& r, const std::string& path, const std::string& object) {
+/// One PPF table of version 5's model structures (write_structures), checked by PpfModel's constructor; its pairs
+/// read where they lie when `owner` holds the bytes (and they are aligned), else copied.
+inline PpfModel read_ppf_table(Reader& r, const std::string& path, const std::string& object,
+                               const std::shared_ptr<const void>& owner) {
   PpfParams p;
   p.sampling_ratio = r.pod<double>();
   p.angle_steps = r.pod<std::uint32_t>();
@@ -702,10 +708,15 @@ inline PpfModel read_ppf_table(Reader& r, const std::string& path, const std::st
   r.need_records(n, 6 * sizeof(float));
   const PointNormalCloud sampled = read_cloud(r, n);
   const std::uint64_t pairs = r.pod<std::uint64_t>();
+  r.align(alignof(PpfModel::Entry));
   r.need_records(pairs, sizeof(PpfModel::Entry));
-  std::vector<PpfModel::Entry> entries(static_cast<std::size_t>(pairs));
-  r.bytes(reinterpret_cast<char*>(entries.data()), entries.size() * sizeof(PpfModel::Entry));
+  const char* at = r.skip(std::size_t(pairs) * sizeof(PpfModel::Entry));
   try {
+    if (owner && reinterpret_cast<std::uintptr_t>(at) % alignof(PpfModel::Entry) == 0)
+      return PpfModel(p, diameter, sampled.points, sampled.normals, reinterpret_cast<const PpfModel::Entry*>(at),
+                      std::size_t(pairs), owner);
+    std::vector<PpfModel::Entry> entries(static_cast<std::size_t>(pairs));
+    if (pairs > 0) std::memcpy(entries.data(), at, entries.size() * sizeof(PpfModel::Entry));
     return PpfModel(p, diameter, sampled.points, sampled.normals, std::move(entries));
   } catch (const invalid_argument& e) {
     throw_invalid("corrupt database '", path, "': the PPF table of '", object, "': ", e.what());
@@ -713,13 +724,14 @@ inline PpfModel read_ppf_table(Reader& r, const std::string& path, const std::st
 }
 
 /// Version 5's model structures (write_structures).
-inline void read_structures(Reader& r, TrainedModels& m, const std::string& path) {
+inline void read_structures(Reader& r, TrainedModels& m, const std::string& path,
+                            const std::shared_ptr<const void>& owner) {
   const std::uint32_t tables = r.pod<std::uint32_t>();
   require(tables == 0 || tables == m.objects.size(), "corrupt database '", path, "': ", tables, " PPF tables for ",
           m.objects.size(), " objects");
   for (std::uint32_t o = 0; o < tables; ++o) {
     const std::uint8_t made = r.pod<std::uint8_t>();
-    m.structures.ppf.push_back(made ? read_ppf_table(r, path, m.objects[o].name) : PpfModel());
+    m.structures.ppf.push_back(made ? read_ppf_table(r, path, m.objects[o].name, owner) : PpfModel());
   }
   const std::uint32_t axes = r.pod<std::uint32_t>();
   require(axes == 0 || axes == m.objects.size(), "corrupt database '", path, "': ", axes, " revolution axes for ",
@@ -760,9 +772,11 @@ inline void read_graphs(Reader& r, TrainedModels& m, const std::string& path) {
 }
 
 /// parse_trained_models(); with `in_place`, every surface's descriptors are left in `data` (RowsInPlace). The
-/// checksum is summed on `threads` threads (0: every core) where the format allows.
+/// checksum is summed on `threads` threads (0: every core) where the format allows. With `owner`, which keeps `data`,
+/// the stored PPF tables keep it and read their pairs where they lie.
 inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, const std::string& path,
-                                          RowsInPlace* in_place, std::size_t threads) {
+                                          RowsInPlace* in_place, std::size_t threads,
+                                          const std::shared_ptr<const void>& owner) {
   const std::string_view all(data, bytes);
   const std::uint32_t version = detail::check_database_header(all, path, threads);
   const std::size_t header = detail::db_header_bytes;
@@ -779,7 +793,7 @@ inline TrainedModels parse_trained_models(const char* data, std::size_t bytes, c
   for (std::uint32_t o = 0; o < objects; ++o)
     m.objects.push_back(read_object(r, version, m.extra_types.size(), path, in_place));
   if (version >= 5) read_row_blocks(r, m, path, in_place);
-  if (version >= 5) read_structures(r, m, path);
+  if (version >= 5) read_structures(r, m, path, owner);
   if (version >= 4) read_graphs(r, m, path);
   require(r.done(), "corrupt database '", path, "': trailing bytes after the last object");
   return m;

@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <numeric>
 #include <vector>
 
@@ -128,7 +129,8 @@ class PpfModel {
     frames_.resize(n);
     for (std::size_t i = 0; i < n; ++i)
       frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
-    entries_.reserve(n * (n - 1));
+    std::vector<Entry> entries;
+    entries.reserve(n * (n - 1));
     for (std::size_t i = 0; i < n; ++i)
       for (std::size_t j = 0; j < n; ++j) {
         if (i == j) continue;
@@ -136,9 +138,10 @@ class PpfModel {
                                               points_.col(Eigen::Index(j)), normals_.col(Eigen::Index(j)));
         if (key == no_key) continue;
         const float alpha = detail::ppf_alpha(frames_[i] * Eigen::Vector3f(points_.col(Eigen::Index(j))));
-        entries_.push_back({key, std::uint32_t(i), alpha});
+        entries.push_back({key, std::uint32_t(i), alpha});
       }
-    sort_by_key();
+    sort_by_key(entries);
+    own(std::move(entries));
   }
 
   /// One model pair: its quantised feature, the pair's reference point (into sampled_points()) and alpha_m [rad].
@@ -155,26 +158,48 @@ class PpfModel {
   ///         point or an angle out of range) or parameters out of range
   PpfModel(const PpfParams& params, double diameter, Eigen::Matrix3Xf sampled_points, Eigen::Matrix3Xf sampled_normals,
            std::vector<Entry> entries)
-      : diameter_(diameter),
-        points_(std::move(sampled_points)),
-        normals_(std::move(sampled_normals)),
-        entries_(std::move(entries)) {
+      : diameter_(diameter), points_(std::move(sampled_points)), normals_(std::move(sampled_normals)) {
+    own(std::move(entries));
+    check_parts(params);
+  }
+  /// As the constructor above, over `count` pairs at `entries` that `owner` keeps (e.g. a mapped database file): the
+  /// model keeps `owner` and reads them there, not a copy. `entries` must be aligned for Entry.
+  PpfModel(const PpfParams& params, double diameter, Eigen::Matrix3Xf sampled_points, Eigen::Matrix3Xf sampled_normals,
+           const Entry* entries, std::size_t count, std::shared_ptr<const void> owner)
+      : diameter_(diameter), points_(std::move(sampled_points)), normals_(std::move(sampled_normals)) {
+    detail::require(owner != nullptr && (count == 0 || entries != nullptr) &&
+                        reinterpret_cast<std::uintptr_t>(entries) % alignof(Entry) == 0,
+                    "PpfModel: pairs in place need their owner and Entry's alignment");
+    entries_ = std::shared_ptr<const Entry>(std::move(owner), entries);
+    num_entries_ = count;
+    check_parts(params);
+  }
+
+ private:
+  /// The parts' checks and the frames (the constructors from parts); sets the parameters.
+  void check_parts(const PpfParams& params) {
     const char* fn = "PpfModel: ";
-    detail::require(diameter > 0.0 && std::isfinite(diameter), fn, "the diameter must be > 0 [m]");
+    detail::require(diameter_ > 0.0 && std::isfinite(diameter_), fn, "the diameter must be > 0 [m]");
     retune(params);  // checks the parameters, sets step_
     const std::size_t n = size();
     detail::require(normals_.cols() == points_.cols() && n > 0 && points_.allFinite() && normals_.allFinite(), fn,
                     "sampled points and normals of other sizes, none, or NaN");
-    for (std::size_t i = 0; i < entries_.size(); ++i) {
-      const Entry& e = entries_[i];
-      detail::require(e.ref < n && std::abs(e.alpha) <= 3.2f && (i == 0 || entries_[i - 1].key <= e.key), fn, "pair ",
+    const Entry* e = entries_.get();
+    for (std::size_t i = 0; i < num_entries_; ++i)
+      detail::require(e[i].ref < n && std::abs(e[i].alpha) <= 3.2f && (i == 0 || e[i - 1].key <= e[i].key), fn, "pair ",
                       i, " is out of range or out of order");
-    }
     frames_.resize(n);
     for (std::size_t i = 0; i < n; ++i)
       frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
   }
+  /// The pairs, held by the model (copies of it share them: they never change).
+  void own(std::vector<Entry> entries) {
+    auto held = std::make_shared<const std::vector<Entry>>(std::move(entries));
+    num_entries_ = held->size();
+    entries_ = std::shared_ptr<const Entry>(held, held->data());
+  }
 
+ public:
   /// Takes `params` for the scene side (hypotheses()); false, changing nothing, when their sampling_ratio or
   /// angle_steps differ from the table's, which would need another table.
   /// @throws c2f::invalid_argument on parameters out of range
@@ -189,10 +214,10 @@ class PpfModel {
 
   const Eigen::Matrix3Xf& sampled_points() const { return points_; }    ///< the model's sampled points [m]
   const Eigen::Matrix3Xf& sampled_normals() const { return normals_; }  ///< their unit normals
-  const std::vector<Entry>& entries() const { return entries_; }        ///< every pair, grouped by key ascending
+  const Entry* entries() const { return entries_.get(); }  ///< every pair (num_pairs()), grouped by key ascending
 
   std::size_t size() const { return std::size_t(points_.cols()); }  ///< sampled model points
-  std::size_t num_pairs() const { return entries_.size(); }
+  std::size_t num_pairs() const { return num_entries_; }
   double diameter() const { return diameter_; }
   float step() const { return step_; }  ///< sampling distance [m]
   const PpfParams& params() const { return params_; }
@@ -208,7 +233,8 @@ class PpfModel {
                     " columns but normals has ", scene_normals.cols());
     detail::require(scene_points.allFinite() && scene_normals.allFinite(), fn, "a point or normal is NaN or infinite");
     std::vector<PpfHypothesis> out;
-    if (entries_.empty() || scene_points.cols() < 2) return out;
+    if (num_entries_ == 0 || scene_points.cols() < 2) return out;
+    const Entry *first = entries_.get(), *last = first + num_entries_;
     const std::vector<std::size_t> kept = uniform_sample(scene_points, step_);
     const std::size_t ns = kept.size(), nm = size(), na = params_.angle_steps;
     const float max_d = float(diameter_), two_pi = float(2.0 * M_PI);
@@ -232,11 +258,10 @@ class PpfModel {
         if ((si - sr).squaredNorm() > max_d * max_d) continue;
         const std::uint64_t key = feature_key(sr, nr, si, unit.col(Eigen::Index(i)));
         if (key == no_key) continue;
-        auto lo = std::lower_bound(entries_.begin(), entries_.end(), key,
-                                   [](const Entry& e, std::uint64_t k) { return e.key < k; });
-        if (lo == entries_.end() || lo->key != key) continue;  // no model pair like it: no vote, no angle
+        const Entry* lo = std::lower_bound(first, last, key, [](const Entry& e, std::uint64_t k) { return e.key < k; });
+        if (lo == last || lo->key != key) continue;  // no model pair like it: no vote, no angle
         const float alpha_s = detail::ppf_alpha(Ts * si);
-        for (; lo != entries_.end() && lo->key == key; ++lo) {
+        for (; lo != last && lo->key == key; ++lo) {
           float a = lo->alpha - alpha_s;
           a -= two_pi * std::floor(a / two_pi);
           const std::size_t bin = std::min(na - 1, std::size_t(a / two_pi * float(na)));
@@ -308,29 +333,30 @@ class PpfModel {
   /// Groups the entries by key, keeping the order they were made in (reference point, then partner) within a
   /// key: a counting sort over the key range ((1 / sampling_ratio + 1) x angle_steps^3 keys) where it is small,
   /// else a stable sort. A lookup only counts the votes of a key's entries, so their order within it is free.
-  void sort_by_key() {
+  void sort_by_key(std::vector<Entry>& entries) const {
     const double s = double(params_.angle_steps);
     const double keys = (std::floor(diameter_ / double(step_)) + 2.0) * s * s * s;  // f1 <= diameter / step
     const bool small =
-        keys <= double(std::max<std::size_t>(std::size_t(1) << 22, 4 * entries_.size())) &&
-        std::all_of(entries_.begin(), entries_.end(), [&](const Entry& e) { return double(e.key) < keys; });
+        keys <= double(std::max<std::size_t>(std::size_t(1) << 22, 4 * entries.size())) &&
+        std::all_of(entries.begin(), entries.end(), [&](const Entry& e) { return double(e.key) < keys; });
     if (!small) {
-      std::stable_sort(entries_.begin(), entries_.end(), [](const Entry& a, const Entry& b) { return a.key < b.key; });
+      std::stable_sort(entries.begin(), entries.end(), [](const Entry& a, const Entry& b) { return a.key < b.key; });
       return;
     }
     std::vector<std::uint32_t> start(std::size_t(keys) + 1, 0);
-    for (const Entry& e : entries_) ++start[std::size_t(e.key) + 1];
+    for (const Entry& e : entries) ++start[std::size_t(e.key) + 1];
     for (std::size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
-    std::vector<Entry> sorted(entries_.size());
-    for (const Entry& e : entries_) sorted[start[std::size_t(e.key)]++] = e;
-    entries_.swap(sorted);
+    std::vector<Entry> sorted(entries.size());
+    for (const Entry& e : entries) sorted[start[std::size_t(e.key)]++] = e;
+    entries.swap(sorted);
   }
   PpfParams params_;
   double diameter_ = 0.0;
   float step_ = 0.0f;
   Eigen::Matrix3Xf points_, normals_;
   std::vector<Eigen::Isometry3f> frames_;
-  std::vector<Entry> entries_;
+  std::shared_ptr<const Entry> entries_;  // num_entries_ pairs: the model's own (own()), or in place with their owner
+  std::size_t num_entries_ = 0;
 };
 
 }  // namespace c2f

@@ -594,10 +594,11 @@ C2F_WORKFLOW_DECL SceneRecognizer::SceneRecognizer(const std::string& file, cons
   // which the database keeps as a view of the mapping (older formats' rows are copied once, from the file)
   const auto f = std::make_shared<const detail::MappedFile>(file);
   detail::RowsInPlace rows;
-  TrainedModels m = detail::parse_trained_models(f->data(), f->size(), file, &rows, params.num_threads);
+  const std::shared_ptr<const void> owner = f->mapped() ? f : nullptr;  // a file read into memory: nothing kept
+  TrainedModels m = detail::parse_trained_models(f->data(), f->size(), file, &rows, params.num_threads, owner);
   f->advise_kept();  // read through once (the checksum); kept and searched from here on
   const double read = detail::ms_since(t0);
-  init(std::move(m), params, make_index, &rows, f->mapped() ? f : nullptr);  // a file read into memory: the rows copied
+  init(std::move(m), params, make_index, &rows, owner);
   load_timings_.read = read;
   load_timings_.total += read;
 }
