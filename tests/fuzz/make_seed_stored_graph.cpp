@@ -40,14 +40,10 @@ int main(int, char** argv) {
     m.objects.push_back(obj);
   }
   std::vector<c2f::IndexedCloud<c2f::KdTreeIndex>> clouds;
-  std::vector<double> diameters;
-  for (const auto& o : m.objects) {
-    clouds.emplace_back(o.dense.points, o.dense.normals);
-    diameters.push_back(c2f::approximate_diameter(o.dense.points));
-  }
+  for (const auto& o : m.objects) clouds.emplace_back(o.dense.points, o.dense.normals);
   c2f::PpfParams pp;
   pp.sampling_ratio = 0.2;  // a few points, a small table
-  m.structures = c2f::make_model_structures(clouds, diameters, true, pp, c2f::RevolutionParams{}, 1);
+  m.structures = c2f::make_model_structures(clouds, c2f::model_diameters(clouds), true, pp, c2f::RevolutionParams{}, 1);
   c2f::HnswParams p;
   p.M = 4;  // a small seed: 9 links per node on the base layer
   c2f::store_graphs(m, p);

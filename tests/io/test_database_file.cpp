@@ -34,6 +34,21 @@ TrainedModels sample_models() {
   }
   return m;
 }
+/// sample_models() with an extra descriptor type on the second object only: 5-dimensional rows of its view 7.
+TrainedModels sample_models_with_extra_type() {
+  TrainedModels m = sample_models();
+  m.extra_types = {"extra"};
+  m.objects[1].extra = {{m.objects[1].surfaces[0]}};
+  m.objects[1].extra[0][0].descriptors = DescriptorMatrix::Random(20, 5);
+  m.objects[1].extra[0][0].view = 7;
+  return m;
+}
+/// A database file's path in a fresh scratch folder `name`.
+std::string scratch_database(const std::string& name) {
+  const fs::path dir = test::scratch(name);
+  fs::create_directories(dir);
+  return (dir / "db.c2f").string();
+}
 std::vector<char> bytes(const std::string& f) {
   std::ifstream in(f, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
@@ -206,9 +221,7 @@ TEST_CASE("a database write that fails leaves no .tmp behind", "[io][untrusted]"
 }
 
 TEST_CASE("stored graphs round-trip with the database; one per known descriptor type", "[io][graph_index]") {
-  const fs::path dir = test::scratch("db_graph");
-  fs::create_directories(dir);
-  const std::string file = (dir / "db.c2f").string();
+  const std::string file = scratch_database("db_graph");
   TrainedModels m = sample_models();
   m.graphs.push_back({0, {1, 2, 3, 250}});  // opaque here: GraphIndex::load checks the bytes
   save_trained_models(file, m);
@@ -244,15 +257,8 @@ TEST_CASE("stored graphs round-trip with the database; one per known descriptor 
 
 TEST_CASE("a database file's rows merged from the mapped file give the database TrainedModels::add_to gives",
           "[io][database]") {
-  const fs::path dir = test::scratch("db_in_place");
-  fs::create_directories(dir);
-  const std::string file = (dir / "db.c2f").string();
-  TrainedModels m = sample_models();
-  m.extra_types = {"extra"};
-  m.objects[1].extra.resize(1);  // an extra type on the second object only
-  m.objects[1].extra[0].push_back(m.objects[1].surfaces[0]);
-  m.objects[1].extra[0][0].descriptors = DescriptorMatrix::Random(20, 5);
-  m.objects[1].extra[0][0].view = 7;
+  const std::string file = scratch_database("db_in_place");
+  const TrainedModels m = sample_models_with_extra_type();
   save_trained_models(file, m);
   const detail::MappedFile f(file);
   detail::RowsInPlace rows;
@@ -346,13 +352,8 @@ PointNormalCloud cylinder_model() {
 
 TEST_CASE("format 5: each type's rows are one aligned block, which a database keeps as a view of the mapped file",
           "[io][database]") {
-  const fs::path dir = test::scratch("db_view");
-  fs::create_directories(dir);
-  const std::string file = (dir / "db.c2f").string();
-  TrainedModels m = sample_models();
-  m.extra_types = {"extra"};
-  m.objects[1].extra = {{m.objects[1].surfaces[0]}};
-  m.objects[1].extra[0][0].descriptors = DescriptorMatrix::Random(20, 5);
+  const std::string file = scratch_database("db_view");
+  const TrainedModels m = sample_models_with_extra_type();
   save_trained_models(file, m);
   std::vector<FeatureDatabase<BruteForceIndex>> dbs;
   const char* begin = nullptr;
@@ -414,9 +415,7 @@ TEST_CASE(
     "format 5: PPF tables and revolution axes made at training load, and a Recognizer uses them only where "
     "its parameters are theirs",
     "[io][database][ppf]") {
-  const fs::path dir = test::scratch("db_structures");
-  fs::create_directories(dir);
-  const std::string file = (dir / "db.c2f").string();
+  const std::string file = scratch_database("db_structures");
   TrainedModels m = sample_models();
   m.objects[0].dense = cylinder_model();
   m.objects[1].dense = cylinder_model();
@@ -598,10 +597,9 @@ TEST_CASE("a database of format 4 still loads: its rows are copied, read in plac
   REQUIRE(g.knn_search(da.descriptor(5), 1, &idx, &d) == 1);
   CHECK(idx == 5);
   // saved again, it is format 5, with the same rows
-  const fs::path dir = test::scratch("db_v4");
-  fs::create_directories(dir);
-  save_trained_models((dir / "db.c2f").string(), copied);
-  const TrainedModels again = load_trained_models((dir / "db.c2f").string());
+  const std::string saved = scratch_database("db_v4");
+  save_trained_models(saved, copied);
+  const TrainedModels again = load_trained_models(saved);
   FeatureDatabaseBuilder c;
   again.add_to(c);
   CHECK(c.build<BruteForceIndex>().descriptors() == da.descriptors());

@@ -91,13 +91,15 @@ void add_objects_to(Objects& objects, FeatureDatabaseBuilder& b, std::size_t typ
 }
 /// The surface's view number for FeatureDatabaseBuilder::add_surface (invalid_index: its position).
 inline std::size_t view_of(const TrainedSurface& s) { return s.view < 0 ? invalid_index : std::size_t(s.view); }
-/// Calls `f(object, surface)` for every surface of descriptor type `type` (0: primary, t + 1: extra type t), in
-/// the order the database builder merges them.
+/// Calls `f(object, surface, object index, surface index)` for every surface of descriptor type `type` (0: primary,
+/// t + 1: extra type t), in the order the database builder merges them.
 template <class Objects, class F>
 void for_each_surface(Objects& objects, std::size_t type, F&& f) {
-  for (auto& o : objects) {
-    if (type > 0 && type - 1 >= o.extra.size()) continue;
-    for (auto& s : type == 0 ? o.surfaces : o.extra[type - 1]) f(o, s);
+  for (std::size_t o = 0; o < objects.size(); ++o) {
+    auto& obj = objects[o];
+    if (type > 0 && type - 1 >= obj.extra.size()) continue;
+    auto& list = type == 0 ? obj.surfaces : obj.extra[type - 1];
+    for (std::size_t i = 0; i < list.size(); ++i) f(obj, list[i], o, i);
   }
 }
 }  // namespace detail
@@ -360,7 +362,7 @@ inline void write_surfaces(Writer& w, const TrainedObject& o, const std::vector<
 inline void write_rows(Writer& w, const std::vector<TrainedObject>& objects, std::size_t type) {
   std::uint64_t rows = 0;
   std::uint32_t dim = 0;
-  for_each_surface(objects, type, [&](const TrainedObject& o, const TrainedSurface& s) {
+  for_each_surface(objects, type, [&](const TrainedObject& o, const TrainedSurface& s, std::size_t, std::size_t) {
     if (s.descriptors.rows() == 0) return;
     require(dim == 0 || std::size_t(s.descriptors.cols()) == dim, "save_trained_models: '", o.name,
             "' has descriptors of ", s.descriptors.cols(), " dimensions where others of its type have ", dim);
@@ -373,7 +375,7 @@ inline void write_rows(Writer& w, const std::vector<TrainedObject>& objects, std
   w.pod(dim);
   w.pod(rows);
   w.align(db_row_alignment);
-  for_each_surface(objects, type, [&](const TrainedObject&, const TrainedSurface& s) {
+  for_each_surface(objects, type, [&](const TrainedObject&, const TrainedSurface& s, std::size_t, std::size_t) {
     w.floats(s.descriptors.data(), std::size_t(s.descriptors.size()));
   });
 }
@@ -615,12 +617,9 @@ inline std::vector<TrainedSurface> read_surfaces(Reader& r, std::uint32_t versio
     TrainedSurface ts;
     ts.view = view;
     ts.keypoints = read_cloud(r, n);
-    if (version >= 5) {  // the rows follow in their type's block (read_row_blocks)
+    if (version >= 5 || in_place) {  // from version 5 the rows follow in their type's block (read_row_blocks)
       ts.descriptors.resize(0, Eigen::Index(dim));
-      if (in_place) in_place->push_back(nullptr);
-    } else if (in_place) {
-      ts.descriptors.resize(0, Eigen::Index(dim));
-      in_place->push_back(r.skip(std::size_t(n) * dim * sizeof(float)));
+      if (in_place) in_place->push_back(version >= 5 ? nullptr : r.skip(std::size_t(n) * dim * sizeof(float)));
     } else {
       ts.descriptors.resize(Eigen::Index(n), Eigen::Index(dim));
       r.floats(ts.descriptors.data(), std::size_t(n) * dim);
@@ -666,7 +665,7 @@ inline void read_row_blocks(Reader& r, TrainedModels& m, const std::string& path
     const std::uint64_t rows = r.pod<std::uint64_t>();
     r.align(db_row_alignment);
     std::uint64_t expected = 0;
-    for_each_surface(m.objects, type, [&](const TrainedObject& o, const TrainedSurface& s) {
+    for_each_surface(m.objects, type, [&](const TrainedObject& o, const TrainedSurface& s, std::size_t, std::size_t) {
       const auto n = std::uint64_t(s.keypoints.points.cols());
       require(n == 0 || std::size_t(s.descriptors.cols()) == dim, "corrupt database '", path, "': a surface of '",
               o.name, "' has ", s.descriptors.cols(), "-dimensional descriptors in a block of ", dim);
@@ -677,22 +676,16 @@ inline void read_row_blocks(Reader& r, TrainedModels& m, const std::string& path
     r.need_records(rows, std::uint64_t(dim) * sizeof(float));
     const char* block = r.skip(std::size_t(rows) * dim * sizeof(float));
     std::size_t at = 0;
-    for (std::size_t o = 0; o < m.objects.size(); ++o) {
-      TrainedObject& obj = m.objects[o];
-      if (type > 0 && type - 1 >= obj.extra.size()) continue;
-      auto& list = type == 0 ? obj.surfaces : obj.extra[type - 1];
-      for (std::size_t i = 0; i < list.size(); ++i) {
-        TrainedSurface& s = list[i];
-        const std::size_t n = std::size_t(s.keypoints.points.cols()), bytes = n * dim * sizeof(float);
-        if (in_place) {
-          (*in_place).at(type).at(o).at(i) = block + at;
-        } else {
-          s.descriptors.resize(Eigen::Index(n), Eigen::Index(n == 0 ? s.descriptors.cols() : dim));
-          if (bytes > 0) std::memcpy(s.descriptors.data(), block + at, bytes);
-        }
-        at += bytes;
+    for_each_surface(m.objects, type, [&](TrainedObject&, TrainedSurface& s, std::size_t o, std::size_t i) {
+      const std::size_t n = std::size_t(s.keypoints.points.cols()), bytes = n * dim * sizeof(float);
+      if (in_place) {
+        (*in_place).at(type).at(o).at(i) = block + at;
+      } else {
+        s.descriptors.resize(Eigen::Index(n), Eigen::Index(n == 0 ? s.descriptors.cols() : dim));
+        if (bytes > 0) std::memcpy(s.descriptors.data(), block + at, bytes);
       }
-    }
+      at += bytes;
+    });
   }
 }
 

@@ -54,10 +54,20 @@ struct ModelStructures {
   }
 };
 
+/// Each model's approximate_diameter(), 0 for a model without normals (no PPF table): what make_model_structures()
+/// and ModelStructures::ppf_fits() take.
+template <class Index>
+std::vector<double> model_diameters(const std::vector<IndexedCloud<Index>>& models) {
+  std::vector<double> d(models.size());
+  for (std::size_t o = 0; o < models.size(); ++o)
+    d[o] = models[o].has_normals() ? approximate_diameter(models[o].points()) : 0.0;
+  return d;
+}
+
 /// Makes the PPF table (`make_ppf`) and the revolution axis (`revolution.turns > 0`) of each model, on
 /// `num_threads` threads (0: every core; the same structures on any number).
 /// @param models   each object's model (points with normals for either; a model without normals gets neither)
-/// @param diameters each model's approximate_diameter(), or 0 where it is to have no PPF table
+/// @param diameters model_diameters(models)
 template <class Index>
 ModelStructures make_model_structures(const std::vector<IndexedCloud<Index>>& models,
                                       const std::vector<double>& diameters, bool make_ppf, const PpfParams& ppf,

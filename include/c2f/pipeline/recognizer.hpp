@@ -288,9 +288,7 @@ class Recognizer {
       }
     }
     detail::check_revolution_params(params.revolution, fn);
-    std::vector<double> diameters(models_.size());
-    for (std::size_t o = 0; o < models_.size(); ++o)  // 0: no PPF table (a model without normals)
-      diameters[o] = models_[o].has_normals() ? approximate_diameter(models_[o].points()) : 0.0;
+    const std::vector<double> diameters = model_diameters(models_);
     const bool use_ppf = params.ppf_candidates > 0 && made.ppf_fits(params.ppf, diameters),
                use_axes = params.revolution.turns > 0 && made.axes_fit(params.revolution, models_.size());
     RevolutionParams look_for_axes = params.revolution;
@@ -298,9 +296,11 @@ class Recognizer {
     ModelStructures own = make_model_structures(models_, diameters, params.ppf_candidates > 0 && !use_ppf, params.ppf,
                                                 look_for_axes, resolve_threads(params.num_threads));
     ppf_ = std::move(use_ppf ? made.ppf : own.ppf);
-    for (PpfModel& m : ppf_) m.retune(params.ppf);  // the scene side's parameters (the table's are the same)
+    if (use_ppf)
+      for (PpfModel& m : ppf_) m.retune(params.ppf);  // the scene side's parameters (the table's are the same)
     axes_ = std::move(use_axes ? made.axes : own.axes);
-    for (RevolutionAxis& a : axes_) a.found = use_axes ? a.min_overlap >= params.revolution.min_overlap : a.found;
+    if (use_axes)
+      for (RevolutionAxis& a : axes_) a.found = a.min_overlap >= params.revolution.min_overlap;
     axes_.resize(models_.size());  // no axis where revolution is off
   }
 

@@ -126,9 +126,7 @@ class PpfModel {
       normals_.col(Eigen::Index(k)) = normals.col(Eigen::Index(kept[k])).normalized();
     }
     const std::size_t n = kept.size();
-    frames_.resize(n);
-    for (std::size_t i = 0; i < n; ++i)
-      frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
+    make_frames();
     std::vector<Entry> entries;
     entries.reserve(n * (n - 1));
     for (std::size_t i = 0; i < n; ++i)
@@ -175,31 +173,6 @@ class PpfModel {
     check_parts(params);
   }
 
- private:
-  /// The parts' checks and the frames (the constructors from parts); sets the parameters.
-  void check_parts(const PpfParams& params) {
-    const char* fn = "PpfModel: ";
-    detail::require(diameter_ > 0.0 && std::isfinite(diameter_), fn, "the diameter must be > 0 [m]");
-    retune(params);  // checks the parameters, sets step_
-    const std::size_t n = size();
-    detail::require(normals_.cols() == points_.cols() && n > 0 && points_.allFinite() && normals_.allFinite(), fn,
-                    "sampled points and normals of other sizes, none, or NaN");
-    const Entry* e = entries_.get();
-    for (std::size_t i = 0; i < num_entries_; ++i)
-      detail::require(e[i].ref < n && std::abs(e[i].alpha) <= 3.2f && (i == 0 || e[i - 1].key <= e[i].key), fn, "pair ",
-                      i, " is out of range or out of order");
-    frames_.resize(n);
-    for (std::size_t i = 0; i < n; ++i)
-      frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
-  }
-  /// The pairs, held by the model (copies of it share them: they never change).
-  void own(std::vector<Entry> entries) {
-    auto held = std::make_shared<const std::vector<Entry>>(std::move(entries));
-    num_entries_ = held->size();
-    entries_ = std::shared_ptr<const Entry>(held, held->data());
-  }
-
- public:
   /// Takes `params` for the scene side (hypotheses()); false, changing nothing, when their sampling_ratio or
   /// angle_steps differ from the table's, which would need another table.
   /// @throws c2f::invalid_argument on parameters out of range
@@ -307,6 +280,33 @@ class PpfModel {
   }
 
  private:
+  /// The parts' checks and the frames (the constructors from parts); sets the parameters.
+  void check_parts(const PpfParams& params) {
+    const char* fn = "PpfModel: ";
+    detail::require(diameter_ > 0.0 && std::isfinite(diameter_), fn, "the diameter must be > 0 [m]");
+    retune(params);  // checks the parameters, sets step_
+    const std::size_t n = size();
+    detail::require(normals_.cols() == points_.cols() && n > 0 && points_.allFinite() && normals_.allFinite(), fn,
+                    "sampled points and normals of other sizes, none, or NaN");
+    const Entry* e = entries_.get();
+    for (std::size_t i = 0; i < num_entries_; ++i)
+      detail::require(e[i].ref < n && std::abs(e[i].alpha) <= 3.2f && (i == 0 || e[i - 1].key <= e[i].key), fn, "pair ",
+                      i, " is out of range or out of order");
+    make_frames();
+  }
+  /// Each sampled point's ppf_frame.
+  void make_frames() {
+    frames_.resize(size());
+    for (std::size_t i = 0; i < size(); ++i)
+      frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
+  }
+  /// The pairs, held by the model (copies of it share them: they never change).
+  void own(std::vector<Entry> entries) {
+    auto held = std::make_shared<const std::vector<Entry>>(std::move(entries));
+    num_entries_ = held->size();
+    entries_ = std::shared_ptr<const Entry>(held, held->data());
+  }
+
   static constexpr std::uint64_t no_key = ~std::uint64_t{0};
   // Eq. 1, quantised: distance in steps of step_, angles in angle_steps over pi
   std::uint64_t feature_key(const Eigen::Vector3f& p1, const Eigen::Vector3f& n1, const Eigen::Vector3f& p2,

@@ -502,13 +502,9 @@ C2F_WORKFLOW_DECL TrainedModels train(const std::vector<ModelSource>& models, co
 
 C2F_WORKFLOW_DECL void store_model_structures(TrainedModels& m, const RecognizerParams& params, std::size_t threads) {
   std::vector<IndexedCloud<KdTreeIndex>> models;
-  std::vector<double> diameters;
-  for (const TrainedObject& o : m.objects) {
-    models.emplace_back(o.dense.points, o.dense.normals);
-    diameters.push_back(approximate_diameter(o.dense.points));
-  }
-  m.structures = make_model_structures(models, diameters, params.ppf_candidates > 0, params.ppf, params.revolution,
-                                       resolve_threads(threads));
+  for (const TrainedObject& o : m.objects) models.emplace_back(o.dense.points, o.dense.normals);
+  m.structures = make_model_structures(models, model_diameters(models), params.ppf_candidates > 0, params.ppf,
+                                       params.revolution, resolve_threads(threads));
 }
 
 C2F_WORKFLOW_DECL Scene Scene::load(const std::string& file, double scale) {
