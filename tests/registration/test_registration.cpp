@@ -1,4 +1,5 @@
 // Umeyama, RANSAC and ICP against synthetic ground-truth poses across noise and outlier levels.
+#include <atomic>
 #include <catch2/catch.hpp>
 #include <limits>
 #include <random>
@@ -261,6 +262,67 @@ TEST_CASE("icp on an even subsample of the source pairs at most max_source_point
   CHECK(all.num_inliers > sub.num_inliers);
   p.max_source_points = std::size_t(c.view.cols());  // as many as there are: every point, the same result
   CHECK(icp(c.view, target, init, p).T_target_source == all.T_target_source);
+}
+
+namespace {
+/// A KD tree that counts its bounded searches (ICP's pairing).
+struct CountingKdTree {
+  static inline std::atomic<std::size_t> searches{0};
+  KdTreeIndex tree;
+  CountingKdTree() = default;
+  explicit CountingKdTree(DescriptorView rows) : tree(rows) {}
+  std::size_t size() const { return tree.size(); }
+  std::size_t dim() const { return tree.dim(); }
+  std::size_t knn_search(const float* q, std::size_t k, std::size_t* idx, float* sq) const {
+    return tree.knn_search(q, k, idx, sq);
+  }
+  std::size_t nearest_within(const float* q, float max_sq, std::size_t* idx, float* sq) const {
+    ++searches;
+    return tree.nearest_within(q, max_sq, idx, sq);
+  }
+};
+}  // namespace
+
+TEST_CASE("icp converged first on coarse_source_points ends where the full icp ends, with fewer searches",
+          "[registration][icp]") {
+  const IcpMethod method = GENERATE(IcpMethod::point_to_plane, IcpMethod::point_to_point);
+  const IcpCase c = icp_case(2);
+  const IndexedCloud<CountingKdTree> target(c.model);
+  const Eigen::Matrix4f init =
+      make_pose(Eigen::Vector3f(1, 2, 0.5f), float(8 * M_PI / 180), Eigen::Vector3f(0.015f, 0, 0)) *
+      inverse_pose(c.T_scene_model);
+  IcpParams p;
+  p.method = method;
+  p.max_correspondence_distance = 0.03f;
+  p.max_iterations = 100;
+  CountingKdTree::searches = 0;
+  const IcpResult full = icp(c.view, target, init, p);
+  const std::size_t full_searches = CountingKdTree::searches;
+  REQUIRE(c.view.cols() > 1000);
+  p.coarse_source_points = 150;
+  CountingKdTree::searches = 0;
+  const IcpResult two = icp(c.view, target, init, p);
+  const std::size_t two_searches = CountingKdTree::searches;
+  INFO("source points " << c.view.cols() << ", iterations " << full.iterations << " / " << two.iterations
+                        << ", searches " << full_searches << " / " << two_searches);
+  REQUIRE(full.converged);
+  CHECK(two.converged);
+  CHECK(two.num_inliers == full.num_inliers);  // counted over every point, as the full icp's
+  // as close to the truth as the full icp (the accuracy "icp converges from 10 degrees..." asks of each metric)
+  const PoseError truth = pose_error(inverse_pose(two.T_target_source), c.T_scene_model);
+  CHECK(truth.translation < 0.001);
+  CHECK(deg(truth.rotation) < (method == IcpMethod::point_to_plane ? 0.5 : 1.5));
+  if (method == IcpMethod::point_to_plane) {  // point-to-point creeps to where it settles: its end is less sharp
+    const PoseError e = pose_error(two.T_target_source, full.T_target_source);
+    CHECK(e.translation < 2e-4);
+    CHECK(deg(e.rotation) < 0.05);
+  }
+  CHECK(two_searches < full_searches);
+  // at most max_iterations in all: the second phase still gets its 2
+  p.max_iterations = 3;
+  const IcpResult short_run = icp(c.view, target, init, p);
+  CHECK(short_run.iterations <= 5);
+  CHECK(short_run.iterations >= 2);
 }
 
 TEST_CASE("icp reports converged=false without overlap or within too few iterations", "[registration][icp]") {

@@ -3,11 +3,13 @@
 // are (without -march=native, in c2f_tool_tests), so what it tests is the code they run.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cstdint>
 #include <random>
 #include <vector>
 
 #include "c2f/search/brute_force_index.hpp"
+#include "c2f/search/detail/code_dots.hpp"
 #include "c2f/search/detail/compact_graph.hpp"
 #include "c2f/search/detail/row_dots.hpp"
 #include "c2f/search/index_traits.hpp"
@@ -119,6 +121,88 @@ TEST_CASE(
         CHECK(one.sq_dists_of(std::size_t(q))[j] == Approx(ref[j].first).epsilon(1e-5).margin(1e-6));
     }
   }
+}
+
+TEST_CASE("generic build: the 7-bit codes' products are the exact integer sums, any block shape", "[search][simd]") {
+  const c2f::detail::CodeDots dots = c2f::detail::code_dots_for_this_cpu();
+  if (!dots) {
+    WARN("skipped: the processor has no AVX-512 VNNI (BruteForceIndex ranks by float products there)");
+    return;
+  }
+  std::mt19937 rng(5);
+  for (const std::size_t d : {1, 15, 16, 17, 64, 1344}) {  // the codes: clamped, rounded halves to even, zero padded
+    std::vector<float> x(d);
+    for (std::size_t t = 0; t < d; ++t) x[t] = t % 5 == 0 ? float(t % 300) * 0.5f - 10.0f : float(rng() % 1000) * 0.2f;
+    std::vector<std::uint8_t> codes(c2f::detail::code_row_bytes(d), 255);
+    c2f::detail::encode_row(x.data(), d, 1.0f, codes.data());
+    const auto [lo, hi] = c2f::detail::min_max(x.data(), d);
+    CHECK(lo == *std::min_element(x.begin(), x.end()));
+    CHECK(hi == *std::max_element(x.begin(), x.end()));
+    for (std::size_t t = 0; t < codes.size(); ++t) {
+      INFO("d " << d << " value " << t);
+      REQUIRE(codes[t] == (t < d ? c2f::detail::code_of(x[t], 1.0f) : 0));
+    }
+  }
+  CHECK(c2f::detail::code_of(2.5f, 1.0f) == 2);
+  CHECK(c2f::detail::code_of(3.5f, 1.0f) == 4);
+  CHECK(c2f::detail::code_of(-1.0f, 1.0f) == 0);
+  CHECK(c2f::detail::code_of(200.0f, 1.0f) == 127);
+  for (const std::size_t d : {1, 63, 64, 65, 128, 352, 1344})
+    for (const std::size_t nq : {1, 3, 4, 5, 33})
+      for (const std::size_t nx : {1, 4, 5, 31, 32, 33, 70}) {
+        const std::size_t bytes = c2f::detail::code_row_bytes(d);
+        std::vector<std::uint8_t> q(nq * bytes, 0), x(nx * bytes, 0);
+        for (std::size_t i = 0; i < nq; ++i)  // the first row all 127: the largest sums
+          for (std::size_t t = 0; t < d; ++t) q[i * bytes + t] = i == 0 ? 127 : std::uint8_t(rng() % 128);
+        for (std::size_t j = 0; j < nx; ++j)
+          for (std::size_t t = 0; t < d; ++t) x[j * bytes + t] = j == 0 ? 127 : std::uint8_t(rng() % 128);
+        std::vector<std::int32_t> want(nq * nx), got(nq * nx, -1);
+        c2f::detail::code_dots_scalar(q.data(), nq, x.data(), nx, bytes, want.data());
+        dots(q.data(), nq, x.data(), nx, bytes, got.data());
+        INFO("d " << d << " nq " << nq << " nx " << nx);
+        CHECK(want[0] == std::int32_t(d) * 127 * 127);
+        CHECK(got == want);
+      }
+}
+
+TEST_CASE(
+    "generic build: BruteForceIndex's quantized ranking returns the exact neighbours but where rows crowd, and "
+    "the float ranking for negative values",
+    "[search][simd]") {
+  const std::size_t k = GENERATE(1, 5);
+  const std::size_t d = GENERATE(128, 1344);
+  const c2f::DescriptorMatrix data = c2f::test::clustered_rows(1100, d, 25, 0.05f, 5).cwiseAbs();
+  const c2f::DescriptorMatrix queries = c2f::test::clustered_rows(200, d, 25, 0.05f, 6).cwiseAbs();
+  const c2f::BruteForceIndex exact(c2f::make_view(data));
+  c2f::BruteForceParams qp;
+  qp.quantized_ranking = true;
+  qp.query_block = 7;  // tasks of other sizes than the exact index's: the ranking is per query
+  const c2f::BruteForceIndex coded(c2f::make_view(data), qp);
+  const auto want = c2f::traits::knn_search_batch(exact, c2f::make_view(queries), k, 2);
+  const auto one = c2f::traits::knn_search_batch(coded, c2f::make_view(queries), k, 1);
+  const auto two = c2f::traits::knn_search_batch(coded, c2f::make_view(queries), k, 2);
+  CHECK(one.indices == two.indices);
+  CHECK(one.sq_dists == two.sq_dists);
+  std::size_t same = 0;
+  for (std::size_t q = 0; q < std::size_t(queries.rows()); ++q) {
+    REQUIRE(one.found[q] == k);
+    bool equal = true;
+    for (std::size_t j = 0; j < k; ++j) {
+      const std::size_t row = one.indices_of(q)[j];  // every distance returned is the row's exact one
+      CHECK(one.sq_dists_of(q)[j] == (data.row(Eigen::Index(row)) - queries.row(Eigen::Index(q))).squaredNorm());
+      equal = equal && row == want.indices_of(q)[j];
+    }
+    same += equal;
+  }
+  INFO("k " << k << " d " << d << ": " << same << " of " << queries.rows() << " queries the exact neighbours");
+  CHECK(double(same) >= 0.95 * double(queries.rows()));
+  if (!c2f::detail::code_dots_for_this_cpu()) CHECK(one.indices == want.indices);  // the float ranking
+  c2f::DescriptorMatrix negative = queries;
+  negative(0, 0) = -0.5f;  // one negative value: the codes cannot hold it, every query is ranked by floats
+  const auto a = c2f::traits::knn_search_batch(coded, c2f::make_view(negative), k, 2);
+  const auto b = c2f::traits::knn_search_batch(exact, c2f::make_view(negative), k, 2);
+  CHECK(a.indices == b.indices);
+  CHECK(a.sq_dists == b.sq_dists);
 }
 
 #endif

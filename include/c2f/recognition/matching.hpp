@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cstddef>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 #include "c2f/core/descriptors.hpp"
@@ -33,6 +34,10 @@ struct MatchParams {
   float ratio = 1.0f;           ///< keep when d1 < ratio * d2 (distances, not squared); 1 = no ratio test, in (0, 1]
   std::size_t min_matches = 5;  ///< the match-number check: fewer pairs reject the candidate
   std::size_t num_threads = 0;  ///< threads for the searches (0 = all cores)
+  /// match_surfaces() with BruteForceIndex: rank a candidate's rows by products of 7-bit codes before the exact
+  /// re-rank (BruteForceParams::quantized_ranking: about 3x faster on AVX-512 VNNI, the same pairs but where
+  /// many rows lie about equally near).
+  bool quantized_ranking = false;
 };
 
 /// Nearest row of `index` for every query, filtered by max_sq_dist and the ratio test.
@@ -90,8 +95,13 @@ template <class MatchIndex = BruteForceIndex, class DbIndex>
     for (std::size_t i = 0; i < info.count; ++i) ids.push_back(info.first + i);
     r += Eigen::Index(info.count);
   }
-  const MatchIndex index(make_view(m));
-  return match_descriptors(queries, index, params, ids);
+  if constexpr (std::is_same_v<MatchIndex, BruteForceIndex>) {
+    BruteForceParams bp;
+    bp.quantized_ranking = params.quantized_ranking;
+    return match_descriptors(queries, BruteForceIndex(make_view(m), bp), params, ids);
+  } else {
+    return match_descriptors(queries, MatchIndex(make_view(m)), params, ids);
+  }
 }
 
 /// The match-number check: true when there are enough pairs to go on.

@@ -52,6 +52,11 @@ struct IcpParams {
   /// the result's inlier ratio counts them; 0: every point. Fewer searches per iteration for a pose that a few
   /// hundred well-spread points fix as well as thousands.
   std::size_t max_source_points = 0;
+  /// > 0: ICP first converges on an even subsample of at most this many source points (of those max_source_points
+  /// leaves), then goes on from that pose on all of them until it settles again: most iterations search few
+  /// points, the last ones every point, so the pose is the full ICP's up to its tolerances. max_iterations bounds
+  /// both phases together, the second gets at least 2. 0: one phase.
+  std::size_t coarse_source_points = 0;
   std::size_t num_threads = 0;  ///< threads for the neighbour searches (0 = all cores)
 };
 
@@ -256,7 +261,8 @@ struct IcpSettling {
 }  // namespace detail
 
 /// Refines `T_init` so that T source lies on the target.
-/// @param all_source 3 x N points [m] in the source frame (a subsample of them with IcpParams::max_source_points)
+/// @param all_source 3 x N points [m] in the source frame (a subsample of them with IcpParams::max_source_points;
+///        a smaller one first with IcpParams::coarse_source_points)
 /// @param target the target points, index and normals (point_to_plane needs them)
 /// @param T_init initial T_target_source
 /// @param anchors optional fixed pairs (see IcpAnchors)
@@ -288,8 +294,17 @@ template <class Index>
   detail::IcpSettling settling;
   Eigen::Matrix4f T = T_init;
   bool settled = false;
-  std::size_t it = 0;
-  for (; it < params.max_iterations; ++it) {
+  std::size_t it = 0, max_it = params.max_iterations;
+  if (params.coarse_source_points > 0 && n > 2 * params.coarse_source_points) {
+    IcpParams coarse = params;  // the first phase: a subsample of `source`, from T_init
+    coarse.max_source_points = params.coarse_source_points;
+    coarse.coarse_source_points = 0;
+    const IcpResult c = icp(source, target, T_init, coarse, anchors);
+    T = c.T_target_source;
+    it = c.iterations;
+    max_it = std::max(params.max_iterations, it + 2);
+  }
+  for (; it < max_it; ++it) {
     s.associate(source, target, T, max_sq, params.num_threads);
     s.select(max_sq, params.trim_ratio);
     if (s.used.size() < min_pairs) break;

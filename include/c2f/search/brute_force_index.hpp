@@ -4,16 +4,20 @@
 /// compared with blocks of rows through one matrix product (||q||^2 + ||x||^2 - 2 q.x; in a program
 /// built for generic x86-64, detail/row_dots.hpp's AVX-512 or AVX2 kernel instead of Eigen's SSE2 one),
 /// the best candidates are then re-ranked with exact squared distances. It is the test oracle of c2f and
-/// the right exact index for 128-352-D descriptors, where KD trees degrade to worse than a scan.
+/// the right exact index for 128-352-D descriptors, where KD trees degrade to worse than a scan. Asked to
+/// (BruteForceParams::quantized_ranking), it ranks non-negative rows by products of 7-bit codes instead
+/// (detail/code_dots.hpp, AVX-512 VNNI: about 3x faster) and re-ranks more of the best exactly.
 
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "c2f/core/detail/parallel.hpp"
 #include "c2f/core/error.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/search/detail/code_dots.hpp"
 #include "c2f/search/detail/row_dots.hpp"
 #include "c2f/search/detail/topk.hpp"
 #include "c2f/search/index_traits.hpp"
@@ -26,6 +30,13 @@ struct BruteForceParams {
   std::size_t query_block = 32;   ///< queries per matrix product (one parallel task)
   std::size_t data_block = 4096;  ///< indexed rows per matrix product
   std::size_t rerank_extra = 8;   ///< candidates kept beyond k from the product, then re-ranked exactly
+  /// true: rank by products of 7-bit codes of the rows and queries (each row and query scaled by its largest
+  /// value), then re-rank the best k + quantized_rerank_extra by exact distances. A code's rounding reorders
+  /// rows whose distances differ by some 1e-3 of the rows' squared norms: the result differs from the exact one
+  /// only where more than quantized_rerank_extra rows lie that close to the nearest. Used where the processor
+  /// has AVX-512 VNNI and every row and query is >= 0 (histograms: SHOT, SIFT); otherwise the float ranking.
+  bool quantized_ranking = false;
+  std::size_t quantized_rerank_extra = 32;
 };
 
 /// Exact k-NN by scanning every row. Holds a view of the data, which must outlive the index.
@@ -48,6 +59,7 @@ class BruteForceIndex {
                       " has a NaN or infinite value");
       sq_norms_[Eigen::Index(i)] = vec(row(i)).squaredNorm();
     }
+    if (params_.quantized_ranking) encode_rows();
   }
 
   std::size_t size() const { return rows_; }
@@ -74,33 +86,18 @@ class BruteForceIndex {
     detail::require(std::size_t(queries.cols()) == cols_, "BruteForceIndex::knn_search_batch: queries have dimension ",
                     queries.cols(), " but the index has ", cols_);
     const std::size_t nq = std::size_t(queries.rows());
-    const std::size_t qb = params_.query_block, db = params_.data_block;
-    const std::size_t keep = k + params_.rerank_extra;
+    const std::size_t qb = params_.query_block;
     const std::size_t threads = num_threads != 0 ? num_threads : params_.num_threads;
-    const detail::RowDots dots = detail::row_dots_for_this_build();
+    const bool coded = !codes_.empty() && detail::min_max(queries.data(), nq * cols_).first >= 0.0f;
+    const std::size_t keep = k + (coded ? params_.quantized_rerank_extra : params_.rerank_extra);
     detail::parallel_for((nq + qb - 1) / qb, threads, [&](std::size_t task) {
       const std::size_t q0 = task * qb, nqb = std::min(qb, nq - q0);
       const Eigen::Map<const DescriptorMatrix> Q(queries.data() + q0 * cols_, Eigen::Index(nqb), Eigen::Index(cols_));
-      const Eigen::VectorXf q_norms = Q.rowwise().squaredNorm();
       std::vector<detail::TopK> tops(nqb, detail::TopK(keep));
-      Eigen::MatrixXf G;  // nqb x block, column-major: one column per indexed row
-      for (std::size_t x0 = 0; x0 < rows_; x0 += db) {
-        const std::size_t nxb = std::min(db, rows_ - x0);
-        const Eigen::Map<const DescriptorMatrix> X(row(x0), Eigen::Index(nxb), Eigen::Index(cols_));
-        G.resize(Eigen::Index(nqb), Eigen::Index(nxb));
-        if (dots)  // the wider kernel where Eigen's product is SSE2 code (detail/row_dots.hpp)
-          dots(Q.data(), nqb, X.data(), nxb, cols_, G.data());
-        else
-          G.noalias() = Q * X.transpose();
-        for (std::size_t j = 0; j < nxb; ++j) {
-          const float xn = sq_norms_[Eigen::Index(x0 + j)];
-          const float* g = G.col(Eigen::Index(j)).data();
-          for (std::size_t i = 0; i < nqb; ++i) {
-            const float d = q_norms[Eigen::Index(i)] + xn - 2.f * g[i];
-            if (d <= tops[i].worst()) tops[i].push(d, x0 + j);
-          }
-        }
-      }
+      if (coded)
+        rank_by_codes(Q, tops);
+      else
+        rank_by_products(Q, tops);
       for (std::size_t i = 0; i < nqb; ++i) {  // exact re-rank of the candidates
         const auto q = vec(Q.row(Eigen::Index(i)).data());
         detail::TopK exact(k);
@@ -113,8 +110,67 @@ class BruteForceIndex {
 
  private:
   using ConstVec = Eigen::Map<const Eigen::VectorXf>;
+  using QueryBlock = Eigen::Map<const DescriptorMatrix>;
   ConstVec vec(const float* p) const { return ConstVec(p, Eigen::Index(cols_)); }
   const float* row(std::size_t i) const { return data_ + i * cols_; }
+
+  /// Candidates of a block of queries by |q|^2 + |x|^2 - 2 q.x over float products.
+  void rank_by_products(const QueryBlock& Q, std::vector<detail::TopK>& tops) const {
+    const std::size_t nqb = std::size_t(Q.rows()), db = params_.data_block;
+    const detail::RowDots dots = detail::row_dots_for_this_build();
+    const Eigen::VectorXf q_norms = Q.rowwise().squaredNorm();
+    Eigen::MatrixXf G;  // nqb x block, column-major: one column per indexed row
+    for (std::size_t x0 = 0; x0 < rows_; x0 += db) {
+      const std::size_t nxb = std::min(db, rows_ - x0);
+      const Eigen::Map<const DescriptorMatrix> X(row(x0), Eigen::Index(nxb), Eigen::Index(cols_));
+      G.resize(Eigen::Index(nqb), Eigen::Index(nxb));
+      if (dots)  // the wider kernel where Eigen's product is SSE2 code (detail/row_dots.hpp)
+        dots(Q.data(), nqb, X.data(), nxb, cols_, G.data());
+      else
+        G.noalias() = Q * X.transpose();
+      for (std::size_t j = 0; j < nxb; ++j) {
+        const float xn = sq_norms_[Eigen::Index(x0 + j)];
+        const float* g = G.col(Eigen::Index(j)).data();
+        for (std::size_t i = 0; i < nqb; ++i) {
+          const float d = q_norms[Eigen::Index(i)] + xn - 2.f * g[i];
+          if (d <= tops[i].worst()) tops[i].push(d, x0 + j);
+        }
+      }
+    }
+  }
+  /// Candidates by |x|^2 - 2 q.x over the codes' products (|q|^2 is the same for every row of a query).
+  void rank_by_codes(const QueryBlock& Q, std::vector<detail::TopK>& tops) const {
+    const std::size_t nqb = std::size_t(Q.rows()), db = params_.data_block, bytes = detail::code_row_bytes(cols_);
+    std::vector<std::uint8_t> qc(nqb * bytes);
+    std::vector<float> unscale(nqb);  // q.x = product / (query scale * row scale)
+    for (std::size_t i = 0; i < nqb; ++i)
+      unscale[i] =
+          1.0f / (detail::encode_row(Q.row(Eigen::Index(i)).data(), cols_, qc.data() + i * bytes) * code_scale_);
+    std::vector<std::int32_t> G;
+    for (std::size_t x0 = 0; x0 < rows_; x0 += db) {
+      const std::size_t nxb = std::min(db, rows_ - x0);
+      G.resize(nqb * nxb);
+      code_dots_(qc.data(), nqb, codes_.data() + x0 * bytes, nxb, bytes, G.data());
+      for (std::size_t j = 0; j < nxb; ++j) {
+        const float xn = sq_norms_[Eigen::Index(x0 + j)];
+        for (std::size_t i = 0; i < nqb; ++i) {
+          const float d = xn - 2.f * unscale[i] * float(G[j * nqb + i]);
+          if (d <= tops[i].worst()) tops[i].push(d, x0 + j);
+        }
+      }
+    }
+  }
+  /// The rows' codes, all with one scale (code_max / the largest value), where the processor has the kernel and
+  /// every value is >= 0; otherwise none (the float ranking).
+  void encode_rows() {
+    code_dots_ = detail::code_dots_for_this_cpu();
+    const auto [lo, hi] = detail::min_max(data_, rows_ * cols_);
+    if (!code_dots_ || rows_ == 0 || lo < 0.0f) return;
+    code_scale_ = hi > 0.0f ? detail::code_max / hi : 1.0f;
+    const std::size_t bytes = detail::code_row_bytes(cols_);
+    codes_.resize(rows_ * bytes);
+    for (std::size_t i = 0; i < rows_; ++i) detail::encode_row(row(i), cols_, code_scale_, codes_.data() + i * bytes);
+  }
 
   static std::size_t write(const std::vector<std::pair<float, std::size_t>>& s, std::size_t k, std::size_t* idx,
                            float* sq) {
@@ -130,6 +186,9 @@ class BruteForceIndex {
   std::size_t rows_ = 0, cols_ = 0;
   Params params_;
   Eigen::VectorXf sq_norms_;
+  std::vector<std::uint8_t> codes_;  // quantized_ranking: code_row_bytes(cols_) per row; empty: float ranking
+  float code_scale_ = 1.0f;
+  detail::CodeDots code_dots_ = nullptr;
 };
 
 }  // namespace c2f

@@ -574,12 +574,14 @@ C2F_WORKFLOW_DECL RecognizerParams scene_recognizer_defaults() {
   RecognizerParams p;
   p.min_keypoint_support = 0.02;
   p.ppf_candidates = p.voting.max_objects;  // pose hypotheses that need no repeatable descriptor (docs/tuning.md)
+  p.matching.quantized_ranking = true;      // candidates' rows ranked by 7-bit codes before the exact re-rank
   return p;
 }
 
 C2F_WORKFLOW_DECL MatchParams sift_match_defaults() {
   MatchParams mp;
   mp.max_sq_dist = 0.49f;
+  mp.quantized_ranking = true;
   return mp;
 }
 
