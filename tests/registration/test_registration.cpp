@@ -283,6 +283,53 @@ struct CountingKdTree {
 };
 }  // namespace
 
+namespace {
+/// A KD tree that always searches within a fixed wide bound and then applies the bound it was given: the pairs of an
+/// icp that never tightens its bounds.
+struct WideKdTree {
+  static inline float wide_sq = 0.0f;
+  static inline std::atomic<std::size_t> tighter{0};  // searches given a bound below the wide one
+  KdTreeIndex tree;
+  WideKdTree() = default;
+  explicit WideKdTree(DescriptorView rows) : tree(rows) {}
+  std::size_t size() const { return tree.size(); }
+  std::size_t dim() const { return tree.dim(); }
+  std::size_t knn_search(const float* q, std::size_t k, std::size_t* idx, float* sq) const {
+    return tree.knn_search(q, k, idx, sq);
+  }
+  std::size_t nearest_within(const float* q, float max_sq, std::size_t* idx, float* sq) const {
+    tighter += max_sq < wide_sq;
+    return tree.nearest_within(q, wide_sq, idx, sq) == 1 && *sq < max_sq ? 1 : 0;
+  }
+};
+}  // namespace
+
+TEST_CASE("icp's bounds tightened to the pairs of the step before find the same pairs: the same poses, bit for bit",
+          "[registration][icp]") {
+  const IcpMethod method = GENERATE(IcpMethod::point_to_plane, IcpMethod::point_to_point);
+  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+    const IcpCase c = icp_case(seed);
+    const Eigen::Matrix4f init =
+        make_pose(Eigen::Vector3f(1, 2, 0.5f), float(8 * M_PI / 180), Eigen::Vector3f(0.015f, 0, 0)) *
+        inverse_pose(c.T_scene_model);
+    IcpParams p;
+    p.method = method;
+    p.max_correspondence_distance = 0.03f;
+    p.max_iterations = 100;
+    WideKdTree::wide_sq = p.max_correspondence_distance * p.max_correspondence_distance;
+    WideKdTree::tighter = 0;
+    const IcpResult tight = icp(c.view, IndexedCloud<KdTreeIndex>(c.model), init, p);
+    const IcpResult wide = icp(c.view, IndexedCloud<WideKdTree>(c.model), init, p);
+    INFO("seed " << seed << " iterations " << tight.iterations << ", searches with a tighter bound "
+                 << WideKdTree::tighter);
+    CHECK(WideKdTree::tighter > std::size_t(c.view.cols()));  // every step after the first
+    CHECK(tight.T_target_source == wide.T_target_source);
+    CHECK(tight.iterations == wide.iterations);
+    CHECK(tight.rmse == wide.rmse);
+    CHECK(tight.num_inliers == wide.num_inliers);
+  }
+}
+
 TEST_CASE("icp converged first on coarse_source_points ends where the full icp ends, with fewer searches",
           "[registration][icp]") {
   const IcpMethod method = GENERATE(IcpMethod::point_to_plane, IcpMethod::point_to_point);

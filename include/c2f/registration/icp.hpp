@@ -110,10 +110,21 @@ struct IcpPairs {
   std::vector<float> nn_sq;       ///< ... and the squared distance (inf: none within the maximum)
   std::vector<std::size_t> used;  ///< source points paired in this step: within the maximum, then trimmed
 
+  /// A source point's search bound: the maximum, or just past its distance to the target point it was paired with
+  /// in the step before (moved with the source), when that is nearer. The nearest target point is never farther
+  /// than that one, so the tighter bound finds the same point while the search prunes more (the margin covers the
+  /// search's own rounding of the same distance).
+  float bound(std::size_t i, const Eigen::Matrix3Xf& target_points, float max_sq) const {
+    if (!warm || nn[i] == invalid_index) return max_sq;
+    const float sq = (moved.col(Eigen::Index(i)) - target_points.col(Eigen::Index(nn[i]))).squaredNorm();
+    return std::min(max_sq, sq * (1.0f + 1e-5f) + 1e-12f);
+  }
+
   template <class Index>
   void associate(const Eigen::Matrix3Xf& source, const IndexedCloud<Index>& target, const Eigen::Matrix4f& T,
                  float max_sq, std::size_t threads) {
     const std::size_t n = std::size_t(source.cols());
+    warm = warm && nn.size() == n;
     nn.resize(n), nn_sq.resize(n);
     moved = transform_points(T, source);
     constexpr std::size_t block = 256;
@@ -122,7 +133,8 @@ struct IcpPairs {
         std::size_t idx = invalid_index;
         float sq = std::numeric_limits<float>::infinity();
         // only pairs within max_correspondence_distance are used: the bounded search skips the rest early
-        if (traits::nearest_within(target.index(), moved.col(Eigen::Index(i)).data(), max_sq, &idx, &sq) == 0) {
+        const float b_sq = bound(i, target.points(), max_sq);
+        if (traits::nearest_within(target.index(), moved.col(Eigen::Index(i)).data(), b_sq, &idx, &sq) == 0) {
           idx = invalid_index;
           sq = std::numeric_limits<float>::infinity();
         }
@@ -130,7 +142,9 @@ struct IcpPairs {
         nn_sq[i] = sq;
       }
     });
+    warm = true;
   }
+  bool warm = false;  ///< nn holds the pairs of the step before
   /// The pairs within the maximum distance, then the closest trim_ratio of them (ties by index).
   void select(float max_sq, double trim_ratio) {
     used.clear();
