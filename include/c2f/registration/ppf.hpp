@@ -197,9 +197,7 @@ class PpfModel {
 
   /// Pose hypotheses of this model in a scene region (points with unit normals, scene frame), best first.
   /// Reference points are every reference_step-th point of the region sampled at step(); each is paired with
-  /// every sampled point of the region within the diameter. A reference point's pairs with the same feature and the
-  /// same bin of alpha_s vote together, so a planar face's many look-alike pairs read the model's table once.
-  /// Thread-safe.
+  /// every sampled point of the region within the diameter. Thread-safe.
   /// @throws c2f::invalid_argument on mismatched sizes or NaN
   std::vector<PpfHypothesis> hypotheses(const Eigen::Matrix3Xf& scene_points,
                                         const Eigen::Matrix3Xf& scene_normals) const {
@@ -208,6 +206,7 @@ class PpfModel {
                     " columns but normals has ", scene_normals.cols());
     detail::require(scene_points.allFinite() && scene_normals.allFinite(), fn, "a point or normal is NaN or infinite");
     if (num_entries_ == 0 || scene_points.cols() < 2) return {};
+    const Entry *first = entries_.get(), *last = first + num_entries_;
     const std::vector<std::size_t> kept = uniform_sample(scene_points, step_);
     const std::size_t ns = kept.size(), nm = size(), na = params_.angle_steps;
     const float max_d = float(diameter_), two_pi = float(2.0 * M_PI);
@@ -216,36 +215,31 @@ class PpfModel {
     for (std::size_t i = 0; i < ns; ++i)
       unit.col(Eigen::Index(i)) = scene_normals.col(Eigen::Index(kept[i])).normalized();
     std::vector<Pose> poses;
-    std::vector<std::uint64_t> looks;  // per reference point: its pairs' key * na + alpha_s bin, sorted
-    std::vector<std::pair<std::uint32_t, std::uint32_t>> bins;  // one key's scene bins and how many pairs have each
     for (std::size_t r = 0; r < ns; r += params_.reference_step) {
       const Eigen::Vector3f sr = scene_points.col(Eigen::Index(kept[r]));
       const Eigen::Vector3f nr = unit.col(Eigen::Index(r));
       const Eigen::Isometry3f Ts = detail::ppf_frame(sr, nr);
-      looks.clear();
+      std::fill(acc.begin(), acc.end(), 0u);
       for (std::size_t i = 0; i < ns; ++i) {
         if (i == r) continue;
         const Eigen::Vector3f si = scene_points.col(Eigen::Index(kept[i]));
         if ((si - sr).squaredNorm() > max_d * max_d) continue;
         const std::uint64_t key = feature_key(sr, nr, si, unit.col(Eigen::Index(i)));
-        if (key != no_key) looks.push_back(key * na + alpha_bin(detail::ppf_alpha(Ts * si)));
-      }
-      std::sort(looks.begin(), looks.end());
-      std::fill(acc.begin(), acc.end(), 0u);
-      for (std::size_t k = 0; k < looks.size();) {  // one key at a time: its model pairs read once
-        const std::uint64_t key = looks[k] / na;
-        bins.clear();
-        for (; k < looks.size() && looks[k] / na == key; ++k) {
-          const auto b = std::uint32_t(looks[k] % na);
-          if (bins.empty() || bins.back().first != b) bins.push_back({b, 0u});
-          ++bins.back().second;
+        if (key == no_key) continue;
+        const Entry* lo = std::lower_bound(first, last, key, [](const Entry& e, std::uint64_t k) { return e.key < k; });
+        if (lo == last || lo->key != key) continue;  // no model pair like it: no vote, no angle
+        const float alpha_s = detail::ppf_alpha(Ts * si);
+        for (; lo != last && lo->key == key; ++lo) {
+          float a = lo->alpha - alpha_s;
+          a -= two_pi * std::floor(a / two_pi);
+          const std::size_t bin = std::min(na - 1, std::size_t(a / two_pi * float(na)));
+          ++acc[std::size_t(lo->ref) * na + bin];
         }
-        vote(key, bins, acc);
       }
       const auto best = std::max_element(acc.begin(), acc.end());
       if (*best < params_.min_votes) continue;
       const std::size_t mr = std::size_t(best - acc.begin()) / na, bin = std::size_t(best - acc.begin()) % na;
-      const float alpha = float(bin) * two_pi / float(na);  // alpha_m - alpha_s, both quantised to their bins' floor
+      const float alpha = (float(bin) + 0.5f) * two_pi / float(na);
       const Eigen::Isometry3f T = Ts.inverse() * Eigen::AngleAxisf(alpha, Eigen::Vector3f::UnitX()) * frames_[mr];
       poses.push_back({T, *best});
     }
@@ -310,29 +304,6 @@ class PpfModel {
     frames_.resize(size());
     for (std::size_t i = 0; i < size(); ++i)
       frames_[i] = detail::ppf_frame(points_.col(Eigen::Index(i)), normals_.col(Eigen::Index(i)));
-  }
-  /// alpha in [-pi, pi] quantised to one of angle_steps bins over 2 pi (Drost's alpha_m and alpha_s separately, so
-  /// that a model pair's vote is an integer difference of bins).
-  std::uint32_t alpha_bin(float alpha) const {
-    return alpha_bin(alpha, bins_per_radian(), float(params_.angle_steps - 1));
-  }
-  float bins_per_radian() const { return float(params_.angle_steps) / float(2.0 * M_PI); }
-  static std::uint32_t alpha_bin(float alpha, float per_radian, float last_bin) {
-    return std::uint32_t(std::min(last_bin, std::max(0.0f, (alpha + float(M_PI)) * per_radian)));
-  }
-  /// The votes of the model pairs of `key`: each pair (reference point m_r, bin of alpha_m) votes for (m_r, its bin
-  /// less each scene bin, modulo angle_steps) as many times as the reference point has scene pairs in that bin.
-  void vote(std::uint64_t key, const std::vector<std::pair<std::uint32_t, std::uint32_t>>& bins,
-            std::vector<std::uint32_t>& acc) const {
-    const Entry *first = entries_.get(), *last = first + num_entries_;
-    const Entry* e = std::lower_bound(first, last, key, [](const Entry& x, std::uint64_t k) { return x.key < k; });
-    const auto na = std::uint32_t(params_.angle_steps);
-    const float per_radian = bins_per_radian(), last_bin = float(na - 1);
-    for (; e != last && e->key == key; ++e) {
-      const std::uint32_t mb = alpha_bin(e->alpha, per_radian, last_bin);
-      std::uint32_t* row = acc.data() + std::size_t(e->ref) * na;
-      for (const auto& [sb, count] : bins) row[mb >= sb ? mb - sb : mb + na - sb] += count;
-    }
   }
   /// The pairs, held by the model (copies of it share them: they never change).
   void own(std::vector<Entry> entries) {
