@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -203,6 +204,13 @@ TEST_CASE(
   const auto b = c2f::traits::knn_search_batch(exact, c2f::make_view(negative), k, 2);
   CHECK(a.indices == b.indices);
   CHECK(a.sq_dists == b.sq_dists);
+  negative(0, 0) = std::numeric_limits<float>::quiet_NaN();  // a NaN query: the float ranking too, which finds none
+  const auto n_coded = c2f::traits::knn_search_batch(coded, c2f::make_view(negative), k, 2);
+  const auto n_exact = c2f::traits::knn_search_batch(exact, c2f::make_view(negative), k, 2);
+  CHECK(n_coded.found == n_exact.found);
+  CHECK(n_coded.found[0] == 0);
+  CHECK(std::vector<std::size_t>(n_coded.indices.begin() + std::ptrdiff_t(k), n_coded.indices.end()) ==
+        std::vector<std::size_t>(n_exact.indices.begin() + std::ptrdiff_t(k), n_exact.indices.end()));
 }
 
 #endif

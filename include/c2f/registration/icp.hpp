@@ -55,7 +55,7 @@ struct IcpParams {
   /// > 0: ICP first converges on an even subsample of at most this many source points (of those max_source_points
   /// leaves), then goes on from that pose on all of them until it settles again: most iterations search few
   /// points, the last ones every point, so the pose is the full ICP's up to its tolerances. max_iterations bounds
-  /// both phases together, the second gets at least 2. 0: one phase.
+  /// both phases together, except that the second gets at least 2 (so up to max_iterations + 2). 0: one phase.
   std::size_t coarse_source_points = 0;
   std::size_t num_threads = 0;  ///< threads for the neighbour searches (0 = all cores)
 };
@@ -113,7 +113,8 @@ struct IcpPairs {
   /// A source point's search bound: the maximum, or just past its distance to the target point it was paired with
   /// in the step before (moved with the source), when that is nearer. The nearest target point is never farther
   /// than that one, so the tighter bound finds the same point while the search prunes more (the margin covers the
-  /// search's own rounding of the same distance).
+  /// search's own rounding of the same distance). That holds for an exact nearest_within (KdTreeIndex, or any
+  /// index through knn_search); an approximate one may pair otherwise than with the full bound.
   float bound(std::size_t i, const Eigen::Matrix3Xf& target_points, float max_sq) const {
     if (!warm || nn[i] == invalid_index) return max_sq;
     const float sq = (moved.col(Eigen::Index(i)) - target_points.col(Eigen::Index(nn[i]))).squaredNorm();

@@ -30,11 +30,12 @@ struct BruteForceParams {
   std::size_t query_block = 32;   ///< queries per matrix product (one parallel task)
   std::size_t data_block = 4096;  ///< indexed rows per matrix product
   std::size_t rerank_extra = 8;   ///< candidates kept beyond k from the product, then re-ranked exactly
-  /// true: rank by products of 7-bit codes of the rows and queries (each row and query scaled by its largest
-  /// value), then re-rank the best k + quantized_rerank_extra by exact distances. A code's rounding reorders
-  /// rows whose distances differ by some 1e-3 of the rows' squared norms: the result differs from the exact one
-  /// only where more than quantized_rerank_extra rows lie that close to the nearest. Used where the processor
-  /// has AVX-512 VNNI and every row and query is >= 0 (histograms: SHOT, SIFT); otherwise the float ranking.
+  /// true: rank by products of 7-bit codes of the rows (one scale for all: code_max / their largest value) and of
+  /// each query (its own scale), then re-rank the best k + quantized_rerank_extra by exact distances. A code's
+  /// rounding reorders rows whose distances differ by some 1e-3 of the largest row's squared norm: the result
+  /// differs from the exact one only where more than quantized_rerank_extra rows lie that close to the nearest.
+  /// Used where the processor has AVX-512 VNNI and every row is >= 0 (histograms: SHOT, SIFT), for a batch whose
+  /// every value is finite and >= 0; otherwise (decided per call) the float ranking.
   bool quantized_ranking = false;
   std::size_t quantized_rerank_extra = 32;
 };
@@ -88,7 +89,8 @@ class BruteForceIndex {
     const std::size_t nq = std::size_t(queries.rows());
     const std::size_t qb = params_.query_block;
     const std::size_t threads = num_threads != 0 ? num_threads : params_.num_threads;
-    const bool coded = !codes_.empty() && detail::min_max(queries.data(), nq * cols_).first >= 0.0f;
+    const bool coded = !codes_.empty() && detail::all_finite(queries.data(), nq * cols_) &&
+                       detail::min_max(queries.data(), nq * cols_).first >= 0.0f;
     const std::size_t keep = k + (coded ? params_.quantized_rerank_extra : params_.rerank_extra);
     detail::parallel_for((nq + qb - 1) / qb, threads, [&](std::size_t task) {
       const std::size_t q0 = task * qb, nqb = std::min(qb, nq - q0);
@@ -164,8 +166,9 @@ class BruteForceIndex {
   /// every value is >= 0; otherwise none (the float ranking).
   void encode_rows() {
     code_dots_ = detail::code_dots_for_this_cpu();
+    if (!code_dots_ || rows_ == 0) return;  // min_max below runs AVX-512 code: only where the kernel runs
     const auto [lo, hi] = detail::min_max(data_, rows_ * cols_);
-    if (!code_dots_ || rows_ == 0 || lo < 0.0f) return;
+    if (lo < 0.0f) return;
     code_scale_ = hi > 0.0f ? detail::code_max / hi : 1.0f;
     const std::size_t bytes = detail::code_row_bytes(cols_);
     codes_.resize(rows_ * bytes);
