@@ -265,12 +265,15 @@ TEST_CASE("icp on an even subsample of the source pairs at most max_source_point
 }
 
 namespace {
-/// A KD tree that counts its bounded searches (ICP's pairing).
-struct CountingKdTree {
-  static inline std::atomic<std::size_t> searches{0};
+/// A KD tree that counts its bounded searches (ICP's pairing) and those given a bound below `wide_sq`; with
+/// wide_sq > 0 it always searches within wide_sq and applies the bound it was given after: the pairs of an icp that
+/// never tightens its bounds.
+struct ProbedKdTree {
+  static inline std::atomic<std::size_t> searches{0}, tighter{0};
+  static inline float wide_sq = 0.0f;  // 0: search within the bound given
   KdTreeIndex tree;
-  CountingKdTree() = default;
-  explicit CountingKdTree(DescriptorView rows) : tree(rows) {}
+  ProbedKdTree() = default;
+  explicit ProbedKdTree(DescriptorView rows) : tree(rows) {}
   std::size_t size() const { return tree.size(); }
   std::size_t dim() const { return tree.dim(); }
   std::size_t knn_search(const float* q, std::size_t k, std::size_t* idx, float* sq) const {
@@ -278,27 +281,8 @@ struct CountingKdTree {
   }
   std::size_t nearest_within(const float* q, float max_sq, std::size_t* idx, float* sq) const {
     ++searches;
-    return tree.nearest_within(q, max_sq, idx, sq);
-  }
-};
-}  // namespace
-
-namespace {
-/// A KD tree that always searches within a fixed wide bound and then applies the bound it was given: the pairs of an
-/// icp that never tightens its bounds.
-struct WideKdTree {
-  static inline float wide_sq = 0.0f;
-  static inline std::atomic<std::size_t> tighter{0};  // searches given a bound below the wide one
-  KdTreeIndex tree;
-  WideKdTree() = default;
-  explicit WideKdTree(DescriptorView rows) : tree(rows) {}
-  std::size_t size() const { return tree.size(); }
-  std::size_t dim() const { return tree.dim(); }
-  std::size_t knn_search(const float* q, std::size_t k, std::size_t* idx, float* sq) const {
-    return tree.knn_search(q, k, idx, sq);
-  }
-  std::size_t nearest_within(const float* q, float max_sq, std::size_t* idx, float* sq) const {
     tighter += max_sq < wide_sq;
+    if (wide_sq <= 0.0f) return tree.nearest_within(q, max_sq, idx, sq);
     return tree.nearest_within(q, wide_sq, idx, sq) == 1 && *sq < max_sq ? 1 : 0;
   }
 };
@@ -316,13 +300,13 @@ TEST_CASE("icp's bounds tightened to the pairs of the step before find the same 
     p.method = method;
     p.max_correspondence_distance = 0.03f;
     p.max_iterations = 100;
-    WideKdTree::wide_sq = p.max_correspondence_distance * p.max_correspondence_distance;
-    WideKdTree::tighter = 0;
+    ProbedKdTree::wide_sq = p.max_correspondence_distance * p.max_correspondence_distance;
+    ProbedKdTree::tighter = 0;
     const IcpResult tight = icp(c.view, IndexedCloud<KdTreeIndex>(c.model), init, p);
-    const IcpResult wide = icp(c.view, IndexedCloud<WideKdTree>(c.model), init, p);
+    const IcpResult wide = icp(c.view, IndexedCloud<ProbedKdTree>(c.model), init, p);
     INFO("seed " << seed << " iterations " << tight.iterations << ", searches with a tighter bound "
-                 << WideKdTree::tighter);
-    CHECK(WideKdTree::tighter > std::size_t(c.view.cols()));  // every step after the first
+                 << ProbedKdTree::tighter);
+    CHECK(ProbedKdTree::tighter > std::size_t(c.view.cols()));  // every step after the first
     CHECK(tight.T_target_source == wide.T_target_source);
     CHECK(tight.iterations == wide.iterations);
     CHECK(tight.rmse == wide.rmse);
@@ -334,7 +318,7 @@ TEST_CASE("icp converged first on coarse_source_points ends where the full icp e
           "[registration][icp]") {
   const IcpMethod method = GENERATE(IcpMethod::point_to_plane, IcpMethod::point_to_point);
   const IcpCase c = icp_case(2);
-  const IndexedCloud<CountingKdTree> target(c.model);
+  const IndexedCloud<ProbedKdTree> target(c.model);
   const Eigen::Matrix4f init =
       make_pose(Eigen::Vector3f(1, 2, 0.5f), float(8 * M_PI / 180), Eigen::Vector3f(0.015f, 0, 0)) *
       inverse_pose(c.T_scene_model);
@@ -342,14 +326,15 @@ TEST_CASE("icp converged first on coarse_source_points ends where the full icp e
   p.method = method;
   p.max_correspondence_distance = 0.03f;
   p.max_iterations = 100;
-  CountingKdTree::searches = 0;
+  ProbedKdTree::wide_sq = 0.0f;  // searches within the bounds icp gives
+  ProbedKdTree::searches = 0;
   const IcpResult full = icp(c.view, target, init, p);
-  const std::size_t full_searches = CountingKdTree::searches;
+  const std::size_t full_searches = ProbedKdTree::searches;
   REQUIRE(c.view.cols() > 1000);
   p.coarse_source_points = 150;
-  CountingKdTree::searches = 0;
+  ProbedKdTree::searches = 0;
   const IcpResult two = icp(c.view, target, init, p);
-  const std::size_t two_searches = CountingKdTree::searches;
+  const std::size_t two_searches = ProbedKdTree::searches;
   INFO("source points " << c.view.cols() << ", iterations " << full.iterations << " / " << two.iterations
                         << ", searches " << full_searches << " / " << two_searches);
   REQUIRE(full.converged);

@@ -143,6 +143,7 @@ class BruteForceIndex {
   /// Candidates by |x|^2 - 2 q.x over the codes' products (|q|^2 is the same for every row of a query).
   void rank_by_codes(const QueryBlock& Q, std::vector<detail::TopK>& tops) const {
     const std::size_t nqb = std::size_t(Q.rows()), db = params_.data_block, bytes = detail::code_row_bytes(cols_);
+    const detail::CodeDots dots = detail::code_dots_for_this_cpu();  // not null: the rows were coded
     std::vector<std::uint8_t> qc(nqb * bytes);
     std::vector<float> unscale(nqb);  // q.x = product / (query scale * row scale)
     for (std::size_t i = 0; i < nqb; ++i)
@@ -152,7 +153,7 @@ class BruteForceIndex {
     for (std::size_t x0 = 0; x0 < rows_; x0 += db) {
       const std::size_t nxb = std::min(db, rows_ - x0);
       G.resize(nqb * nxb);
-      code_dots_(qc.data(), nqb, codes_.data() + x0 * bytes, nxb, bytes, G.data());
+      dots(qc.data(), nqb, codes_.data() + x0 * bytes, nxb, bytes, G.data());
       for (std::size_t j = 0; j < nxb; ++j) {
         const float xn = sq_norms_[Eigen::Index(x0 + j)];
         for (std::size_t i = 0; i < nqb; ++i) {
@@ -165,11 +166,10 @@ class BruteForceIndex {
   /// The rows' codes, all with one scale (code_max / the largest value), where the processor has the kernel and
   /// every value is >= 0; otherwise none (the float ranking).
   void encode_rows() {
-    code_dots_ = detail::code_dots_for_this_cpu();
-    if (!code_dots_ || rows_ == 0) return;  // min_max below runs AVX-512 code: only where the kernel runs
+    if (!detail::code_dots_for_this_cpu() || rows_ == 0) return;  // min_max runs AVX-512 code: only where VNNI runs
     const auto [lo, hi] = detail::min_max(data_, rows_ * cols_);
     if (lo < 0.0f) return;
-    code_scale_ = hi > 0.0f ? detail::code_max / hi : 1.0f;
+    code_scale_ = detail::code_scale(hi);
     const std::size_t bytes = detail::code_row_bytes(cols_);
     codes_.resize(rows_ * bytes);
     for (std::size_t i = 0; i < rows_; ++i) detail::encode_row(row(i), cols_, code_scale_, codes_.data() + i * bytes);
@@ -191,7 +191,6 @@ class BruteForceIndex {
   Eigen::VectorXf sq_norms_;
   std::vector<std::uint8_t> codes_;  // quantized_ranking: code_row_bytes(cols_) per row; empty: float ranking
   float code_scale_ = 1.0f;
-  detail::CodeDots code_dots_ = nullptr;
 };
 
 }  // namespace c2f

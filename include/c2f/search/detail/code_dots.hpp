@@ -28,6 +28,9 @@ inline std::size_t code_row_bytes(std::size_t d) { return (d + code_row_align - 
 /// by signed bytes).
 inline constexpr float code_max = 127.0f;
 
+/// The scale that maps the largest value `top` to code_max (1 where it is <= 0: all values 0).
+inline float code_scale(float top) { return top > 0.0f ? code_max / top : 1.0f; }
+
 /// The code of one value: round(min(code_max, max(0, x * scale))), halves to even (the processor's rounding).
 inline std::uint8_t code_of(float x, float scale) {
   return std::uint8_t(std::nearbyint(std::min(code_max, std::max(0.0f, x * scale))));
@@ -78,8 +81,7 @@ inline void encode_row(const float* x, std::size_t d, float scale, std::uint8_t*
 
 /// As encode_row() with scale = code_max / the largest value (1 where all are 0), which it returns.
 inline float encode_row(const float* x, std::size_t d, std::uint8_t* out) {
-  const float top = min_max(x, d).second;
-  const float scale = top > 0.0f ? code_max / top : 1.0f;
+  const float scale = code_scale(min_max(x, d).second);
   encode_row(x, d, scale, out);
   return scale;
 }
