@@ -21,6 +21,7 @@ endfunction()
 
 c2f_example(01_minimal 01_minimal.cpp)
 c2f_example(03_custom_index 03_custom_index.cpp)
+c2f_example(05_custom_stage 05_custom_stage.cpp)
 
 c2f_example(c2f_tool c2f/main.cpp)
 target_link_libraries(c2f_tool PRIVATE CLI11::CLI11)
@@ -104,12 +105,13 @@ if(C2F_BUILD_BENCHMARKS)
 endif()
 
 if(NOT C2F_BUILD_PROGRAMS)
-  set_target_properties(c2f_tool 01_minimal 03_custom_index PROPERTIES EXCLUDE_FROM_ALL ON)
+  set_target_properties(c2f_tool 01_minimal 03_custom_index 05_custom_stage PROPERTIES EXCLUDE_FROM_ALL ON)
 endif()
 
 if(C2F_BUILD_TESTS AND C2F_BUILD_PROGRAMS)
   add_test(NAME c2f/example_01_minimal COMMAND 01_minimal)
   add_test(NAME c2f/example_03_custom_index COMMAND 03_custom_index)
+  add_test(NAME c2f/example_05_custom_stage COMMAND 05_custom_stage)
   add_test(NAME c2f/tool_features_demo_small COMMAND c2f_tool features-demo --objects 4 --scenes 2)
   if(TARGET c2f_pcl_workflow)
     # the tool refuses bad input with a message and a non-zero exit

@@ -1,6 +1,7 @@
 // The whole Recognizer on synthetic scenes with exact ground truth: 3 objects, 50% clutter, 40% occlusion.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <thread>
 
@@ -396,4 +397,181 @@ TEST_CASE("a support plane drops hypotheses that sink into it", "[pipeline][plan
   RecognizerParams bad;
   bad.max_below_plane = 2.0;
   CHECK_THROWS_AS(make_recognizer(world, bad), c2f::invalid_argument);
+}
+
+TEST_CASE("stages: a replaced or wrapped stage runs in the built-in one's place, the others stay",
+          "[pipeline][stages]") {
+  const examples::SyntheticSceneWorld world;
+  RecognizerParams p;
+  p.num_threads = 1;  // the stages below count their calls and CHECK inside (Catch2 is not thread-safe)
+  auto rec = make_recognizer(world, p);
+  const examples::SyntheticScene sc = world.scene({0, 1, 2}, 3);
+  const std::vector<Detection> base = rec.recognize(sc.segments);
+  REQUIRE(base.size() == 3);
+  const auto defaults = rec.stages();
+
+  SECTION("the built-in stages wrapped: every one is called, the detections are the same bit for bit") {
+    std::size_t coarse = 0, matching = 0, grouping = 0, pose = 0, refinement = 0, verifier = 0, checks = 0;
+    std::vector<std::uint64_t> seeds;
+    auto st = defaults;
+    st.coarse = [&, f = defaults.coarse](const SceneSegment& s, const auto& dbs, const StageContext& c) {
+      ++coarse;
+      CHECK(dbs.size() == 1);
+      CHECK(c.object == invalid_index);
+      return f(s, dbs, c);
+    };
+    st.matching = [&, f = defaults.matching](const auto& db, DescriptorView q, const auto& surfaces,
+                                             const MatchParams& mp, const StageContext& c) {
+      ++matching;
+      CHECK(c.type == 0);
+      CHECK(mp.max_sq_dist == rec.params().matching.max_sq_dist);
+      return f(db, q, surfaces, mp, c);
+    };
+    st.grouping = [&, f = defaults.grouping](const auto& m, const Eigen::Matrix3Xf& q, const Eigen::Matrix3Xf& mm,
+                                             const StageContext& c) {
+      ++grouping;
+      return f(m, q, mm, c);
+    };
+    st.pose = [&, f = defaults.pose](const Eigen::Matrix3Xf& m, const Eigen::Matrix3Xf& s, const StageContext& c) {
+      ++pose;
+      seeds.push_back(c.seed);
+      // the group's seed: from the base seed, the segment, the candidate and the group
+      CHECK(c.seed ==
+            detail::SplitMix64(p.ransac.seed, (std::uint64_t(c.segment) << 32) ^ (c.candidate << 16) ^ c.group).next());
+      CHECK(c.object < 3);
+      CHECK(c.threads == 1);
+      CHECK(c.axis != nullptr);
+      return f(m, s, c);
+    };
+    st.refinement = [&, f = defaults.refinement](const Eigen::Matrix3Xf& pts, const auto& model,
+                                                 const Eigen::Matrix4f& T, const IcpAnchors* a, const StageContext& c) {
+      ++refinement;
+      return f(pts, model, T, a, c);
+    };
+    st.verifier = [&, f = defaults.verifier](const auto& model, const auto& seg, const Eigen::Matrix4f& T,
+                                             const StageContext& c) {
+      ++verifier;
+      return f(model, seg, T, c);
+    };
+    std::size_t scene_steps = 0;
+    for (auto* step : {&st.support, &st.nms, &st.consistency})
+      *step = [&, f = *step](std::vector<Detection> hyps, const SceneInput& in) {
+        ++scene_steps;
+        CHECK(in.box_of(0).volume() > 0.0f);
+        return f(std::move(hyps), in);
+      };
+    REQUIRE(st.validators.size() == 3);  // free space, support plane, colour
+    for (auto& v : st.validators)
+      v.check = [&, f = v.check](Detection& d, const auto& in, std::string& why) {
+        ++checks;
+        return f(d, in, why);
+      };
+    rec.set_stages(std::move(st));
+    const std::vector<Detection> wrapped = rec.recognize(sc.segments);
+    REQUIRE(wrapped.size() == base.size());
+    for (std::size_t i = 0; i < base.size(); ++i) {
+      CHECK(wrapped[i].object == base[i].object);
+      CHECK(wrapped[i].T_scene_model == base[i].T_scene_model);
+      CHECK(wrapped[i].score == base[i].score);
+    }
+    CHECK(coarse == sc.segments.size());
+    CHECK(matching >= 3);
+    CHECK(grouping >= 3);
+    CHECK(pose >= 3);
+    CHECK(refinement >= 3);
+    CHECK(verifier >= 3);
+    CHECK(checks >= 3 * 3);
+    CHECK(scene_steps == 3);
+    std::sort(seeds.begin(), seeds.end());
+    CHECK(std::adjacent_find(seeds.begin(), seeds.end()) == seeds.end());  // one seed per group
+  }
+
+  SECTION("a pose stage of one's own (Umeyama on every pair of the group, no RANSAC) finds the same objects") {
+    auto st = defaults;
+    std::size_t calls = 0;
+    st.pose = [&](const Eigen::Matrix3Xf& model, const Eigen::Matrix3Xf& scene, const StageContext&) {
+      ++calls;
+      const UmeyamaResult u = umeyama(model, scene);
+      RansacResult r;
+      r.converged = u.valid;
+      r.T_target_source = u.T_target_source;
+      r.num_inliers = u.valid ? std::size_t(model.cols()) : 0;
+      for (std::size_t k = 0; k < r.num_inliers; ++k) r.inliers.push_back(k);
+      return r;
+    };
+    rec.set_stages(st);
+    const std::vector<Detection> dets = rec.recognize(sc.segments);
+    CHECK(calls >= 3);
+    REQUIRE(dets.size() == 3);
+    for (const Detection& d : dets) {
+      const PoseError e = pose_error(d.T_scene_model, sc.T_scene_model[d.object]);
+      INFO(d.name << " error " << e.translation * 1000 << " mm " << e.rotation * 180 / M_PI << " deg");
+      CHECK(e.translation < 0.005);
+      CHECK(e.rotation * 180 / M_PI < 2.0);
+      CHECK(d.stats.ransac_inliers == d.stats.group_size);  // its inliers: the whole group
+    }
+    // a pose stage that names a pair the group does not have is refused
+    st.pose = [](const Eigen::Matrix3Xf& model, const Eigen::Matrix3Xf&, const StageContext&) {
+      RansacResult r;
+      r.converged = true;
+      r.num_inliers = 3;
+      r.inliers = {0, 1, std::size_t(model.cols())};
+      return r;
+    };
+    rec.set_stages(st);
+    CHECK_THROWS_AS(rec.recognize(sc.segments), invalid_argument);
+  }
+
+  SECTION("a validator of one's own drops a hypothesis, and the explanation says which and why") {
+    auto st = defaults;
+    st.validators.push_back({"not object_1", Stage::validator, [](Detection& d, const auto& in, std::string& why) {
+                               CHECK(in.model.size() > 0);
+                               if (d.object != 1) return true;
+                               why = "object 1 is not wanted";
+                               return false;
+                             }});
+    rec.set_stages(std::move(st));
+    RecognitionExplanation explain;
+    const std::vector<Detection> dets = rec.recognize(sc.segments, {}, nullptr, &explain);
+    REQUIRE(dets.size() == 2);
+    for (const Detection& d : dets) CHECK(d.object != 1);
+    CHECK(std::any_of(explain.hypotheses.begin(), explain.hypotheses.end(), [](const HypothesisRecord& h) {
+      return h.object == 1 && h.stage == Stage::validator && h.reason == "not object_1: object 1 is not wanted";
+    }));
+    CHECK(explanation_text(explain).find("validator: not object_1") != std::string::npos);
+  }
+
+  SECTION("a scene-level stage of one's own: only the best-scoring detection stands, the others end at nms") {
+    auto st = defaults;
+    st.nms = [](std::vector<Detection> hyps, const SceneInput&) {
+      // (no std::stable_sort of Detections: its buffer is not aligned for their Eigen members)
+      const auto best = std::max_element(hyps.begin(), hyps.end(),
+                                         [](const Detection& a, const Detection& b) { return a.score < b.score; });
+      return best == hyps.end() ? hyps : std::vector<Detection>{*best};
+    };
+    rec.set_stages(std::move(st));
+    RecognitionExplanation explain;
+    const std::vector<Detection> dets = rec.recognize(sc.segments, {}, nullptr, &explain);
+    REQUIRE(dets.size() == 1);
+    CHECK(dets[0].score == std::max({base[0].score, base[1].score, base[2].score}));
+    std::size_t at_nms = 0;
+    for (const HypothesisRecord& h : explain.hypotheses) at_nms += h.stage == Stage::nms;
+    CHECK(at_nms >= 2);
+  }
+
+  SECTION("set_stages refuses an empty stage or check") {
+    auto st = defaults;
+    st.refinement = nullptr;
+    CHECK_THROWS_AS(rec.set_stages(st), invalid_argument);
+    st = defaults;
+    st.validators.push_back({"empty", Stage::validator, nullptr});
+    CHECK_THROWS_AS(rec.set_stages(st), invalid_argument);
+    st = defaults;
+    st.consistency = nullptr;
+    CHECK_THROWS_AS(rec.set_stages(st), invalid_argument);
+    // the built-in stages stand after a refused call
+    const std::vector<Detection> again = rec.recognize(sc.segments);
+    REQUIRE(again.size() == base.size());
+    for (std::size_t i = 0; i < base.size(); ++i) CHECK(again[i].T_scene_model == base[i].T_scene_model);
+  }
 }

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdio>
 #include <limits>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,7 @@ enum class Stage {
   free_space,        ///< the depth image sees through the posed model (max_free_space_violation)
   support_plane,     ///< the posed model sinks into the support plane (max_below_plane)
   colour,            ///< the print disagrees with the segment's colours (colour_veto)
+  validator,         ///< a validator of the program's own (RecognizerStages::validators) dropped it
   outsupported,      ///< a competing pose of the instance has far more support (support_margin)
   nms,               ///< a better-scoring duplicate (non-maximum suppression)
   consistency,       ///< overlaps a better hypothesis of the scene (scene consistency), or merged into it
@@ -53,6 +55,8 @@ inline const char* stage_name(Stage s) {
       return "support_plane";
     case Stage::colour:
       return "colour";
+    case Stage::validator:
+      return "validator";
     case Stage::outsupported:
       return "outsupported";
     case Stage::nms:
@@ -64,6 +68,17 @@ inline const char* stage_name(Stage s) {
   }
   return "?";
 }
+
+namespace detail {
+/// The parts of a record's reason as one text, numbers to 3 significant digits.
+template <class... Parts>
+std::string reason_text(const Parts&... parts) {
+  std::ostringstream os;
+  os.precision(3);
+  (os << ... << parts);
+  return os.str();
+}
+}  // namespace detail
 
 /// A candidate object of one segment, after the coarse stage and the matching.
 struct CandidateRecord {

@@ -15,7 +15,6 @@
 #include <limits>
 #include <memory>
 #include <mutex>
-#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -28,8 +27,10 @@
 #include "c2f/core/pose.hpp"
 #include "c2f/core/traits.hpp"
 #include "c2f/core/types.hpp"
+#include "c2f/pipeline/detection.hpp"
 #include "c2f/pipeline/explanation.hpp"
 #include "c2f/pipeline/model_structures.hpp"
+#include "c2f/pipeline/stages.hpp"
 #include "c2f/recognition/geometric_consistency.hpp"
 #include "c2f/recognition/matching.hpp"
 #include "c2f/recognition/voting.hpp"
@@ -47,27 +48,6 @@
 #include "c2f/verification/scene_consistency.hpp"
 
 namespace c2f {
-
-/// Keypoints and descriptors of one more descriptor type in a segment (the generalized feature vector:
-/// e.g. SIFT on the colour image, back-projected to 3D, beside SHOT).
-struct SegmentFeatures {
-  Eigen::Matrix3Xf keypoints;    ///< 3 x K keypoints [m], scene frame
-  DescriptorMatrix descriptors;  ///< K x D descriptors of that type
-};
-
-/// One scene segment: its dense surface (for ICP and verification) and its sparse model M^s.
-struct SceneSegment {
-  Eigen::Matrix3Xf points;       ///< 3 x N surface points [m], scene (camera) frame
-  Eigen::Matrix3Xf normals;      ///< 3 x N unit normals of those points
-  Eigen::Matrix3Xf keypoints;    ///< 3 x K keypoints [m], scene frame
-  DescriptorMatrix descriptors;  ///< K x D descriptors, row i describes keypoints.col(i)
-  /// Features of the extra descriptor types, in the order of Recognizer::add_descriptor_type (fewer
-  /// entries than types, or empty ones: that type found nothing in this segment).
-  std::vector<SegmentFeatures> extra;
-  /// Optional: 3 x N RGB in [0, 1] of the surface points. With the models' colours
-  /// (Recognizer::set_model_colours) the print picks among the turns of a near surface of revolution.
-  Eigen::Matrix3Xf colours;
-};
 
 /// Builds a SceneSegment from any cloud types (the surface cloud must have normals) and features.
 /// @throws c2f::invalid_argument when keypoints and descriptors differ in number or a value is NaN/inf
@@ -89,61 +69,6 @@ SceneSegment make_segment(const SurfaceCloud& surface, const KeypointCloud& keyp
   s.descriptors = copy_descriptors(descriptors, "make_segment");
   return s;
 }
-
-/// What each stage saw for one detection.
-struct DetectionStats {
-  std::size_t candidate_surfaces = 0;   ///< LNBNN candidate surfaces of this object in the segment
-  double vote_share = 0.0;              ///< the object's share of the segment's votes (summed over descriptor types)
-  std::size_t matches = 0;              ///< descriptor correspondences after the threshold (all types)
-  std::size_t extra_matches = 0;        ///< of those, from the extra descriptor types
-  std::size_t group_size = 0;           ///< correspondences of the geometric-consistency group
-  std::size_t ransac_iterations = 0;    ///< hypotheses RANSAC drew
-  std::size_t ransac_inliers = 0;       ///< RANSAC inliers among the group
-  double ppf_votes = 0.0;               ///< votes of the point-pair-feature cluster it came from (0: from RANSAC)
-  bool icp_converged = false;           ///< ICP reported convergence
-  std::size_t icp_iterations = 0;       ///< ICP iterations
-  double icp_rmse = 0.0;                ///< ICP RMS distance [m]
-  double icp_inlier_ratio = 0.0;        ///< segment points paired by ICP
-  double histogram_intersection = 0.0;  ///< S(A, B), Eq. 8
-  double scene_inlier_ratio = 0.0;      ///< segment points explained by the posed model
-  double model_inlier_ratio = 0.0;      ///< visible model points explained by the segment
-  double free_space_violation = 0.0;    ///< tested model points the depth image sees through (0 without one)
-  double below_plane = 0.0;             ///< model points below the support plane (0 without one)
-  /// Chromaticity correlation of the segment's colours with the posed model's (resolve_turn's colour agreement);
-  /// NaN without colours on both sides or where the print hardly varies
-  double colour_correlation = std::numeric_limits<double>::quiet_NaN();
-  /// The turn about the model's near-symmetry axis that replaced the fine stage's pose, in units of
-  /// 360 / RevolutionParams::turns degrees (0: the pose RANSAC and ICP found; see RecognizerParams::revolution)
-  std::size_t turn = 0;
-};
-
-/// Wall time of each stage for the segment a detection came from [ms].
-struct StageTimings {
-  double coarse_ms = 0.0;        ///< LNBNN + voting
-  double matching_ms = 0.0;      ///< descriptor matching
-  double grouping_ms = 0.0;      ///< geometric consistency
-  double ransac_ms = 0.0;        ///< Umeyama inside RANSAC
-  double icp_ms = 0.0;           ///< ICP
-  double verification_ms = 0.0;  ///< verifier
-};
-
-/// One recognised object instance.
-struct Detection {
-  std::size_t object = 0;                                       ///< object id in the database
-  std::string name;                                             ///< object name
-  Eigen::Matrix4f T_scene_model = Eigen::Matrix4f::Identity();  ///< model frame -> scene (camera) frame
-  /// The pose ICP refined, before a turn about the model's axis replaced it (RecognizerParams::revolution; equal
-  /// to T_scene_model where none did). Where ICP did not converge, the pose it started from; after a merge of two
-  /// segments (scene consistency), the merge's ICP pose.
-  Eigen::Matrix4f T_refined = Eigen::Matrix4f::Identity();
-  double score = 0.0;                 ///< verification score in [0, 1], comparable across objects
-  std::vector<std::size_t> segments;  ///< segments it explains (more than one after a merge)
-  DetectionStats stats;
-  StageTimings timings;
-  IcpAnchors anchors;  ///< the RANSAC inlier keypoint pairs (scene -> model) that anchored ICP (none after a turn)
-  /// its entry in RecognitionExplanation::hypotheses when recognize() was given one, else invalid_index
-  std::size_t hypothesis = invalid_index;
-};
 
 /// A progress event of recognize(); callbacks are called one at a time, possibly from worker threads.
 struct RecognitionEvent {
@@ -228,7 +153,10 @@ struct RecognizerParams {
   /// verifier score (and min_score), in [0, 1], between the scores of false and true PPF poses
   /// (docs/real_data.md has them).
   double ppf_min_score = 0.5;
-  std::size_t num_threads = 0;  ///< threads (0 = all cores); results never depend on it
+  /// threads (0 = all cores); results never depend on it. The Recognizer shares them out (StageContext::threads: one
+  /// per segment where several segments run at once): the num_threads fields of the stages' own parameters are not
+  /// read, and RansacParams::seed only as the base seed of every group's own.
+  std::size_t num_threads = 0;
 };
 
 /// Owns a trained database and the dense model of each object, and recognises objects in segmented
@@ -302,6 +230,53 @@ class Recognizer {
     if (use_axes)
       for (RevolutionAxis& a : axes_) a.found = a.min_overlap >= params.revolution.min_overlap;
     axes_.resize(models_.size());  // no axis where revolution is off
+    stages_ = default_stages(params_);
+  }
+
+  using Stages = RecognizerStages<DbIndex, PointIndex>;
+  /// The built-in stages with the parameters of `params` (those a Recognizer made with `params` runs): a program
+  /// that replaces one stage starts from these (c2f/pipeline/stages.hpp).
+  static Stages default_stages(const Params& params) {
+    Stages s;
+    s.coarse = CoarseStage<DbIndex>{params.lnbnn, params.voting};
+    s.matching = MatchingStage<MatchIndex, DbIndex>{};
+    s.grouping = GroupingStage{params.grouping};
+    s.pose = RansacStage{params.ransac};
+    s.refinement = IcpStage<PointIndex>{params.icp};
+    s.verifier = VerifierStage<PointIndex>{params.verification};
+    s.validators = {{"free space", Stage::free_space,
+                     FreeSpaceValidator<PointIndex>{params.free_space, params.max_free_space_violation}},
+                    {"support plane", Stage::support_plane,
+                     SupportPlaneValidator<PointIndex>{params.max_below_plane, params.plane_tolerance}},
+                    {"colour", Stage::colour,
+                     ColourValidator<PointIndex>{params.colour_veto, params.verification.inlier_distance,
+                                                 params.revolution.max_points}}};
+    s.support = SupportStage{SupportParams{params.support_margin, params.support_ratio}, params.nms,
+                             params.consistency.min_overlap};
+    s.nms = NmsStage{params.nms};
+    s.consistency = ConsistencyStage{params.consistency};
+    return s;
+  }
+  /// The stages recognize() runs (default_stages(params()) unless set_stages replaced them).
+  const Stages& stages() const { return stages_; }
+  /// Replaces the stages, e.g. with stages() where one is changed, wrapped or a validator added.
+  /// Not thread-safe: call it before recognize(), not while recognize() runs.
+  /// @throws c2f::invalid_argument when a stage, or a validator's check, is empty
+  void set_stages(Stages stages) {
+    const char* fn = "Recognizer::set_stages: ";
+    detail::require(bool(stages.coarse), fn, "the coarse stage is empty");
+    detail::require(bool(stages.matching), fn, "the matching stage is empty");
+    detail::require(bool(stages.grouping), fn, "the grouping stage is empty");
+    detail::require(bool(stages.pose), fn, "the pose stage is empty");
+    detail::require(bool(stages.refinement), fn, "the refinement stage is empty");
+    detail::require(bool(stages.verifier), fn, "the verifier stage is empty");
+    for (const auto& v : stages.validators) {
+      detail::require(bool(v.check), fn, "the validator '", v.name, "' is empty");
+      detail::require(v.stage != Stage::detected, fn, "the validator '", v.name, "' would end hypotheses as detected");
+    }
+    detail::require(bool(stages.support) && bool(stages.nms) && bool(stages.consistency), fn,
+                    "a scene-level stage (support, nms, consistency) is empty");
+    stages_ = std::move(stages);
   }
 
   /// Adds a descriptor type with its own merged database (one index over all its surfaces) over the same
@@ -416,20 +391,28 @@ class Recognizer {
     };
     // hypotheses that fail validation go first, so that they cannot suppress a valid one below
     std::vector<Detection> all = validated(per_segment, segments, depth, support_plane, rec);
-    auto box_of = [&](std::size_t object) { return models_[object].box(); };
+    const SceneInput scene_in{[&](std::size_t object) {
+                                detail::require(object < models_.size(), "Recognizer: no object ", object);
+                                return models_[object].box();
+                              },
+                              [&](const Detection& kept, const Detection& weaker) {
+                                check_given(kept, segments.size(), "a scene step");
+                                check_given(weaker, segments.size(), "a scene step");
+                                return merge_detections(kept, weaker, segments, threads, depth,
+                                                        scene.size() > 0 ? &scene : nullptr);
+                              }};
+    auto checked = [&](std::vector<Detection> v, const char* step) {
+      for (const Detection& d : v) check_given(d, segments.size(), step);
+      return v;
+    };
     std::vector<Detection> before = explain ? all : std::vector<Detection>{};
-    all = drop_outsupported(
-        std::move(all), box_of, [](const Detection& d) { return d.stats.ransac_inliers; },
-        SupportParams{params_.support_margin, params_.support_ratio}, params_.nms, params_.consistency.min_overlap);
+    all = checked(stages_.support(std::move(all), scene_in), "the support step");
     if (explain) end_dropped(before, all, Stage::outsupported, "a competing pose with more RANSAC inliers: ", rec);
     if (explain) before = all;
-    all = non_maximum_suppression(std::move(all), params_.nms);
+    all = checked(stages_.nms(std::move(all), scene_in), "the nms step");
     if (explain) end_dropped(before, all, Stage::nms, "a duplicate of ", rec);
     if (explain) before = all;
-    auto merge = [&](const Detection& kept, const Detection& weaker) {
-      return merge_detections(kept, weaker, segments, threads, depth, scene.size() > 0 ? &scene : nullptr);
-    };
-    all = enforce_scene_consistency(std::move(all), box_of, merge, params_.consistency);
+    all = checked(stages_.consistency(std::move(all), scene_in), "the consistency step");
     if (explain) end_dropped(before, all, Stage::consistency, "overlaps (or merged into) ", rec);
     std::vector<Detection> out;
     for (auto& d : all) {
@@ -462,8 +445,8 @@ class Recognizer {
       for (auto& h : hyp_records[s]) explain.hypotheses.push_back(std::move(h));
     }
   }
-  // the hypotheses of every segment that pass validation (score and model inliers, free space, the support plane,
-  // colour); the others end in their records (`rec`: a detection's record)
+  // the hypotheses of every segment that pass validation (score and model inliers, then the validators: by default
+  // free space, the support plane, colour); the others end in their records (`rec`: a detection's record)
   template <class Rec>
   std::vector<Detection> validated(std::vector<std::vector<Detection>>& per_segment,
                                    const std::vector<SceneSegment>& segments, const DepthImage* depth,
@@ -475,25 +458,27 @@ class Recognizer {
           end_invalid(rec(d), d);
           continue;
         }
-        if (!free_space_ok(d, depth)) {
-          rec(d).free_space_violation = d.stats.free_space_violation;
-          close_record(rec(d), Stage::free_space, "free-space violations ", d.stats.free_space_violation,
-                       " > max_free_space_violation ", params_.max_free_space_violation);
+        const ValidationInput<PointIndex> in{segments, models_[d.object], model_colours(d.object), depth,
+                                             support_plane};
+        std::string why;
+        const Validator<PointIndex>* failed = nullptr;
+        for (const Validator<PointIndex>& validator : stages_.validators) {
+          why.clear();
+          const bool passed = validator.check(d, in, why);
+          check_given(d, segments.size(), "a validator");
+          if (!passed) {
+            failed = &validator;
+            break;
+          }
+        }
+        HypothesisRecord& h = rec(d);
+        h.free_space_violation = d.stats.free_space_violation;
+        h.colour_correlation = d.stats.colour_correlation;
+        if (failed) {
+          h.stage = failed->stage;
+          h.reason = failed->stage == Stage::validator ? failed->name + ": " + why : why;
           continue;
         }
-        rec(d).free_space_violation = d.stats.free_space_violation;
-        if (!plane_ok(d, support_plane)) {
-          close_record(rec(d), Stage::support_plane, "model points below the support plane ", d.stats.below_plane,
-                       " > max_below_plane ", params_.max_below_plane);
-          continue;
-        }
-        if (!colour_ok(d, segments)) {
-          rec(d).colour_correlation = d.stats.colour_correlation;
-          close_record(rec(d), Stage::colour, "colour correlation ", d.stats.colour_correlation, " < colour_veto ",
-                       params_.colour_veto);
-          continue;
-        }
-        rec(d).colour_correlation = d.stats.colour_correlation;
         all.push_back(std::move(d));
       }
     return all;
@@ -520,10 +505,7 @@ class Recognizer {
   template <class... Parts>
   static void close_record(HypothesisRecord& h, Stage stage, const Parts&... parts) {
     h.stage = stage;
-    std::ostringstream os;
-    os.precision(3);
-    (os << ... << parts);
-    h.reason = os.str();
+    h.reason = detail::reason_text(parts...);
   }
   void end_invalid(HypothesisRecord& h, const Detection& d) const {
     h.score = d.score, h.model_inlier_ratio = d.stats.model_inlier_ratio, h.T_scene_model = d.T_scene_model;
@@ -533,6 +515,17 @@ class Recognizer {
     else
       close_record(h, Stage::model_inliers, "model inliers ", d.stats.model_inlier_ratio, " < min_model_inlier_ratio ",
                    params_.min_model_inlier_ratio);
+  }
+  // a hypothesis a stage of the program's own gave back or changed: an object, segments and a pose the scene has
+  void check_given(const Detection& d, std::size_t num_segments, const char* who) const {
+    const char* fn = "Recognizer: ";
+    detail::require(d.object < models_.size(), fn, who, " gave a hypothesis of object ", d.object, " of ",
+                    models_.size());
+    detail::require(!d.segments.empty(), fn, who, " gave a hypothesis of no segment");
+    for (std::size_t s : d.segments)
+      detail::require(s < num_segments, fn, who, " gave a hypothesis of segment ", s, " of ", num_segments);
+    detail::require(d.T_scene_model.allFinite() && std::isfinite(d.score), fn, who,
+                    " gave a hypothesis with a NaN or infinite pose or score");
   }
   void check_segment(const SceneSegment& s, std::size_t i) const {
     const char* fn = "Recognizer::recognize: ";
@@ -564,63 +557,12 @@ class Recognizer {
     }
   }
 
-  // one candidate object of a segment with its candidate surfaces per descriptor type (0 = primary)
-  struct Candidate {
-    std::size_t object = 0;
-    double vote_share = 0.0;  // summed over the types
-    std::size_t rank = 0;     // position among the primary's candidates (past them: after them)
-    std::vector<std::vector<std::size_t>> surfaces;
-  };
-
-  // The coarse stage over every descriptor type, combined as add_descriptor_type() describes.
-  std::vector<Candidate> coarse_candidates(const SceneSegment& seg, std::size_t threads) const {
-    const std::size_t types = 1 + extra_.size();
-    LnbnnParams lp = params_.lnbnn;
-    lp.num_threads = threads;
-    std::vector<Candidate> out;
-    auto entry = [&](std::size_t object) -> Candidate& {
-      for (auto& c : out)
-        if (c.object == object) return c;
-      out.push_back({object, 0.0, invalid_index, std::vector<std::vector<std::size_t>>(types)});
-      return out.back();
-    };
-    for (std::size_t t = 0; t < types; ++t) {
-      const DescriptorMatrix* d = type_descriptors(seg, t);
-      if (!d || d->rows() == 0) continue;
-      const std::vector<ObjectCandidate> votes = vote(lnbnn(type_db(t), *d, lp), params_.voting);
-      for (std::size_t r = 0; r < votes.size(); ++r) {
-        Candidate& c = entry(votes[r].object);
-        c.vote_share += votes[r].vote_share;
-        c.surfaces[t] = votes[r].surfaces;
-        if (t == 0) c.rank = r;
-      }
-    }
-    // a type that did not vote for a candidate: its surfaces of the views the other types chose
-    for (auto& c : out)
-      for (std::size_t t = 0; t < types; ++t) {
-        if (!c.surfaces[t].empty()) continue;
-        const auto [first, count] = type_db(t).object_surfaces(c.object);
-        for (std::size_t u = 0; u < types; ++u)
-          for (std::size_t s : c.surfaces[u]) {
-            const std::size_t view = type_db(u).surface(s).view;
-            for (std::size_t k = first; k < first + count; ++k)
-              if (type_db(t).surface(k).view == view &&
-                  std::find(c.surfaces[t].begin(), c.surfaces[t].end(), k) == c.surfaces[t].end())
-                c.surfaces[t].push_back(k);
-          }
-      }
-    if (types > 1)  // one type: the vote's own order (its rule), exactly as without extra types
-      std::stable_sort(out.begin(), out.end(), [](const Candidate& a, const Candidate& b) {
-        if (a.vote_share != b.vote_share) return a.vote_share > b.vote_share;
-        return a.rank < b.rank;
-      });
+  using Candidate = CoarseCandidate;
+  // the database of every descriptor type (0 = primary), as the coarse stage takes them
+  std::vector<const FeatureDatabase<DbIndex>*> type_dbs() const {
+    std::vector<const FeatureDatabase<DbIndex>*> out{&db_};
+    for (const ExtraType& e : extra_) out.push_back(&e.db);
     return out;
-  }
-
-  // a segment's descriptors of type t (0 = primary), or nullptr when it has none of that type
-  static const DescriptorMatrix* type_descriptors(const SceneSegment& seg, std::size_t t) {
-    if (t == 0) return &seg.descriptors;
-    return t - 1 < seg.extra.size() ? &seg.extra[t - 1].descriptors : nullptr;
   }
   const FeatureDatabase<DbIndex>& type_db(std::size_t t) const { return t == 0 ? db_ : extra_[t - 1].db; }
 
@@ -637,6 +579,14 @@ class Recognizer {
     const Eigen::Vector4f* plane;
   };
 
+  // what a fine stage of the ci-th candidate (object) of the segment is told
+  StageContext stage_context(const SegmentContext& ctx, std::size_t object, std::size_t ci) const {
+    StageContext sc;
+    sc.segment = ctx.s, sc.object = object, sc.candidate = ci, sc.threads = ctx.threads;
+    sc.axis = &axes_[object];
+    return sc;
+  }
+
   // one candidate's correspondences of every descriptor type, pooled: pair k is (Q.col(k), M.col(k))
   struct CandidateMatches {
     std::vector<Correspondence> matches;
@@ -644,17 +594,21 @@ class Recognizer {
     std::size_t candidate_surfaces = 0, extra_matches = 0;
   };
 
-  CandidateMatches candidate_matches(const SegmentContext& ctx, const Candidate& cand) const {
+  CandidateMatches candidate_matches(const SegmentContext& ctx, std::size_t ci, const Candidate& cand) const {
     CandidateMatches cm;
     std::vector<Eigen::Vector3f> scene_pts, model_pts;
     for (std::size_t t = 0; t < 1 + extra_.size(); ++t) {
-      const DescriptorMatrix* d = type_descriptors(ctx.seg, t);
+      const DescriptorMatrix* d = segment_descriptors(ctx.seg, t);
       if (!d || d->rows() == 0 || cand.surfaces[t].empty()) continue;
       const Eigen::Matrix3Xf& kp = t == 0 ? ctx.seg.keypoints : ctx.seg.extra[t - 1].keypoints;
-      MatchParams mp = t == 0 ? params_.matching : extra_[t - 1].matching;
-      mp.num_threads = ctx.threads;
+      const MatchParams& mp = t == 0 ? params_.matching : extra_[t - 1].matching;
+      StageContext sc = stage_context(ctx, cand.object, ci);
+      sc.type = t;
       cm.candidate_surfaces += cand.surfaces[t].size();
-      for (const Correspondence& c : match_surfaces<MatchIndex>(type_db(t), make_view(*d), cand.surfaces[t], mp)) {
+      for (const Correspondence& c : stages_.matching(type_db(t), make_view(*d), cand.surfaces[t], mp, sc)) {
+        detail::require(c.query < std::size_t(d->rows()) && c.model < type_db(t).size() && std::isfinite(c.sq_dist),
+                        "Recognizer: the matching stage gave a pair outside the segment's or the database's rows, "
+                        "or a NaN distance");
         cm.matches.push_back({cm.matches.size(), cm.matches.size(), c.sq_dist});
         scene_pts.push_back(kp.col(Eigen::Index(c.query)));
         model_pts.push_back(type_db(t).points().col(Eigen::Index(c.model)));
@@ -727,10 +681,14 @@ class Recognizer {
       dst.col(Eigen::Index(k)) = cm.Q.col(Eigen::Index(members[k]));
     }
     const auto t0 = Clock::now();
-    RansacParams rp = params_.ransac;
-    rp.num_threads = ctx.threads;
-    rp.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(ctx.s) << 32) ^ (ci << 16) ^ gi).next();
-    const RansacResult rr = ransac(src, dst, rp);
+    StageContext sc = stage_context(ctx, cand.object, ci);
+    sc.group = gi;
+    sc.seed = detail::SplitMix64(params_.ransac.seed, (std::uint64_t(ctx.s) << 32) ^ (ci << 16) ^ gi).next();
+    const RansacResult rr = stages_.pose(src, dst, sc);
+    for (std::size_t k : rr.inliers)
+      detail::require(k < members.size(), "Recognizer: the pose stage gave inlier ", k, " of ", members.size(),
+                      " pairs");
+    detail::require(!rr.converged || rr.T_target_source.allFinite(), "Recognizer: the pose stage gave a NaN pose");
     tm.ransac_ms = detail::ms_since(t0);
     const double support = params_.min_keypoint_support * double(ctx.support_base);
     const std::size_t required = std::size_t(std::ceil(support - 1e-9));
@@ -810,14 +768,25 @@ class Recognizer {
     const SegmentContext ctx{seg, cloud, s, threads, support_base, depth, srec, hrec, scene, plane};
     StageTimings base;
     auto t0 = Clock::now();
-    const std::vector<Candidate> candidates = coarse_candidates(seg, threads);
+    StageContext coarse_ctx;
+    coarse_ctx.segment = s, coarse_ctx.threads = threads;
+    const std::vector<Candidate> candidates = stages_.coarse(seg, type_dbs(), coarse_ctx);
+    for (const Candidate& c : candidates) {
+      detail::require(c.object < db_.num_objects() && c.surfaces.size() == 1 + extra_.size(),
+                      "Recognizer: the coarse stage gave object ", c.object, " of ", db_.num_objects(), " with ",
+                      c.surfaces.size(), " surface lists for ", 1 + extra_.size(), " descriptor types");
+      for (std::size_t t = 0; t < c.surfaces.size(); ++t)
+        for (std::size_t k : c.surfaces[t])
+          detail::require(k < type_db(t).num_surfaces(), "Recognizer: the coarse stage gave surface ", k, " of ",
+                          type_db(t).num_surfaces());
+    }
     base.coarse_ms = detail::ms_since(t0);
     report(s, "coarse", 0);
     for (std::size_t ci = 0; ci < candidates.size(); ++ci) {
       const Candidate& cand = candidates[ci];
       StageTimings tm = base;
       t0 = Clock::now();
-      const CandidateMatches cm = candidate_matches(ctx, cand);
+      const CandidateMatches cm = candidate_matches(ctx, ci, cand);
       tm.matching_ms = detail::ms_since(t0);
       CandidateRecord* crec = nullptr;
       if (srec) {
@@ -831,9 +800,14 @@ class Recognizer {
         continue;
       }
       t0 = Clock::now();
-      const std::vector<CorrespondenceGroup> groups = group_correspondences(cm.matches, cm.Q, cm.M, params_.grouping);
+      const std::vector<CorrespondenceGroup> groups =
+          stages_.grouping(cm.matches, cm.Q, cm.M, stage_context(ctx, cand.object, ci));
       tm.grouping_ms = detail::ms_since(t0);
       if (crec) crec->groups = groups.size();
+      for (const CorrespondenceGroup& g : groups)
+        for (std::size_t k : g.members)
+          detail::require(k < cm.matches.size(), "Recognizer: the grouping stage gave pair ", k, " of ",
+                          cm.matches.size());
       for (std::size_t gi = 0; gi < groups.size(); ++gi)
         group_hypothesis(ctx, ci, gi, cand, cm, groups[gi].members, tm, crec, out);
       ppf_fallback(ctx, ci, cand, cm, first_of_candidate, tm, crec, out);
@@ -937,55 +911,25 @@ class Recognizer {
     evidence.model_colours = &mc;
   }
 
-  // the free-space check, recorded in the statistics; true without a depth image
+  // the built-in free-space check, recorded in the statistics; true without a depth image
   bool free_space_ok(Detection& d, const DepthImage* depth) const {
     d.stats.free_space_violation = free_space_violation(d, depth);
     return d.stats.free_space_violation <= params_.max_free_space_violation;
   }
   // the share of d's tested model points the depth image sees through (0 without one, or without model normals)
   double free_space_violation(const Detection& d, const DepthImage* depth) const {
-    const IndexedCloud<PointIndex>& model = models_[d.object];
-    if (!depth || depth->empty() || !model.has_normals()) return 0.0;
-    return free_space_check(model.points(), model.normals(), d.T_scene_model, *depth, params_.free_space)
-        .violation_ratio();
+    return FreeSpaceValidator<PointIndex>::violation(d, models_[d.object], depth, params_.free_space);
   }
-
-  // the support-plane check, recorded in the statistics; true without a plane
+  // the built-in support-plane check, recorded in the statistics; true without a plane
   bool plane_ok(Detection& d, const Eigen::Vector4f* plane) const {
-    if (!plane || !plane->allFinite() || plane->head<3>().norm() < 1e-6f) return true;
-    const Eigen::Vector3f n = plane->head<3>().normalized();
-    const float off = (*plane)(3) / plane->head<3>().norm();
-    const Eigen::Matrix3Xf& P = models_[d.object].points();
-    const Eigen::Index step = std::max<Eigen::Index>(1, P.cols() / 2000);
-    const Eigen::Matrix3f R = d.T_scene_model.topLeftCorner<3, 3>();
-    const Eigen::Vector3f t = d.T_scene_model.topRightCorner<3, 1>();
-    std::size_t below = 0, total = 0;
-    for (Eigen::Index i = 0; i < P.cols(); i += step, ++total)
-      if (n.dot(R * P.col(i) + t) + off < -params_.plane_tolerance) ++below;
-    d.stats.below_plane = total ? double(below) / double(total) : 0.0;
-    return d.stats.below_plane <= params_.max_below_plane;
+    return !SupportPlaneValidator<PointIndex>::measure(d, models_[d.object].points(), plane, params_.plane_tolerance) ||
+           d.stats.below_plane <= params_.max_below_plane;
   }
-
-  // the colour check, recorded in the statistics; true without colours or where the print says nothing
+  // the built-in colour check, recorded in the statistics; true without colours or where the print says nothing
   bool colour_ok(Detection& d, const std::vector<SceneSegment>& segments) const {
-    const Eigen::Matrix3Xf& mc = model_colours(d.object);
-    if (mc.cols() == 0) return true;
-    Eigen::Index n = 0;
-    for (std::size_t s : d.segments) {
-      if (segments[s].colours.cols() == 0) return true;
-      n += segments[s].points.cols();
-    }
-    Eigen::Matrix3Xf P(3, n), C(3, n);
-    n = 0;
-    for (std::size_t s : d.segments) {
-      P.middleCols(n, segments[s].points.cols()) = segments[s].points;
-      C.middleCols(n, segments[s].points.cols()) = segments[s].colours;
-      n += segments[s].points.cols();
-    }
-    d.stats.colour_correlation =
-        detail::colour_correlation(models_[d.object], mc, P, C, d.T_scene_model, params_.verification.inlier_distance,
-                                   params_.revolution.max_points);
-    return !(d.stats.colour_correlation < params_.colour_veto);  // NaN passes
+    return !ColourValidator<PointIndex>::measure(d, models_[d.object], model_colours(d.object), segments,
+                                                 params_.verification.inlier_distance, params_.revolution.max_points) ||
+           !(d.stats.colour_correlation < params_.colour_veto);  // NaN passes
   }
 
   double min_score_of(const Detection& d) const {
@@ -997,32 +941,27 @@ class Recognizer {
 
   // ICP of the segment's points onto the model, then the verifier; fills pose, score and statistics. False, with
   // only ICP run, where the ICP pose is a duplicate of an earlier hypothesis' (skip_duplicate_groups).
-  template <class SegmentIndex>
-  bool refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<SegmentIndex>& cloud,
+  bool refine_and_verify(Detection& d, const Eigen::Matrix3Xf& points, const IndexedCloud<PointIndex>& cloud,
                          std::size_t threads, StageTimings& tm, const TurnEvidence& evidence,
                          const IndexedCloud<PointIndex>* scene, const std::vector<Detection>* earlier = nullptr) const {
     const IndexedCloud<PointIndex>& model = models_[d.object];
+    StageContext sc;
+    sc.segment = d.segments.empty() ? 0 : d.segments.front(), sc.object = d.object, sc.threads = threads;
+    sc.axis = &axes_[d.object];
     auto t0 = Clock::now();
-    IcpParams ip = params_.icp;
-    ip.num_threads = threads;
-    if (!model.has_normals()) ip.method = IcpMethod::point_to_point;
-    const bool anchored = params_.icp_anchor_weight > 0.0 && d.anchors.source.cols() > 0;
-    IcpResult ir = icp(points, model, inverse_pose(d.T_scene_model), ip, anchored ? &d.anchors : nullptr);
-    if (anchored && ir.converged && ip.method == IcpMethod::point_to_plane && !axes_[d.object].found) {
-      // The anchors are keypoint pairs, true only to the keypoint spacing. They hold what the surface leaves
-      // loose; a model with no axis of near symmetry (find_revolution_axis: not a mug, not a can) leaves the
-      // surface nothing to hold, so the surface alone finishes (docs/real_data.md has the figures). A mug or a
-      // can keeps its anchors: without them it may slide about its axis onto a wrong turn.
-      const IcpResult fine = icp(points, model, ir.T_target_source, ip);
-      if (fine.converged) ir = fine;
-    }
+    const IcpResult ir = stages_.refinement(points, model, inverse_pose(d.T_scene_model), &d.anchors, sc);
     tm.icp_ms = detail::ms_since(t0);
+    detail::require(!ir.converged || ir.T_target_source.allFinite(), "Recognizer: the refinement gave a NaN pose");
     record(d, ir);
     if (ir.converged) d.T_scene_model = inverse_pose(ir.T_target_source);
     d.T_refined = d.T_scene_model;
     if (earlier && params_.skip_duplicate_groups && refined_duplicate(d, *earlier, evidence.depth)) return false;
     t0 = Clock::now();
-    record(d, verify_pose(model, cloud, d.T_scene_model, params_.verification));
+    const VerificationResult v = stages_.verifier(model, cloud, d.T_scene_model, sc);
+    detail::require(
+        std::isfinite(v.score) && std::isfinite(v.model_inlier_ratio) && std::isfinite(v.scene_inlier_ratio),
+        "Recognizer: the verifier gave a NaN score or inlier ratio");
+    record(d, v);
     scene_model_inliers(d, scene);
     tm.verification_ms = detail::ms_since(t0);
     if (valid(d)) try_turns(d, points, cloud, threads, tm, evidence, scene);
@@ -1124,6 +1063,7 @@ class Recognizer {
   std::vector<RevolutionAxis> axes_;             // by object; found == false where none (or revolution is off)
   std::vector<PpfModel> ppf_;                    // by object where ppf_candidates > 0 (empty models: no normals)
   std::vector<Eigen::Matrix3Xf> model_colours_;  // by object (or shorter); empty where none
+  Stages stages_;
 };
 
 }  // namespace c2f

@@ -212,6 +212,10 @@ class SceneRecognizer {
                            const IndexFactory& make_index = {});
   const FeatureSettings& settings() const { return settings_; }
   const Recognizer<AnyIndex>& recognizer() const { return *rec_; }
+  /// The recognizer's stages (Recognizer::stages), and their replacement (Recognizer::set_stages): before
+  /// recognize() runs, not while it runs.
+  const Recognizer<AnyIndex>::Stages& stages() const { return rec_->stages(); }
+  void set_stages(Recognizer<AnyIndex>::Stages stages) { rec_->set_stages(std::move(stages)); }
   /// The index of each descriptor type (AnyIndex::name(): "brute_force", "hnsw (stored)", or the factory's
   /// name), the primary type first.
   const std::vector<std::string>& index_names() const { return index_names_; }
