@@ -569,6 +569,27 @@ TEST_CASE("stages: a replaced or wrapped stage runs in the built-in one's place,
     st = defaults;
     st.consistency = nullptr;
     CHECK_THROWS_AS(rec.set_stages(st), invalid_argument);
+    st = defaults;
+    st.validators.push_back(
+        {"ends as detected", Stage::detected, [](Detection&, const auto&, std::string&) { return false; }});
+    CHECK_THROWS_AS(rec.set_stages(st), invalid_argument);
+    // what a stage of one's own gives back is checked: an object changed by a validator, a record that does not exist
+    st = defaults;
+    st.validators.push_back({"another object", Stage::validator, [](Detection& d, const auto&, std::string&) {
+                               d.object = (d.object + 1) % 3;
+                               return true;
+                             }});
+    rec.set_stages(st);
+    CHECK_THROWS_AS(rec.recognize(sc.segments), invalid_argument);
+    st = defaults;
+    st.nms = [](std::vector<Detection> hyps, const SceneInput&) {
+      for (Detection& d : hyps) d.hypothesis = 1000000;
+      return hyps;
+    };
+    rec.set_stages(st);
+    RecognitionExplanation explain;
+    CHECK_THROWS_AS(rec.recognize(sc.segments, {}, nullptr, &explain), invalid_argument);
+    rec.set_stages(defaults);
     // the built-in stages stand after a refused call
     const std::vector<Detection> again = rec.recognize(sc.segments);
     REQUIRE(again.size() == base.size());

@@ -261,7 +261,8 @@ class Recognizer {
   const Stages& stages() const { return stages_; }
   /// Replaces the stages, e.g. with stages() where one is changed, wrapped or a validator added.
   /// Not thread-safe: call it before recognize(), not while recognize() runs.
-  /// @throws c2f::invalid_argument when a stage, or a validator's check, is empty
+  /// @throws c2f::invalid_argument when a stage, or a validator's check, is empty, or a validator's stage is
+  ///         Stage::detected
   void set_stages(Stages stages) {
     const char* fn = "Recognizer::set_stages: ";
     detail::require(bool(stages.coarse), fn, "the coarse stage is empty");
@@ -347,7 +348,8 @@ class Recognizer {
   ///                 enables the check of max_below_plane
   /// @return detections by descending score
   /// @throws c2f::invalid_argument when a segment's sizes disagree, its descriptors have the wrong dimension,
-  ///         a value is NaN/inf, or the depth image holds the nearest depths over another window
+  ///         a value is NaN/inf, the depth image holds the nearest depths over another window, or a stage of the
+  ///         program's own (set_stages) gives back what the scene does not have (stages.hpp)
   [[nodiscard]] std::vector<Detection> recognize(const std::vector<SceneSegment>& segments,
                                                  const RecognitionCallback& progress = {},
                                                  const DepthImage* depth = nullptr,
@@ -390,19 +392,21 @@ class Recognizer {
       return explain && d.hypothesis < explain->hypotheses.size() ? explain->hypotheses[d.hypothesis] : none;
     };
     // hypotheses that fail validation go first, so that they cannot suppress a valid one below
-    std::vector<Detection> all = validated(per_segment, segments, depth, support_plane, rec);
-    const SceneInput scene_in{[&](std::size_t object) {
-                                detail::require(object < models_.size(), "Recognizer: no object ", object);
-                                return models_[object].box();
-                              },
-                              [&](const Detection& kept, const Detection& weaker) {
-                                check_given(kept, segments.size(), "a scene step");
-                                check_given(weaker, segments.size(), "a scene step");
-                                return merge_detections(kept, weaker, segments, threads, depth,
-                                                        scene.size() > 0 ? &scene : nullptr);
-                              }};
+    const std::size_t records = explain ? explain->hypotheses.size() : 0;
+    std::vector<Detection> all = validated(per_segment, segments, depth, support_plane, records, rec);
+    const SceneInput scene_in{
+        [&](std::size_t object) {
+          detail::require(object < models_.size(), "Recognizer: no object ", object);
+          return models_[object].box();
+        },
+        [&](const Detection& kept, const Detection& weaker) {
+          check_given(kept, segments.size(), records, "a scene step");
+          check_given(weaker, segments.size(), records, "a scene step");
+          detail::require(kept.object == weaker.object, "Recognizer: a scene step merged hypotheses of two objects");
+          return merge_detections(kept, weaker, segments, threads, depth, scene.size() > 0 ? &scene : nullptr);
+        }};
     auto checked = [&](std::vector<Detection> v, const char* step) {
-      for (const Detection& d : v) check_given(d, segments.size(), step);
+      for (const Detection& d : v) check_given(d, segments.size(), records, step);
       return v;
     };
     std::vector<Detection> before = explain ? all : std::vector<Detection>{};
@@ -450,7 +454,7 @@ class Recognizer {
   template <class Rec>
   std::vector<Detection> validated(std::vector<std::vector<Detection>>& per_segment,
                                    const std::vector<SceneSegment>& segments, const DepthImage* depth,
-                                   const Eigen::Vector4f* support_plane, Rec& rec) const {
+                                   const Eigen::Vector4f* support_plane, std::size_t records, Rec& rec) const {
     std::vector<Detection> all;
     for (auto& v : per_segment)
       for (auto& d : v) {
@@ -462,10 +466,12 @@ class Recognizer {
                                              support_plane};
         std::string why;
         const Validator<PointIndex>* failed = nullptr;
+        const std::size_t object = d.object;
         for (const Validator<PointIndex>& validator : stages_.validators) {
           why.clear();
           const bool passed = validator.check(d, in, why);
-          check_given(d, segments.size(), "a validator");
+          check_given(d, segments.size(), records, "a validator");
+          detail::require(d.object == object, "Recognizer: a validator changed the hypothesis' object");
           if (!passed) {
             failed = &validator;
             break;
@@ -517,8 +523,11 @@ class Recognizer {
                    params_.min_model_inlier_ratio);
   }
   // a hypothesis a stage of the program's own gave back or changed: an object, segments and a pose the scene has
-  void check_given(const Detection& d, std::size_t num_segments, const char* who) const {
+  // (`records`: the explanation's hypotheses, 0 without one; d.hypothesis indexes them or is invalid_index)
+  void check_given(const Detection& d, std::size_t num_segments, std::size_t records, const char* who) const {
     const char* fn = "Recognizer: ";
+    detail::require(d.hypothesis == invalid_index || d.hypothesis < records, fn, who,
+                    " gave a hypothesis whose record ", d.hypothesis, " does not exist");
     detail::require(d.object < models_.size(), fn, who, " gave a hypothesis of object ", d.object, " of ",
                     models_.size());
     detail::require(!d.segments.empty(), fn, who, " gave a hypothesis of no segment");
@@ -688,7 +697,8 @@ class Recognizer {
     for (std::size_t k : rr.inliers)
       detail::require(k < members.size(), "Recognizer: the pose stage gave inlier ", k, " of ", members.size(),
                       " pairs");
-    detail::require(!rr.converged || rr.T_target_source.allFinite(), "Recognizer: the pose stage gave a NaN pose");
+    detail::require(!rr.converged || (rr.T_target_source.allFinite() && rr.num_inliers == rr.inliers.size()),
+                    "Recognizer: the pose stage gave a NaN pose, or num_inliers other than its inliers");
     tm.ransac_ms = detail::ms_since(t0);
     const double support = params_.min_keypoint_support * double(ctx.support_base);
     const std::size_t required = std::size_t(std::ceil(support - 1e-9));

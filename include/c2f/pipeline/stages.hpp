@@ -7,7 +7,7 @@
 ///
 /// @code
 /// auto stages = recognizer.stages();
-/// stages.validators.push_back({"within reach", Stage::validator,
+/// stages.validators.push_back({"within reach", c2f::Stage::validator,
 ///     [](c2f::Detection& d, const auto&, std::string& why) {
 ///       if (d.T_scene_model(2, 3) < 1.2f) return true;
 ///       why = "farther than 1.2 m";
@@ -22,7 +22,8 @@
 ///
 /// The Recognizer calls the stages of different segments at once from its worker threads (and from recognize()
 /// calls made at once): a stage must be safe to call concurrently, as the built-in ones are (they keep no state).
-/// The validators and the scene-level steps run on the thread that called recognize(). What a stage gives back is
+/// The validators and the scene-level steps run on the thread that called recognize(), so they too run at once
+/// where recognize() is called from several threads at once. What a stage gives back is
 /// checked: a pair, an inlier, an object or a segment the scene does not have, or a NaN pose or score, is a
 /// c2f::invalid_argument.
 
@@ -356,10 +357,13 @@ struct ConsistencyStage {
 /// The stages a Recognizer runs, in order: coarse, then per candidate the matching (once per descriptor type),
 /// the match-number check, the grouping and per group the pose, the refinement and the verifier; then the
 /// validators on every hypothesis that passes min_score and min_model_inlier_ratio, then on the scene's hypotheses
-/// the support comparison, NMS and scene consistency. Recognizer::default_stages gives the built-in ones. The PPF
-/// fallback, the turns about a symmetry axis and the merge of two segments' hypotheses use the built-in ICP and
-/// verifier; the PPF fallback runs where no hypothesis of the candidate passes the built-in free-space and
-/// support-plane checks.
+/// the support comparison, NMS and scene consistency. Recognizer::default_stages gives the built-in ones. The
+/// hypotheses of the PPF fallback and the merge of one instance's two segments go through the refinement and the
+/// verifier too; the turns about a symmetry axis (resolve_turn) run the built-in ICP and verifier. Three decisions
+/// keep the built-in checks with the Recognizer's parameters, whatever the validators: the PPF fallback runs where
+/// no hypothesis of the candidate passes the free-space and support-plane checks, a refined pose that repeats a
+/// valid earlier one clear of free space is not verified again (skip_duplicate_groups), and a merged pose must pass
+/// the colour veto.
 template <class DbIndex, class PointIndex>
 struct RecognizerStages {
   /// segment -> its candidate objects, best first (databases: one per descriptor type, 0 = primary)
@@ -378,8 +382,8 @@ struct RecognizerStages {
       grouping;
   /// a group's model and scene keypoints -> the pose model -> scene, with its inliers among the pairs
   std::function<RansacResult(const Eigen::Matrix3Xf&, const Eigen::Matrix3Xf&, const StageContext&)> pose;
-  /// segment points, model, starting pose segment -> model, anchors (RANSAC's inlier pairs; none, or weight 0, for a
-  /// PPF pose or after a turn) -> the refined pose
+  /// segment points, model, starting pose segment -> model, anchors (never null: RANSAC's inlier pairs with weight
+  /// RecognizerParams::icp_anchor_weight; no columns for a PPF pose or after a turn) -> the refined pose
   std::function<IcpResult(const Eigen::Matrix3Xf&, const IndexedCloud<PointIndex>&, const Eigen::Matrix4f&,
                           const IcpAnchors*, const StageContext&)>
       refinement;
