@@ -393,31 +393,9 @@ class Recognizer {
     };
     // hypotheses that fail validation go first, so that they cannot suppress a valid one below
     const std::size_t records = explain ? explain->hypotheses.size() : 0;
-    std::vector<Detection> all = validated(per_segment, segments, depth, support_plane, records, rec);
-    const SceneInput scene_in{
-        [&](std::size_t object) {
-          detail::require(object < models_.size(), "Recognizer: no object ", object);
-          return models_[object].box();
-        },
-        [&](const Detection& kept, const Detection& weaker) {
-          check_given(kept, segments.size(), records, "a scene step");
-          check_given(weaker, segments.size(), records, "a scene step");
-          detail::require(kept.object == weaker.object, "Recognizer: a scene step merged hypotheses of two objects");
-          return merge_detections(kept, weaker, segments, threads, depth, scene.size() > 0 ? &scene : nullptr);
-        }};
-    auto checked = [&](std::vector<Detection> v, const char* step) {
-      for (const Detection& d : v) check_given(d, segments.size(), records, step);
-      return v;
-    };
-    std::vector<Detection> before = explain ? all : std::vector<Detection>{};
-    all = checked(stages_.support(std::move(all), scene_in), "the support step");
-    if (explain) end_dropped(before, all, Stage::outsupported, "a competing pose with more RANSAC inliers: ", rec);
-    if (explain) before = all;
-    all = checked(stages_.nms(std::move(all), scene_in), "the nms step");
-    if (explain) end_dropped(before, all, Stage::nms, "a duplicate of ", rec);
-    if (explain) before = all;
-    all = checked(stages_.consistency(std::move(all), scene_in), "the consistency step");
-    if (explain) end_dropped(before, all, Stage::consistency, "overlaps (or merged into) ", rec);
+    std::vector<Detection> all =
+        scene_steps(validated(per_segment, segments, depth, support_plane, records, rec), segments, threads, depth,
+                    scene.size() > 0 ? &scene : nullptr, records, explain != nullptr, rec);
     std::vector<Detection> out;
     for (auto& d : all) {
       if (!valid(d)) {
@@ -448,6 +426,39 @@ class Recognizer {
       explain.segments.push_back(std::move(seg_records[s]));
       for (auto& h : hyp_records[s]) explain.hypotheses.push_back(std::move(h));
     }
+  }
+  // the scene-level steps (support, NMS, consistency) on the validated hypotheses; those they drop end in their
+  // records (`records`: the explanation's hypotheses, 0 without one)
+  template <class Rec>
+  std::vector<Detection> scene_steps(std::vector<Detection> all, const std::vector<SceneSegment>& segments,
+                                     std::size_t threads, const DepthImage* depth,
+                                     const IndexedCloud<PointIndex>* scene, std::size_t records, bool explain,
+                                     Rec& rec) const {
+    const SceneInput scene_in{[&](std::size_t object) {
+                                detail::require(object < models_.size(), "Recognizer: no object ", object);
+                                return models_[object].box();
+                              },
+                              [&](const Detection& kept, const Detection& weaker) {
+                                check_given(kept, segments.size(), records, "a scene step");
+                                check_given(weaker, segments.size(), records, "a scene step");
+                                detail::require(kept.object == weaker.object,
+                                                "Recognizer: a scene step merged hypotheses of two objects");
+                                return merge_detections(kept, weaker, segments, threads, depth, scene);
+                              }};
+    auto checked = [&](std::vector<Detection> v, const char* step) {
+      for (const Detection& d : v) check_given(d, segments.size(), records, step);
+      return v;
+    };
+    std::vector<Detection> before = explain ? all : std::vector<Detection>{};
+    all = checked(stages_.support(std::move(all), scene_in), "the support step");
+    if (explain) end_dropped(before, all, Stage::outsupported, "a competing pose with more RANSAC inliers: ", rec);
+    if (explain) before = all;
+    all = checked(stages_.nms(std::move(all), scene_in), "the nms step");
+    if (explain) end_dropped(before, all, Stage::nms, "a duplicate of ", rec);
+    if (explain) before = all;
+    all = checked(stages_.consistency(std::move(all), scene_in), "the consistency step");
+    if (explain) end_dropped(before, all, Stage::consistency, "overlaps (or merged into) ", rec);
+    return all;
   }
   // the hypotheses of every segment that pass validation (score and model inliers, then the validators: by default
   // free space, the support plane, colour); the others end in their records (`rec`: a detection's record)
